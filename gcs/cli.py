@@ -1,0 +1,57 @@
+"""The `gcs` command line: parse, call the command module, turn typed errors into one line.
+
+Each command lives in gcs/commands/<name>.py with `register(subparsers)` (adds its parser and
+sets `func`) and a `run(args) -> int`. This module only dispatches and reports errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from gcs.errors import GcsError
+from planner.errors import PlanningError
+
+COMMANDS = ("demo", "plan", "validate", "sim", "upload", "download", "tui")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="gcs", description="spray-gcs: plan, simulate and upload crop-spraying missions"
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    subparsers = parser.add_subparsers(dest="command", required=True)
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"gcs.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"gcs.commands.{name}":
+                raise
+            continue
+        module.register(subparsers)
+    return parser
+
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.func(args))
+    except (PlanningError, GcsError) as exc:
+        print(f"gcs {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"gcs {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
