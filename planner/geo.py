@@ -63,9 +63,7 @@ def geodetic_to_enu(
         np.asarray(lon_deg, dtype=np.float64),
         np.asarray(alt_m, dtype=np.float64),
     )
-    e, n, u = _topocentric(origin).transform(
-        lat.ravel(), lon.ravel(), alt.ravel()
-    )
+    e, n, u = _topocentric(origin).transform(lat.ravel(), lon.ravel(), alt.ravel())
     return np.stack([e, n, u], axis=-1).reshape((*lat.shape, 3))
 
 

@@ -1,0 +1,339 @@
+"""Terrain: a DEM resampled onto a regular grid in the local ENU frame at the home point.
+
+Planning happens in one metric frame (ENU at home), so the DEM is not kept in its own CRS: every
+grid node of the ENU grid is mapped to geodetic coordinates (exactly, through planner.geo), then
+into the DEM's CRS, and the DEM is sampled there bilinearly. This handles projected CRSs,
+geographic CRSs, feet and the grid convergence of UTM alike, with no approximation of the frame.
+Heights are stored as ENU up (metres above the tangent plane at home, whose height is home's
+ground), so the ground at home is 0 and mission altitudes relative to home are read directly.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.errors import InputFileError, TerrainError
+from planner.geo import FloatArray, GeoOrigin, enu_to_geodetic
+
+log = logging.getLogger(__name__)
+
+_FOOT_M = 0.3048
+_US_SURVEY_FOOT_M = 1200.0 / 3937.0
+_UNIT_FACTORS = {
+    "m": 1.0,
+    "metre": 1.0,
+    "meter": 1.0,
+    "metres": 1.0,
+    "meters": 1.0,
+    "ft": _FOOT_M,
+    "foot": _FOOT_M,
+    "feet": _FOOT_M,
+    "us-ft": _US_SURVEY_FOOT_M,
+    "us survey foot": _US_SURVEY_FOOT_M,
+    "us_survey_foot": _US_SURVEY_FOOT_M,
+    "ftus": _US_SURVEY_FOOT_M,
+    "foot_us": _US_SURVEY_FOOT_M,
+}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Terrain:
+    """Ground heights on a regular ENU grid.
+
+    heights_m: (ny, nx) ENU up of the ground in metres, NaN where the DEM has no data;
+    row j lies at y = y0_m + j * cell_m, column i at x = x0_m + i * cell_m.
+    """
+
+    origin: GeoOrigin
+    x0_m: float
+    y0_m: float
+    cell_m: float
+    heights_m: FloatArray
+    source: str = ""
+    _slope: list[FloatArray] = field(default_factory=list, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        heights = np.asarray(self.heights_m, dtype=np.float64)
+        if heights.ndim != 2 or heights.shape[0] < 2 or heights.shape[1] < 2:
+            raise TerrainError(f"terrain grid must be 2-D and at least 2 x 2, got {heights.shape}")
+        if not (math.isfinite(self.cell_m) and self.cell_m > 0.0):
+            raise TerrainError(f"terrain cell size must be positive, got {self.cell_m}")
+        if not np.isfinite(heights).any():
+            raise TerrainError(f"{self.source or 'terrain'}: no elevation data at all")
+        heights = heights.copy() if heights is self.heights_m else heights
+        heights.setflags(write=False)
+        object.__setattr__(self, "heights_m", heights)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(ny, nx)."""
+        return (int(self.heights_m.shape[0]), int(self.heights_m.shape[1]))
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the grid nodes, ENU metres."""
+        ny, nx = self.shape
+        return (
+            self.x0_m,
+            self.y0_m,
+            self.x0_m + (nx - 1) * self.cell_m,
+            self.y0_m + (ny - 1) * self.cell_m,
+        )
+
+    @property
+    def x_m(self) -> FloatArray:
+        """(nx,) east coordinate of each column."""
+        return self.x0_m + self.cell_m * np.arange(self.shape[1], dtype=np.float64)
+
+    @property
+    def y_m(self) -> FloatArray:
+        """(ny,) north coordinate of each row."""
+        return self.y0_m + self.cell_m * np.arange(self.shape[0], dtype=np.float64)
+
+    def height_at(self, xy: npt.ArrayLike) -> FloatArray:
+        """Bilinear ground height (ENU up, m) at xy (..., 2); NaN outside the grid or in holes."""
+        pts = np.asarray(xy, dtype=np.float64)
+        if pts.shape[-1] != 2:
+            raise TerrainError(f"height_at needs (..., 2) points, got shape {pts.shape}")
+        ny, nx = self.shape
+        fx = (pts[..., 0] - self.x0_m) / self.cell_m
+        fy = (pts[..., 1] - self.y0_m) / self.cell_m
+        eps = 1e-9
+        inside = (fx >= -eps) & (fx <= nx - 1 + eps) & (fy >= -eps) & (fy <= ny - 1 + eps)
+        fx = np.clip(fx, 0.0, nx - 1.0)
+        fy = np.clip(fy, 0.0, ny - 1.0)
+        i0 = np.minimum(np.floor(fx).astype(np.intp), nx - 2)
+        j0 = np.minimum(np.floor(fy).astype(np.intp), ny - 2)
+        tx = fx - i0
+        ty = fy - j0
+        h = self.heights_m
+        z = (
+            h[j0, i0] * (1 - tx) * (1 - ty)
+            + h[j0, i0 + 1] * tx * (1 - ty)
+            + h[j0 + 1, i0] * (1 - tx) * ty
+            + h[j0 + 1, i0 + 1] * tx * ty
+        )
+        return np.where(inside, z, np.nan)
+
+    def covers(self, xy: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """True where the terrain has a finite height at xy (..., 2)."""
+        return np.isfinite(self.height_at(xy))
+
+    def slope_deg(self) -> FloatArray:
+        """(ny, nx) terrain slope in degrees (central differences)."""
+        if not self._slope:
+            dz_dy, dz_dx = np.gradient(self.heights_m, self.cell_m)
+            slope = np.degrees(np.arctan(np.hypot(dz_dx, dz_dy)))
+            slope.setflags(write=False)
+            self._slope.append(slope)
+        return self._slope[0]
+
+    def amsl_m(self, up_m: npt.ArrayLike) -> FloatArray:
+        """ENU up (m) -> height above mean sea level (m), valid within the field."""
+        return np.asarray(up_m, dtype=np.float64) + self.origin.alt_m
+
+
+def _z_factor(z_unit: str, band_unit: str, crs_unit: str, path: Path) -> float:
+    unit = z_unit.strip().lower()
+    if unit == "auto":
+        unit = (band_unit or "").strip().lower()
+        if not unit:
+            # No vertical unit in the file: a DEM in a feet CRS almost always has feet heights.
+            unit = crs_unit.strip().lower() if "f" in crs_unit.lower() else "m"
+    if unit not in _UNIT_FACTORS:
+        raise InputFileError(path, f"unknown vertical unit {unit!r} (use m, ft or us-ft)")
+    return _UNIT_FACTORS[unit]
+
+
+def _fill_small_holes(values: FloatArray, max_fill_cells: int) -> FloatArray:
+    """Fill NaN holes of at most max_fill_cells cells with the nearest valid value."""
+    from scipy import ndimage
+
+    holes = ~np.isfinite(values)
+    if not holes.any() or max_fill_cells <= 0:
+        return values
+    labels, count = ndimage.label(holes)
+    sizes = np.bincount(labels.ravel())
+    small = sizes <= max_fill_cells
+    small[0] = False
+    fill = small[labels]
+    if not fill.any():
+        return values
+    _, (rows, cols) = ndimage.distance_transform_edt(holes, return_indices=True)
+    out = values.copy()
+    out[fill] = values[rows[fill], cols[fill]]
+    log.info("filled %d small nodata cells", int(fill.sum()))
+    return out
+
+
+def _bilinear_pixels(data: FloatArray, col: FloatArray, row: FloatArray) -> FloatArray:
+    """Sample data (rows, cols) at fractional pixel-centre coordinates; NaN outside."""
+    nrows, ncols = data.shape
+    inside = (col >= -0.5) & (col <= ncols - 0.5) & (row >= -0.5) & (row <= nrows - 0.5)
+    c = np.clip(col, 0.0, ncols - 1.0)
+    r = np.clip(row, 0.0, nrows - 1.0)
+    c0 = np.minimum(np.floor(c).astype(np.intp), max(ncols - 2, 0))
+    r0 = np.minimum(np.floor(r).astype(np.intp), max(nrows - 2, 0))
+    c1 = np.minimum(c0 + 1, ncols - 1)
+    r1 = np.minimum(r0 + 1, nrows - 1)
+    tc = c - c0
+    tr = r - r0
+    z = (
+        data[r0, c0] * (1 - tc) * (1 - tr)
+        + data[r0, c1] * tc * (1 - tr)
+        + data[r1, c0] * (1 - tc) * tr
+        + data[r1, c1] * tc * tr
+    )
+    return np.where(inside, z, np.nan)
+
+
+def load_dem(
+    path: str | Path,
+    *,
+    home_lat_lon: tuple[float, float] | None = None,
+    area_enu: tuple[float, float, float, float] | None = None,
+    cell_m: float | None = None,
+    z_unit: str = "auto",
+    max_fill_cells: int = 64,
+    max_cells: int = 4_000_000,
+) -> Terrain:
+    """Read a DEM GeoTIFF (any CRS) and resample it onto an ENU grid anchored at home.
+
+    home_lat_lon: the ENU origin (default: the DEM centre); its ground height becomes origin.alt_m.
+    area_enu: (xmin, ymin, xmax, ymax) to keep (default: the largest ENU rectangle inside the DEM).
+    cell_m: grid spacing (default: the DEM's ground resolution). z_unit: "auto", "m", "ft", "us-ft".
+    Small nodata holes (<= max_fill_cells) are filled; larger ones stay NaN.
+    """
+    import rasterio
+    from pyproj import Transformer
+    from rasterio.errors import RasterioError
+
+    dem_path = Path(path)
+    if not dem_path.exists():
+        raise InputFileError(dem_path, "no such file")
+    try:
+        with rasterio.open(dem_path) as src:
+            if src.crs is None:
+                raise InputFileError(
+                    dem_path, "raster has no CRS, so it cannot be placed on the map"
+                )
+            band = src.read(1, masked=True).astype(np.float64)
+            transform = src.transform
+            crs = src.crs
+            band_unit = (src.units[0] or "") if src.units else ""
+            crs_unit = crs.linear_units or ""
+    except RasterioError as exc:
+        raise InputFileError(dem_path, f"not a readable raster ({exc})") from exc
+    if band.size < 4 or min(band.shape) < 2:
+        raise InputFileError(dem_path, f"raster is too small ({band.shape[1]} x {band.shape[0]})")
+    values = np.ma.filled(band, np.nan)
+    values[~np.isfinite(values)] = np.nan
+    values[np.abs(values) > 1e5] = np.nan  # stray fill values not flagged as nodata
+    if not np.isfinite(values).any():
+        raise InputFileError(dem_path, "raster has no valid elevation at all")
+    values = values * _z_factor(z_unit, band_unit, crs_unit, dem_path)
+    values = _fill_small_holes(values, max_fill_cells)
+
+    to_dem = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+    to_wgs = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    inverse = ~transform
+
+    def sample(lon: FloatArray, lat: FloatArray) -> FloatArray:
+        x, y = to_dem.transform(lon, lat)
+        col, row = inverse * (np.asarray(x), np.asarray(y))
+        return _bilinear_pixels(values, np.asarray(col) - 0.5, np.asarray(row) - 0.5)
+
+    nrows, ncols = values.shape
+    if home_lat_lon is None:
+        cx, cy = transform * (ncols / 2.0, nrows / 2.0)
+        home_lon, home_lat = to_wgs.transform(cx, cy)
+    else:
+        home_lat, home_lon = home_lat_lon
+    home_h = float(sample(np.array([home_lon]), np.array([home_lat]))[0])
+    if not math.isfinite(home_h):
+        raise TerrainError(
+            f"{dem_path}: no elevation at home {home_lat:.6f}, {home_lon:.6f} "
+            "(outside the DEM or in a nodata hole)"
+        )
+    origin = GeoOrigin(lat_deg=float(home_lat), lon_deg=float(home_lon), alt_m=home_h)
+
+    from planner.geo import geodetic_to_enu
+
+    # The DEM outline in ENU, to find the rectangle inside it.
+    t = np.linspace(0.0, 1.0, 64)
+    edges_px = {
+        "left": (np.zeros_like(t), t * nrows),
+        "right": (np.full_like(t, ncols), t * nrows),
+        "top": (t * ncols, np.zeros_like(t)),
+        "bottom": (t * ncols, np.full_like(t, nrows)),
+    }
+    outline: dict[str, FloatArray] = {}
+    for name, (cols, rows) in edges_px.items():
+        x, y = transform * (cols, rows)
+        lon, lat = to_wgs.transform(np.asarray(x), np.asarray(y))
+        outline[name] = geodetic_to_enu(origin, lat, lon, home_h)[:, :2]
+    xs_left = np.concatenate([outline["left"][:, 0]])
+    xs_right = outline["right"][:, 0]
+    ys_top = outline["top"][:, 1]
+    ys_bottom = outline["bottom"][:, 1]
+    if xs_left.mean() > xs_right.mean():
+        xs_left, xs_right = xs_right, xs_left
+    if ys_bottom.mean() > ys_top.mean():
+        ys_bottom, ys_top = ys_top, ys_bottom
+    dem_box = (xs_left.max(), ys_bottom.max(), xs_right.min(), ys_top.min())
+    if area_enu is None:
+        box = dem_box
+    else:
+        box = (
+            max(area_enu[0], dem_box[0]),
+            max(area_enu[1], dem_box[1]),
+            min(area_enu[2], dem_box[2]),
+            min(area_enu[3], dem_box[3]),
+        )
+        if box[2] - box[0] <= 0 or box[3] - box[1] <= 0:
+            raise TerrainError(f"{dem_path}: the area needed {area_enu} lies outside the DEM")
+
+    if cell_m is None:
+        px = np.array([ncols / 2.0, ncols / 2.0 + 1.0, ncols / 2.0])
+        py = np.array([nrows / 2.0, nrows / 2.0, nrows / 2.0 + 1.0])
+        x, y = transform * (px, py)
+        lon, lat = to_wgs.transform(np.asarray(x), np.asarray(y))
+        p = geodetic_to_enu(origin, lat, lon, home_h)
+        cell_m = float(min(np.linalg.norm(p[1] - p[0]), np.linalg.norm(p[2] - p[0])))
+    if not (math.isfinite(cell_m) and cell_m > 0):
+        raise TerrainError(f"terrain cell size must be positive, got {cell_m}")
+    width, height = box[2] - box[0], box[3] - box[1]
+    nx = int(math.floor(width / cell_m)) + 1
+    ny = int(math.floor(height / cell_m)) + 1
+    if nx * ny > max_cells:
+        coarse = cell_m * math.sqrt(nx * ny / max_cells)
+        log.warning(
+            "terrain grid %d x %d too large; coarsening %.2f m -> %.2f m", nx, ny, cell_m, coarse
+        )
+        cell_m = coarse
+        nx = int(math.floor(width / cell_m)) + 1
+        ny = int(math.floor(height / cell_m)) + 1
+    if nx < 2 or ny < 2:
+        raise TerrainError(f"{dem_path}: the area needed is smaller than one DEM cell")
+
+    gx, gy = np.meshgrid(box[0] + cell_m * np.arange(nx), box[1] + cell_m * np.arange(ny))
+    plane = np.stack([gx, gy, np.zeros_like(gx)], axis=-1)
+    lat, lon, plane_h = enu_to_geodetic(origin, plane)
+    ground_h = sample(lon.ravel(), lat.ravel()).reshape(gx.shape)
+    # ENU up of the ground: its height above the tangent plane, whose own height rises away
+    # from home with the Earth's curvature (plane_h - alt ~ d^2 / 2R).
+    heights = ground_h - plane_h
+    return Terrain(
+        origin=origin,
+        x0_m=float(box[0]),
+        y0_m=float(box[1]),
+        cell_m=float(cell_m),
+        heights_m=heights,
+        source=str(dem_path),
+    )
