@@ -1,0 +1,276 @@
+"""Turn a planned route (local ENU) into a spraying Mission (geodetic, MAV_CMD items).
+
+Input: one `MissionLeg` per visited target, in visiting order. ENU "up" is metres relative to
+the ground at home (the ENU origin), so it is already the MAV_FRAME_GLOBAL_RELATIVE_ALT
+altitude when home is the origin.
+
+Mission content, in order:
+
+1. NAV_TAKEOFF to `takeoff_alt_m` over home, then DO_CHANGE_SPEED to `speed_m_s`;
+2. per leg: the leg's path waypoints; a waypoint over the target (arrival, no hold); the spray
+   ON item(s); the same waypoint again with hold = `hover_s`; the spray OFF item(s).
+   (An autopilot runs DO_ items when the NAV item before them completes, so this ordering
+   sprays during the hover and not on the way there.)
+3. after a leg with `refill_after`: its `refill_path_enu` waypoints, a waypoint over the refill
+   point, then either NAV_LAND + NAV_TAKEOFF (refill="land") or NAV_LOITER_TIME for
+   `refill_time_s` (refill="loiter"), then DO_CHANGE_SPEED again;
+4. the `return_path_enu` waypoints, then NAV_RETURN_TO_LAUNCH.
+
+Altitudes: frame 3 "relative": up - home_up; frame 0 "amsl": up - home_up + home_ground_amsl_m;
+frame 10 "terrain": up - terrain_height_at(xy) (terrain_height_at returns the ENU up of the
+ground).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.errors import MissionError
+from gcs.mission import FIRMWARES, MavFrame, Mission, MissionItem, SprayAction, spray_items
+from planner.geo import GeoOrigin, enu_to_geodetic
+
+__all__ = ["AltFrame", "MissionLeg", "build_mission"]
+
+FloatArray = npt.NDArray[np.float64]
+AltFrame = Literal["relative", "amsl", "terrain"]
+RefillMode = Literal["land", "loiter"]
+TerrainHeightAt = Callable[[FloatArray], FloatArray]
+
+_FRAMES: dict[str, int] = {
+    "relative": MavFrame.GLOBAL_RELATIVE_ALT,
+    "amsl": MavFrame.GLOBAL,
+    "terrain": MavFrame.GLOBAL_TERRAIN_ALT,
+}
+
+
+def _points(value: npt.ArrayLike, name: str) -> FloatArray:
+    arr = np.array(value, dtype=np.float64)
+    if arr.size == 0:
+        arr = arr.reshape(0, 3)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise MissionError(f"{name} must be a (k, 3) array of ENU points, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise MissionError(f"{name} holds NaN or infinite coordinates")
+    arr.setflags(write=False)
+    return arr
+
+
+def _empty() -> FloatArray:
+    return _points(np.zeros((0, 3)), "path")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MissionLeg:
+    """One visited target of a route.
+
+    path_enu: (k, 3) ENU waypoints flown before the target (from the previous target, home or
+        refill point; k may be 0), metres, up relative to home ground.
+    target_enu: (3,) the spraying position over the target (already at spraying height).
+    target_id: the plant's id (for logs and exports).
+    hover_s: hold time over the target, seconds (the spray time).
+    litres: dose sprayed there (bookkeeping; the pump rate sets the real amount).
+    refill_after: fly to the refill point after this target.
+    refill_path_enu: (m, 3) ENU waypoints from the target to the refill point (m may be 0).
+    """
+
+    path_enu: FloatArray
+    target_enu: FloatArray
+    target_id: str
+    hover_s: float
+    litres: float = 0.0
+    refill_after: bool = False
+    refill_path_enu: FloatArray = field(default_factory=_empty)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "path_enu", _points(self.path_enu, f"{self.target_id} path"))
+        target = np.array(self.target_enu, dtype=np.float64)
+        if target.shape != (3,) or not np.isfinite(target).all():
+            raise MissionError(f"target {self.target_id}: position must be 3 finite ENU metres")
+        target.setflags(write=False)
+        object.__setattr__(self, "target_enu", target)
+        object.__setattr__(
+            self,
+            "refill_path_enu",
+            _points(self.refill_path_enu, f"{self.target_id} refill path"),
+        )
+        if not math.isfinite(self.hover_s) or self.hover_s < 0.0:
+            raise MissionError(f"target {self.target_id}: hover time {self.hover_s} s is invalid")
+        if not math.isfinite(self.litres) or self.litres < 0.0:
+            raise MissionError(f"target {self.target_id}: dose {self.litres} L is invalid")
+
+
+class _Writer:
+    """Converts ENU points to items in one frame; collects the items."""
+
+    def __init__(
+        self,
+        *,
+        origin: GeoOrigin,
+        frame: int,
+        home_up_m: float,
+        home_ground_amsl_m: float,
+        terrain_height_at: TerrainHeightAt | None,
+        acceptance_m: float,
+    ) -> None:
+        self.origin = origin
+        self.frame = frame
+        self.home_up_m = home_up_m
+        self.home_ground_amsl_m = home_ground_amsl_m
+        self.terrain_height_at = terrain_height_at
+        self.acceptance_m = acceptance_m
+        self.items: list[MissionItem] = []
+
+    def altitudes(self, points: FloatArray) -> FloatArray:
+        """(k, 3) ENU -> (k,) altitudes in the writer's frame."""
+        up = points[:, 2]
+        if self.frame == MavFrame.GLOBAL_RELATIVE_ALT:
+            return up - self.home_up_m
+        if self.frame == MavFrame.GLOBAL:
+            return up - self.home_up_m + self.home_ground_amsl_m
+        assert self.terrain_height_at is not None
+        ground = np.asarray(self.terrain_height_at(points[:, :2]), dtype=np.float64)
+        bad = ~np.isfinite(ground)
+        if bad.any():
+            x, y = points[int(np.argmax(bad)), :2]
+            raise MissionError(
+                f"no terrain height at ENU ({x:.1f}, {y:.1f}) m for a terrain-frame waypoint"
+            )
+        return up - ground
+
+    def geodetic(self, points: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        lat, lon, _ = enu_to_geodetic(self.origin, points)
+        return lat, lon, self.altitudes(points)
+
+    def waypoints(self, points: FloatArray, *, hold_s: float = 0.0) -> None:
+        if len(points) == 0:
+            return
+        lat, lon, alt = self.geodetic(points)
+        for a, b, c in zip(lat, lon, alt, strict=True):
+            self.items.append(
+                MissionItem.waypoint(
+                    float(a),
+                    float(b),
+                    float(c),
+                    hold_s=hold_s,
+                    acceptance_m=self.acceptance_m,
+                    frame=self.frame,
+                )
+            )
+
+    def point(self, enu: FloatArray) -> tuple[float, float, float]:
+        lat, lon, alt = self.geodetic(enu.reshape(1, 3))
+        return float(lat[0]), float(lon[0]), float(alt[0])
+
+
+def build_mission(
+    *,
+    origin: GeoOrigin,
+    home_ground_amsl_m: float,
+    legs: Sequence[MissionLeg],
+    takeoff_alt_m: float,
+    speed_m_s: float,
+    spray_action: SprayAction = "sprayer",
+    alt_frame: AltFrame = "relative",
+    terrain_height_at: TerrainHeightAt | None = None,
+    firmware: str = "ardupilot",
+    home_enu: npt.ArrayLike = (0.0, 0.0, 0.0),
+    refill: RefillMode = "land",
+    refill_enu: npt.ArrayLike | None = None,
+    refill_time_s: float = 60.0,
+    return_path_enu: npt.ArrayLike | None = None,
+    acceptance_m: float = 0.5,
+    servo: int = 9,
+    pwm_on: int = 1900,
+    pwm_off: int = 1100,
+    relay: int = 0,
+    vehicle_type: int = 2,
+) -> Mission:
+    """The spraying Mission for `legs` (see the module docstring for its content).
+
+    home_enu: (3,) the launch point on the ground in ENU (default the origin).
+    refill_enu: (3,) the waypoint over the refill point; default `takeoff_alt_m` over home.
+    return_path_enu: (k, 3) waypoints flown after the last target, before RTL.
+    refill: "land" (NAV_LAND then a new NAV_TAKEOFF) or "loiter" (NAV_LOITER_TIME).
+    terrain_height_at: xy (k, 2) -> (k,) ENU up of the ground; needed for alt_frame="terrain".
+    """
+    if alt_frame not in _FRAMES:
+        raise MissionError(f"unknown altitude frame {alt_frame!r}: use relative, amsl or terrain")
+    if alt_frame == "terrain" and terrain_height_at is None:
+        raise MissionError("terrain-frame altitudes need the terrain (terrain_height_at)")
+    if firmware not in FIRMWARES:
+        raise MissionError(f"unknown firmware {firmware!r}: use one of {FIRMWARES}")
+    if refill not in ("land", "loiter"):
+        raise MissionError(f"unknown refill mode {refill!r}: use 'land' or 'loiter'")
+    if not math.isfinite(takeoff_alt_m) or takeoff_alt_m <= 0.0:
+        raise MissionError(f"take-off altitude {takeoff_alt_m} m must be positive")
+    if not math.isfinite(speed_m_s) or speed_m_s <= 0.0:
+        raise MissionError(f"speed {speed_m_s} m/s must be positive")
+    if not math.isfinite(home_ground_amsl_m):
+        raise MissionError(f"home ground altitude {home_ground_amsl_m} m is not a number")
+    if not legs:
+        raise MissionError("the route visits no target: nothing to spray")
+    home = np.array(home_enu, dtype=np.float64)
+    if home.shape != (3,) or not np.isfinite(home).all():
+        raise MissionError("home_enu must be 3 finite ENU metres")
+    spray_on = spray_items(
+        spray_action, True, servo=servo, pwm_on=pwm_on, pwm_off=pwm_off, relay=relay
+    )
+    spray_off = spray_items(
+        spray_action, False, servo=servo, pwm_on=pwm_on, pwm_off=pwm_off, relay=relay
+    )
+    frame = _FRAMES[alt_frame]
+    w = _Writer(
+        origin=origin,
+        frame=frame,
+        home_up_m=float(home[2]),
+        home_ground_amsl_m=float(home_ground_amsl_m),
+        terrain_height_at=terrain_height_at,
+        acceptance_m=acceptance_m,
+    )
+    home_lat, home_lon, _ = enu_to_geodetic(origin, home)
+    home_air = home + np.array([0.0, 0.0, takeoff_alt_m])
+    refill_point = home_air if refill_enu is None else _points([refill_enu], "refill point")[0]
+
+    def takeoff(over: FloatArray) -> None:
+        lat, lon, alt = w.point(over)
+        w.items.append(MissionItem.takeoff(alt, lat_deg=lat, lon_deg=lon, frame=frame))
+        w.items.append(MissionItem.change_speed(speed_m_s))
+
+    takeoff(home_air)
+    for leg in legs:
+        w.waypoints(leg.path_enu)
+        w.waypoints(leg.target_enu.reshape(1, 3))
+        w.items.extend(spray_on)
+        w.waypoints(leg.target_enu.reshape(1, 3), hold_s=leg.hover_s)
+        w.items.extend(spray_off)
+        if leg.refill_after:
+            w.waypoints(leg.refill_path_enu)
+            w.waypoints(refill_point.reshape(1, 3))
+            lat, lon, alt = w.point(refill_point)
+            if refill == "land":
+                # Autopilots descend to the ground whatever the altitude; QGC writes 0 relative.
+                land_frame = frame if frame == MavFrame.GLOBAL_TERRAIN_ALT else _FRAMES["relative"]
+                w.items.append(MissionItem.land(lat, lon, 0.0, frame=land_frame))
+                takeoff(refill_point)
+            else:
+                w.items.append(MissionItem.loiter_time(refill_time_s, lat, lon, alt, frame=frame))
+    if return_path_enu is not None:
+        w.waypoints(_points(return_path_enu, "return path"))
+    w.items.append(MissionItem.return_to_launch())
+    home_amsl = float(home_ground_amsl_m)
+    return Mission(
+        items=tuple(w.items),
+        home_lat_deg=float(home_lat),
+        home_lon_deg=float(home_lon),
+        home_alt_m=home_amsl,
+        firmware=firmware,
+        vehicle_type=vehicle_type,
+        cruise_speed_m_s=speed_m_s,
+        hover_speed_m_s=speed_m_s,
+    )
