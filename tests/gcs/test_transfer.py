@@ -1,0 +1,305 @@
+"""The transfer state machines with fake time: scripted vehicles, loss, repeats, reordering."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.errors import (
+    TransferCancelledError,
+    TransferError,
+    TransferRejectedError,
+    TransferTimeoutError,
+)
+from gcs.mission import MissionItem
+from gcs.transfer import (
+    MISSION_RESULT_TEXT,
+    ClearTransfer,
+    DownloadTransfer,
+    TransferConfig,
+    UploadTransfer,
+    firmware_from_heartbeat,
+)
+from sim.mission_server import MissionServer
+
+GCS = mavlink.MAVLink(None, 255, 190)
+VEHICLE = mavlink.MAVLink(None, 1, 1)
+CONFIG = TransferConfig(target_system=1, target_component=1)
+
+
+def wire(msg: object, sender: mavlink.MAVLink) -> object:
+    """Pack and parse a message, as the radio would: sets src system/component."""
+    buf = msg.pack(sender)  # type: ignore[attr-defined]
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser.parse_char(bytearray(buf))
+
+
+def items(n: int) -> list[MissionItem]:
+    out = [MissionItem.takeoff(10.0)]
+    for i in range(1, n):
+        out.append(MissionItem.waypoint(45.0 + i * 1e-5, 7.6 + i * 2e-5, 10.0 + i % 7, hold_s=1.0))
+    return out
+
+
+def from_vehicle(make: str, *args: object) -> object:
+    return wire(getattr(VEHICLE, f"{make}_encode")(*args), VEHICLE)
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+
+def run_pair(
+    transfer: UploadTransfer | DownloadTransfer,
+    server: MissionServer,
+    *,
+    loss: float = 0.0,
+    dup: float = 0.0,
+    seed: int = 0,
+    max_time_s: float = 600.0,
+) -> float:
+    """Run a transfer against the vehicle-side server over a lossy in-memory channel."""
+    rng = np.random.default_rng(seed)
+    clock = Clock()
+    to_vehicle = [wire(m, GCS) for m in transfer.start(clock.now_s)]
+    to_gcs: list[object] = []
+    step_s = 0.01
+    while not transfer.done and clock.now_s < max_time_s:
+
+        def channel(msgs: list[object]) -> list[object]:
+            out = [m for m in msgs if rng.random() >= loss]
+            out += [m for m in out if rng.random() < dup]
+            rng.shuffle(out)
+            return out
+
+        delivered_v, to_vehicle = channel(to_vehicle), []
+        for msg in delivered_v:
+            to_gcs += [wire(m, VEHICLE) for m in server.handle(msg, clock.now_s)]
+        to_gcs += [wire(m, VEHICLE) for m in server.tick(clock.now_s)]
+        delivered_g, to_gcs = channel(to_gcs), []
+        for msg in delivered_g:
+            to_vehicle += [wire(m, GCS) for m in transfer.on_message(msg, clock.now_s)]
+        to_vehicle += [wire(m, GCS) for m in transfer.on_tick(clock.now_s)]
+        clock.now_s += step_s
+    return clock.now_s
+
+
+def test_upload_then_download_round_trip() -> None:
+    server = MissionServer(mav=VEHICLE)
+    sent = items(20)
+    progress: list[tuple[int, int]] = []
+    up = UploadTransfer(sent, CONFIG, mav=GCS)
+    up.progress = lambda d, t: progress.append((d, t))
+    run_pair(up, server)
+    assert up.succeeded, up.error
+    assert progress[-1] == (20, 20)
+    assert len(server.lists[0]) == 20
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    run_pair(down, server)
+    assert down.succeeded, down.error
+    got = down.items
+    assert len(got) == 20
+    assert all(a.matches(b) for a, b in zip(sent[1:], got[1:], strict=True))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_lossy_duplicating_reordering_channel_never_corrupts(seed: int) -> None:
+    server = MissionServer(mav=VEHICLE, retries=40)
+    sent = items(60)
+    up = UploadTransfer(sent, TransferConfig(retries=40), mav=GCS)
+    run_pair(up, server, loss=0.2, dup=0.2, seed=seed)
+    assert up.succeeded, up.error
+    down = DownloadTransfer(TransferConfig(retries=40), mav=GCS)
+    run_pair(down, server, loss=0.2, dup=0.2, seed=seed + 100)
+    assert down.succeeded, down.error
+    assert all(a.matches(b) for a, b in zip(sent[1:], down.items[1:], strict=True))
+
+
+def test_upload_resends_count_until_the_first_request_then_times_out() -> None:
+    up = UploadTransfer(items(3), CONFIG, mav=GCS)
+    out = up.start(0.0)
+    assert [m.get_type() for m in out] == ["MISSION_COUNT"]
+    assert out[0].count == 3
+    assert up.on_tick(1.0) == []  # before the 1500 ms timeout
+    resent = 0
+    t = 0.0
+    while not up.done:
+        t += 1.5
+        resent += sum(m.get_type() == "MISSION_COUNT" for m in up.on_tick(t))
+    assert resent == 5
+    assert isinstance(up.error, TransferTimeoutError)
+    assert "MISSION_COUNT" in str(up.error)
+
+
+def test_upload_answers_requests_in_any_order_and_legacy_requests() -> None:
+    sent = items(4)
+    up = UploadTransfer(sent, CONFIG, mav=GCS)
+    up.start(0.0)
+    for seq in (0, 1, 0, 3, 2):
+        (reply,) = up.on_message(from_vehicle("mission_request_int", 255, 190, seq, 0), 0.1)
+        assert reply.get_type() == "MISSION_ITEM_INT" and reply.seq == seq
+        assert MissionItem.from_mavlink(reply).matches(sent[seq])
+    (legacy,) = up.on_message(from_vehicle("mission_request", 255, 190, 2, 0), 0.2)
+    assert legacy.get_type() == "MISSION_ITEM" and legacy.seq == 2
+    assert MissionItem.from_mavlink(legacy).matches(sent[2]) or math.isclose(
+        legacy.x, sent[2].lat_deg, abs_tol=1e-5
+    )
+    up.on_message(from_vehicle("mission_ack", 255, 190, 0, 0), 0.3)
+    assert up.succeeded
+
+
+def test_upload_ignores_other_systems_and_other_mission_types() -> None:
+    up = UploadTransfer(items(2), CONFIG, mav=GCS)
+    up.start(0.0)
+    other = mavlink.MAVLink(None, 7, 1)
+    msg = wire(other.mission_request_int_encode(255, 190, 0, 0), other)
+    assert up.on_message(msg, 0.1) == []
+    assert up.on_message(from_vehicle("mission_request_int", 255, 190, 0, 1), 0.1) == []
+    assert up.on_message(from_vehicle("mission_ack", 255, 190, 3, 1), 0.1) == []
+    assert not up.done
+
+
+def test_upload_ignores_a_stale_accept_before_the_last_item() -> None:
+    up = UploadTransfer(items(3), CONFIG, mav=GCS)
+    up.start(0.0)
+    up.on_message(from_vehicle("mission_request_int", 255, 190, 0, 0), 0.1)
+    up.on_message(from_vehicle("mission_ack", 255, 190, 0, 0), 0.2)
+    assert not up.done
+
+
+def test_upload_request_beyond_count_is_a_protocol_error() -> None:
+    up = UploadTransfer(items(3), CONFIG, mav=GCS)
+    up.start(0.0)
+    (ack,) = up.on_message(from_vehicle("mission_request_int", 255, 190, 3, 0), 0.1)
+    assert ack.get_type() == "MISSION_ACK"
+    assert ack.type == mavlink.MAV_MISSION_INVALID_SEQUENCE
+    assert type(up.error) is TransferError and "item 3" in str(up.error)
+
+
+@pytest.mark.parametrize("result", sorted(MISSION_RESULT_TEXT))
+def test_every_ack_error_is_a_typed_rejection(result: int) -> None:
+    up = UploadTransfer(items(3), CONFIG, mav=GCS)
+    up.start(0.0)
+    up.on_message(from_vehicle("mission_request_int", 255, 190, 0, 0), 0.1)
+    up.on_message(from_vehicle("mission_ack", 255, 190, result, 0), 0.2)
+    assert isinstance(up.error, TransferRejectedError)
+    assert up.error.result == result
+    assert up.error.result_name == mavlink.enums["MAV_MISSION_RESULT"][result].name
+    assert MISSION_RESULT_TEXT[result] in str(up.error)
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    down.start(0.0)
+    down.on_message(from_vehicle("mission_ack", 255, 190, result, 0), 0.1)
+    assert isinstance(down.error, TransferRejectedError) and down.error.result == result
+
+
+def test_upload_timeout_after_items_resends_the_last_item() -> None:
+    up = UploadTransfer(items(2), CONFIG, mav=GCS)
+    up.start(0.0)
+    up.on_message(from_vehicle("mission_request_int", 255, 190, 0, 0), 0.0)
+    up.on_message(from_vehicle("mission_request_int", 255, 190, 1, 0), 0.0)
+    (again,) = up.on_tick(1.6)
+    assert again.get_type() == "MISSION_ITEM_INT" and again.seq == 1
+    up.on_message(from_vehicle("mission_ack", 255, 190, 0, 0), 1.7)
+    assert up.succeeded
+
+
+def test_cancel_sends_cancelled_ack() -> None:
+    up = UploadTransfer(items(3), CONFIG, mav=GCS)
+    up.start(0.0)
+    (ack,) = up.cancel(0.1)
+    assert ack.get_type() == "MISSION_ACK" and ack.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert isinstance(up.error, TransferCancelledError)
+    assert up.cancel(0.2) == []
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    down.start(0.0)
+    down.cancel(0.1)
+    assert isinstance(down.error, TransferCancelledError)
+
+
+def test_download_ignores_wrong_sequence_and_rerequests_after_250_ms() -> None:
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    (req_list,) = down.start(0.0)
+    assert req_list.get_type() == "MISSION_REQUEST_LIST"
+    (req,) = down.on_message(from_vehicle("mission_count", 255, 190, 2, 0), 0.0)
+    assert req.get_type() == "MISSION_REQUEST_INT" and req.seq == 0
+    # a stray item 1 while waiting for 0 is ignored; a repeated count too
+    stray = items(2)[1].to_mavlink(VEHICLE, seq=1, target_system=255, target_component=190)
+    assert down.on_message(wire(stray, VEHICLE), 0.1) == []
+    assert down.on_message(from_vehicle("mission_count", 255, 190, 2, 0), 0.1) == []
+    assert down.on_tick(0.2) == []
+    (again,) = down.on_tick(0.26)
+    assert again.seq == 0
+    first = items(2)[0].to_mavlink(VEHICLE, seq=0, target_system=255, target_component=190)
+    (req1,) = down.on_message(wire(first, VEHICLE), 0.3)
+    assert req1.seq == 1
+    assert down.on_message(wire(first, VEHICLE), 0.31) == []  # a repeated item 0
+    (ack,) = down.on_message(wire(stray, VEHICLE), 0.35)
+    assert ack.get_type() == "MISSION_ACK" and ack.type == 0
+    assert down.succeeded and len(down.items) == 2
+
+
+def test_download_times_out_after_five_item_retries() -> None:
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    down.start(0.0)
+    down.on_message(from_vehicle("mission_count", 255, 190, 5, 0), 0.0)
+    t, requests = 0.0, 0
+    while not down.done:
+        t += 0.25
+        requests += len(down.on_tick(t))
+    assert requests == 5
+    assert isinstance(down.error, TransferTimeoutError) and "item 0 of 5" in str(down.error)
+
+
+def test_download_resumes_with_known_items() -> None:
+    server = MissionServer(mav=VEHICLE)
+    up = UploadTransfer(items(10), CONFIG, mav=GCS)
+    run_pair(up, server)
+    first = DownloadTransfer(CONFIG, mav=GCS)
+    run_pair(first, server)
+    known = {seq: first.items[seq] for seq in range(0, 10, 2)}
+    down = DownloadTransfer(CONFIG, mav=GCS, known=known)
+    requested: list[int] = []
+    down.start(0.0)
+    out = down.on_message(from_vehicle("mission_count", 255, 190, 10, 0), 0.0)
+    while out and out[0].get_type() == "MISSION_REQUEST_INT":
+        requested.append(out[0].seq)
+        (reply,) = server.handle(wire(out[0], GCS), 0.0)
+        out = down.on_message(wire(reply, VEHICLE), 0.0)
+    assert requested == [1, 3, 5, 7, 9]
+    assert down.succeeded and len(down.items) == 10
+
+
+def test_empty_download_acks_at_once() -> None:
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    down.start(0.0)
+    (ack,) = down.on_message(from_vehicle("mission_count", 255, 190, 0, 0), 0.0)
+    assert ack.get_type() == "MISSION_ACK"
+    assert down.succeeded and down.items == ()
+
+
+def test_clear_retries_until_ack() -> None:
+    clear = ClearTransfer(TransferConfig(mission_type=1), mav=GCS)
+    (msg,) = clear.start(0.0)
+    assert msg.get_type() == "MISSION_CLEAR_ALL" and msg.mission_type == 1
+    (again,) = clear.on_tick(1.5)
+    assert again.get_type() == "MISSION_CLEAR_ALL"
+    clear.on_message(from_vehicle("mission_ack", 255, 190, 0, 1), 1.6)
+    assert clear.succeeded
+
+
+@pytest.mark.parametrize(("autopilot", "firmware"), [(3, "ardupilot"), (12, "px4"), (0, "generic")])
+def test_firmware_from_heartbeat(autopilot: int, firmware: str) -> None:
+    hb = from_vehicle("heartbeat", 2, autopilot, 0, 0, 0)
+    assert firmware_from_heartbeat(hb) == firmware
+
+
+def test_config_is_validated() -> None:
+    with pytest.raises(TransferError):
+        TransferConfig(mission_type=5)
+    with pytest.raises(TransferError):
+        TransferConfig(item_timeout_s=0.0)
