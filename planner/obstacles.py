@@ -169,8 +169,11 @@ def _number(
     return default
 
 
-def read_obstacles(path: str | Path, origin: GeoOrigin) -> Obstacles:
-    """Read obstacles from a GeoJSON file into the ENU frame at origin."""
+def read_obstacles(
+    path: str | Path, origin: GeoOrigin, *, default_height_m: float | None = None
+) -> Obstacles:
+    """Read obstacles from a GeoJSON file into the ENU frame at origin. default_height_m
+    applies to features with no height whose kind has no typical height."""
     file = Path(path)
     features, crs_name = load_features(file)
     items: list[Obstacle] = []
@@ -188,7 +191,8 @@ def read_obstacles(path: str | Path, origin: GeoOrigin) -> Obstacles:
         kind = _KIND_ALIASES.get(raw_kind, raw_kind)
         if kind not in KINDS:
             kind = "other"
-        height = _number(props, ("height_m", "height"), DEFAULT_HEIGHT_M.get(kind), label, file)
+        fallback = DEFAULT_HEIGHT_M.get(kind, default_height_m)
+        height = _number(props, ("height_m", "height"), fallback, label, file)
         try:
             parts = list(iter_parts(geometry))
         except ValueError as exc:

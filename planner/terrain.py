@@ -14,6 +14,7 @@ import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -244,14 +245,19 @@ def load_dem(
     to_wgs = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
     inverse = ~transform
 
+    def apply(aff: Any, cols: FloatArray, rows: FloatArray) -> tuple[FloatArray, FloatArray]:
+        cols = np.asarray(cols, dtype=np.float64)
+        rows = np.asarray(rows, dtype=np.float64)
+        return (aff.a * cols + aff.b * rows + aff.c, aff.d * cols + aff.e * rows + aff.f)
+
     def sample(lon: FloatArray, lat: FloatArray) -> FloatArray:
         x, y = to_dem.transform(lon, lat)
-        col, row = inverse * (np.asarray(x), np.asarray(y))
+        col, row = apply(inverse, np.asarray(x), np.asarray(y))
         return _bilinear_pixels(values, np.asarray(col) - 0.5, np.asarray(row) - 0.5)
 
     nrows, ncols = values.shape
     if home_lat_lon is None:
-        cx, cy = transform * (ncols / 2.0, nrows / 2.0)
+        cx, cy = apply(transform, np.array(ncols / 2.0), np.array(nrows / 2.0))
         home_lon, home_lat = to_wgs.transform(cx, cy)
     else:
         home_lat, home_lon = home_lat_lon
@@ -275,7 +281,7 @@ def load_dem(
     }
     outline: dict[str, FloatArray] = {}
     for name, (cols, rows) in edges_px.items():
-        x, y = transform * (cols, rows)
+        x, y = apply(transform, cols, rows)
         lon, lat = to_wgs.transform(np.asarray(x), np.asarray(y))
         outline[name] = geodetic_to_enu(origin, lat, lon, home_h)[:, :2]
     xs_left = np.concatenate([outline["left"][:, 0]])
@@ -302,27 +308,26 @@ def load_dem(
     if cell_m is None:
         px = np.array([ncols / 2.0, ncols / 2.0 + 1.0, ncols / 2.0])
         py = np.array([nrows / 2.0, nrows / 2.0, nrows / 2.0 + 1.0])
-        x, y = transform * (px, py)
+        x, y = apply(transform, px, py)
         lon, lat = to_wgs.transform(np.asarray(x), np.asarray(y))
         p = geodetic_to_enu(origin, lat, lon, home_h)
         cell_m = float(min(np.linalg.norm(p[1] - p[0]), np.linalg.norm(p[2] - p[0])))
     if not (math.isfinite(cell_m) and cell_m > 0):
         raise TerrainError(f"terrain cell size must be positive, got {cell_m}")
     width, height = box[2] - box[0], box[3] - box[1]
-    nx = int(math.floor(width / cell_m)) + 1
-    ny = int(math.floor(height / cell_m)) + 1
-    if nx * ny > max_cells:
-        coarse = cell_m * math.sqrt(nx * ny / max_cells)
-        log.warning(
-            "terrain grid %d x %d too large; coarsening %.2f m -> %.2f m", nx, ny, cell_m, coarse
-        )
+    if (width / cell_m + 1) * (height / cell_m + 1) > max_cells:
+        coarse = cell_m * math.sqrt((width / cell_m + 1) * (height / cell_m + 1) / max_cells)
+        log.warning("terrain grid too large; coarsening %.2f m -> %.2f m", cell_m, coarse)
         cell_m = coarse
-        nx = int(math.floor(width / cell_m)) + 1
-        ny = int(math.floor(height / cell_m)) + 1
+    # Grid nodes on multiples of the cell, so that home (0, 0) is a node and keeps its height.
+    x0 = math.ceil(box[0] / cell_m - 1e-9) * cell_m
+    y0 = math.ceil(box[1] / cell_m - 1e-9) * cell_m
+    nx = math.floor((box[2] - x0) / cell_m + 1e-9) + 1
+    ny = math.floor((box[3] - y0) / cell_m + 1e-9) + 1
     if nx < 2 or ny < 2:
         raise TerrainError(f"{dem_path}: the area needed is smaller than one DEM cell")
 
-    gx, gy = np.meshgrid(box[0] + cell_m * np.arange(nx), box[1] + cell_m * np.arange(ny))
+    gx, gy = np.meshgrid(x0 + cell_m * np.arange(nx), y0 + cell_m * np.arange(ny))
     plane = np.stack([gx, gy, np.zeros_like(gx)], axis=-1)
     lat, lon, plane_h = enu_to_geodetic(origin, plane)
     ground_h = sample(lon.ravel(), lat.ravel()).reshape(gx.shape)
@@ -331,8 +336,8 @@ def load_dem(
     heights = ground_h - plane_h
     return Terrain(
         origin=origin,
-        x0_m=float(box[0]),
-        y0_m=float(box[1]),
+        x0_m=float(x0),
+        y0_m=float(y0),
         cell_m=float(cell_m),
         heights_m=heights,
         source=str(dem_path),
