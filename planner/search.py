@@ -1,0 +1,208 @@
+"""Any-angle 3-D path search on an occupancy grid: A*, Theta*, Lazy Theta* (compiled).
+
+`occupied` is a 3-D bool array indexed [x, y, z] (True = blocked, e.g. VoxelGrid.occupied);
+`start` and `goal` are integer index triples. Each planner returns a (k, 3) int64 array of voxel
+indices from start to goal, or None when no path exists (or the expansion budget is spent).
+Options (keyword only):
+
+* `alpha` (1.0): heuristic weight, f = g + alpha * h (the paper); > 1 trades length for speed.
+* `no_vertical` (False): the paper's climb restriction, no purely vertical moves or segments.
+* `max_expansions` (None = unbounded): stop and return None after this many expansions.
+* `direct_if_visible` (True for Theta*/Lazy Theta*, False for A*): no search at all when start
+  and goal see each other; A* keeps its grid path unless asked.
+
+Before searching, a small bounded flood fill from the goal and from the start detects a start
+or goal sealed in a pocket, so the common "no path" case returns None at once.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.errors import PathError
+from planner.los import los_bresenham, los_supercover
+from planner.search_kernels import (
+    MODE_A_STAR,
+    MODE_LAZY_THETA,
+    MODE_THETA,
+    STATUS_BUDGET,
+    STATUS_FOUND,
+    flood_reaches,
+    search_kernel,
+)
+
+log = logging.getLogger(__name__)
+
+IntArray = npt.NDArray[np.int64]
+METHODS = {"a_star": MODE_A_STAR, "theta": MODE_THETA, "lazy_theta": MODE_LAZY_THETA}
+_FLOOD_LIMIT = 4096
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SearchResult:
+    """Outcome of one search. path: (k, 3) voxel indices start..goal, or None.
+
+    status: "direct" (start sees goal, no search), "found", "no_path" or "budget".
+    """
+
+    method: str
+    path: IntArray | None
+    status: str
+    expansions: int
+    los_checks: int
+    time_s: float
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise PathError(f"unknown search method {self.method!r}")
+        if self.status not in ("direct", "found", "no_path", "budget"):
+            raise PathError(f"unknown search status {self.status!r}")
+        if (self.path is None) == (self.status in ("direct", "found")):
+            raise PathError(f"search status {self.status} does not match its path")
+
+    @property
+    def length(self) -> float:
+        """Path length in voxels (inf without a path)."""
+        return math.inf if self.path is None else path_length(self.path)
+
+
+def path_length(path: npt.ArrayLike) -> float:
+    """Sum of the segment lengths of a (k, d) polyline."""
+    p = np.asarray(path, dtype=np.float64)
+    if p.shape[0] < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def _grid(occupied: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+    occ = np.asarray(occupied)
+    if occ.ndim != 3:
+        raise PathError(f"the occupancy grid must be 3-D [x, y, z], got shape {occ.shape}")
+    if occ.dtype != np.bool_:
+        occ = occ.astype(np.bool_)
+    return np.ascontiguousarray(occ)
+
+
+def _cell(occ: npt.NDArray[np.bool_], p: npt.ArrayLike, what: str) -> tuple[int, int, int]:
+    a = np.asarray(p)
+    if a.shape != (3,) or not np.issubdtype(a.dtype, np.integer):
+        if a.shape == (3,) and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
+            a = a.astype(np.int64)
+        else:
+            raise PathError(f"{what} must be three integer voxel indices, got {p!r}")
+    x, y, z = (int(v) for v in a)
+    nx, ny, nz = occ.shape
+    if not (0 <= x < nx and 0 <= y < ny and 0 <= z < nz):
+        raise PathError(
+            f"{what} voxel ({x}, {y}, {z}) is outside the planning grid ({nx} x {ny} x {nz})"
+        )
+    if occ[x, y, z]:
+        raise PathError(
+            f"{what} voxel ({x}, {y}, {z}) is inside an obstacle, the terrain or its safety "
+            "clearance"
+        )
+    return x, y, z
+
+
+def line_of_sight(
+    occupied: npt.ArrayLike, a: npt.ArrayLike, b: npt.ArrayLike, *, method: str = "supercover"
+) -> bool:
+    """True when the segment between the centres of voxels a and b is free.
+
+    method "supercover" (default) is exact and conservative: no occupied voxel may touch the
+    segment, edges and corners included. "bresenham" is the paper's two-projection test, which
+    can cut past occupied voxels that share only an edge or a corner with the line.
+    Ends outside the grid are not in sight.
+    """
+    occ = _grid(occupied)
+    pa = [int(v) for v in np.asarray(a).reshape(3)]
+    pb = [int(v) for v in np.asarray(b).reshape(3)]
+    if method == "supercover":
+        return bool(los_supercover(occ, *pa, *pb))
+    if method == "bresenham":
+        return bool(los_bresenham(occ, *pa, *pb))
+    raise PathError(f"unknown line-of-sight method {method!r} (use supercover or bresenham)")
+
+
+def search(
+    occupied: npt.ArrayLike,
+    start: npt.ArrayLike,
+    goal: npt.ArrayLike,
+    *,
+    method: str = "theta",
+    alpha: float = 1.0,
+    no_vertical: bool = False,
+    max_expansions: int | None = None,
+    direct_if_visible: bool | None = None,
+) -> SearchResult:
+    """Plan from start to goal and report how (expansions, line-of-sight checks, time)."""
+    if method not in METHODS:
+        raise PathError(f"unknown search method {method!r} (use {', '.join(METHODS)})")
+    if not (math.isfinite(alpha) and alpha > 0.0):
+        raise PathError(f"heuristic weight alpha must be a positive number, got {alpha}")
+    if max_expansions is not None and max_expansions < 1:
+        raise PathError(f"max_expansions must be at least 1, got {max_expansions}")
+    occ = _grid(occupied)
+    s = _cell(occ, start, "start")
+    g = _cell(occ, goal, "goal")
+    if direct_if_visible is None:
+        direct_if_visible = method != "a_star"
+    t0 = time.perf_counter()
+
+    def done(path: IntArray | None, status: str, exp: int = 0, los: int = 0) -> SearchResult:
+        return SearchResult(
+            method=method,
+            path=path,
+            status=status,
+            expansions=exp,
+            los_checks=los,
+            time_s=time.perf_counter() - t0,
+        )
+
+    if s == g:
+        return done(np.array([s], dtype=np.int64), "direct")
+    vertical = s[0] == g[0] and s[1] == g[1]
+    if direct_if_visible and not (no_vertical and vertical) and los_supercover(occ, *s, *g):
+        return done(np.array([s, g], dtype=np.int64), "direct", los=1)
+    for a, b in ((g, s), (s, g)):
+        if flood_reaches(occ, *a, *b, no_vertical, _FLOOD_LIMIT) == 0:
+            log.info("no path: voxel %s is sealed off from %s", a, b)
+            return done(None, "no_path")
+    budget = 0 if max_expansions is None else int(max_expansions)
+    path, status, exp, los = search_kernel(
+        occ, *s, *g, METHODS[method], float(alpha), bool(no_vertical), budget
+    )
+    if status == STATUS_FOUND:
+        return done(path, "found", int(exp), int(los))
+    if status == STATUS_BUDGET:
+        log.warning("%s gave up after %d expansions from %s to %s", method, exp, s, g)
+        return done(None, "budget", int(exp), int(los))
+    return done(None, "no_path", int(exp), int(los))
+
+
+def a_star(
+    occupied: npt.ArrayLike, start: npt.ArrayLike, goal: npt.ArrayLike, **options: Any
+) -> IntArray | None:
+    """26-neighbour A*; (k, 3) voxel path or None."""
+    return search(occupied, start, goal, method="a_star", **options).path
+
+
+def theta_star(
+    occupied: npt.ArrayLike, start: npt.ArrayLike, goal: npt.ArrayLike, **options: Any
+) -> IntArray | None:
+    """Theta* (Daniel et al. 2010); (k, 3) voxel path or None."""
+    return search(occupied, start, goal, method="theta", **options).path
+
+
+def lazy_theta_star(
+    occupied: npt.ArrayLike, start: npt.ArrayLike, goal: npt.ArrayLike, **options: Any
+) -> IntArray | None:
+    """Lazy Theta* (Nash et al. 2010); (k, 3) voxel path or None."""
+    return search(occupied, start, goal, method="lazy_theta", **options).path

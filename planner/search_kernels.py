@@ -1,0 +1,293 @@
+"""Compiled search kernels: A* (26 neighbours), Theta* (Daniel et al. 2010) and Lazy Theta*
+(Nash et al. 2010) on a 3-D occupancy grid, plus a bounded flood fill for quick "no path".
+
+All search state (g, parent, open/closed flags, the binary heap) is allocated inside each call;
+the occupancy grid is only read. A move between two neighbouring voxels is allowed only when the
+conservative supercover line of sight between their centres holds, so a diagonal step never
+squeezes past an occupied voxel that shares an edge or a corner with it. Costs and heuristic are
+Euclidean distances in voxels; f = g + alpha * h (the paper's heuristic weight).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from planner.los import los_supercover
+
+MODE_A_STAR = 0
+MODE_THETA = 1
+MODE_LAZY_THETA = 2
+
+STATUS_FOUND = 0
+STATUS_NO_PATH = 1
+STATUS_BUDGET = 2
+
+_UNSEEN = 0
+_OPEN = 1
+_CLOSED = 2
+
+
+@njit(cache=True)
+def _offsets(no_vertical: bool) -> tuple[np.ndarray, np.ndarray]:
+    offs = np.zeros((26, 3), np.int64)
+    cost = np.zeros(26, np.float64)
+    n = 0
+    for dx in range(-1, 2):
+        for dy in range(-1, 2):
+            for dz in range(-1, 2):
+                if dx == 0 and dy == 0 and dz == 0:
+                    continue
+                if no_vertical and dx == 0 and dy == 0:
+                    continue
+                offs[n, 0] = dx
+                offs[n, 1] = dy
+                offs[n, 2] = dz
+                cost[n] = np.sqrt(float(dx * dx + dy * dy + dz * dz))
+                n += 1
+    return offs[:n], cost[:n]
+
+
+@njit(cache=True, inline="always")
+def _dist(ax: int, ay: int, az: int, bx: int, by: int, bz: int) -> float:
+    dx = float(ax - bx)
+    dy = float(ay - by)
+    dz = float(az - bz)
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, inline="always")
+def _before(f1: float, g1: float, f2: float, g2: float) -> bool:
+    # Smaller f first; on ties prefer the larger g (deeper node), the usual A* tie-break.
+    return f1 < f2 or (f1 == f2 and g1 > g2)
+
+
+@njit(cache=True)
+def _heap_push(hf, hg, hn, size, f, g, n):  # type: ignore[no-untyped-def]
+    i = size
+    hf[i] = f
+    hg[i] = g
+    hn[i] = n
+    while i > 0:
+        p = (i - 1) >> 1
+        if _before(hf[i], hg[i], hf[p], hg[p]):
+            hf[i], hf[p] = hf[p], hf[i]
+            hg[i], hg[p] = hg[p], hg[i]
+            hn[i], hn[p] = hn[p], hn[i]
+            i = p
+        else:
+            break
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(hf, hg, hn, size):  # type: ignore[no-untyped-def]
+    n = hn[0]
+    size -= 1
+    hf[0] = hf[size]
+    hg[0] = hg[size]
+    hn[0] = hn[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        c = left
+        right = left + 1
+        if right < size and _before(hf[right], hg[right], hf[left], hg[left]):
+            c = right
+        if _before(hf[c], hg[c], hf[i], hg[i]):
+            hf[i], hf[c] = hf[c], hf[i]
+            hg[i], hg[c] = hg[c], hg[i]
+            hn[i], hn[c] = hn[c], hn[i]
+            i = c
+        else:
+            break
+    return n, size
+
+
+@njit(cache=True)
+def search_kernel(  # type: ignore[no-untyped-def]
+    occ, sx, sy, sz, gx, gy, gz, mode, alpha, no_vertical, max_expansions
+):
+    """Run one search. Returns (path (k, 3) int64, status, expansions, los_checks).
+
+    mode: 0 A*, 1 Theta*, 2 Lazy Theta*. status: 0 found, 1 no path, 2 expansion budget spent.
+    The caller guarantees that start and goal are free cells of the grid.
+    """
+    nx, ny, nz = occ.shape
+    nyz = ny * nz
+    ncell = nx * nyz
+    offs, ocost = _offsets(no_vertical)
+    nnb = offs.shape[0]
+    state = np.zeros(ncell, np.uint8)
+    g = np.empty(ncell, np.float64)
+    parent = np.empty(ncell, np.int64)
+    cap = 1024
+    hf = np.empty(cap, np.float64)
+    hg = np.empty(cap, np.float64)
+    hn = np.empty(cap, np.int64)
+    size = 0
+    start = (sx * ny + sy) * nz + sz
+    goal = (gx * ny + gy) * nz + gz
+    state[start] = _OPEN
+    g[start] = 0.0
+    parent[start] = start
+    size = _heap_push(hf, hg, hn, size, alpha * _dist(sx, sy, sz, gx, gy, gz), 0.0, start)
+    expansions = 0
+    los_checks = 0
+    status = STATUS_NO_PATH
+    while size > 0:
+        s, size = _heap_pop(hf, hg, hn, size)
+        if state[s] == _CLOSED:
+            continue
+        x = s // nyz
+        y = (s // nz) % ny
+        z = s % nz
+        if mode == MODE_LAZY_THETA and parent[s] != s:
+            # SetVertex: the parent was assumed visible; verify and repair if not.
+            p = parent[s]
+            px = p // nyz
+            py = (p // nz) % ny
+            pz = p % nz
+            los_checks += 1
+            if not los_supercover(occ, px, py, pz, x, y, z):
+                best = np.inf
+                bestp = -1
+                for k in range(nnb):
+                    qx = x + offs[k, 0]
+                    qy = y + offs[k, 1]
+                    qz = z + offs[k, 2]
+                    if qx < 0 or qy < 0 or qz < 0 or qx >= nx or qy >= ny or qz >= nz:
+                        continue
+                    q = (qx * ny + qy) * nz + qz
+                    if state[q] != _CLOSED:
+                        continue
+                    cand = g[q] + ocost[k]
+                    if cand < best and los_supercover(occ, qx, qy, qz, x, y, z):
+                        best = cand
+                        bestp = q
+                g[s] = best
+                parent[s] = bestp
+        state[s] = _CLOSED
+        if s == goal:
+            status = STATUS_FOUND
+            break
+        expansions += 1
+        if max_expansions > 0 and expansions >= max_expansions:
+            status = STATUS_BUDGET
+            break
+        ps = parent[s]
+        ppx = ps // nyz
+        ppy = (ps // nz) % ny
+        ppz = ps % nz
+        for k in range(nnb):
+            tx = x + offs[k, 0]
+            ty = y + offs[k, 1]
+            tz = z + offs[k, 2]
+            if tx < 0 or ty < 0 or tz < 0 or tx >= nx or ty >= ny or tz >= nz:
+                continue
+            t = (tx * ny + ty) * nz + tz
+            st = state[t]
+            if st == _CLOSED or occ[tx, ty, tz]:
+                continue
+            if not los_supercover(occ, x, y, z, tx, ty, tz):
+                continue
+            if st == _UNSEEN:
+                g[t] = np.inf
+                state[t] = _OPEN
+            newg = np.inf
+            newp = -1
+            shortcut = mode != MODE_A_STAR and ps != s
+            if shortcut and no_vertical and ppx == tx and ppy == ty:
+                shortcut = False  # the climb restriction: no purely vertical segment
+            if shortcut and mode == MODE_THETA:
+                los_checks += 1
+                shortcut = los_supercover(occ, ppx, ppy, ppz, tx, ty, tz)
+            if shortcut:  # Theta*: parent in sight; Lazy Theta*: assumed, checked on expansion
+                newg = g[ps] + _dist(ppx, ppy, ppz, tx, ty, tz)
+                newp = ps
+            if newp < 0:
+                newg = g[s] + ocost[k]
+                newp = s
+            if newg < g[t]:
+                g[t] = newg
+                parent[t] = newp
+                if size == cap:
+                    cap *= 2
+                    hf2 = np.empty(cap, np.float64)
+                    hg2 = np.empty(cap, np.float64)
+                    hn2 = np.empty(cap, np.int64)
+                    hf2[:size] = hf[:size]
+                    hg2[:size] = hg[:size]
+                    hn2[:size] = hn[:size]
+                    hf = hf2
+                    hg = hg2
+                    hn = hn2
+                f = newg + alpha * _dist(tx, ty, tz, gx, gy, gz)
+                size = _heap_push(hf, hg, hn, size, f, newg, t)
+    if status != STATUS_FOUND:
+        return np.zeros((0, 3), np.int64), status, expansions, los_checks
+    count = 1
+    n = goal
+    while n != start:
+        n = parent[n]
+        count += 1
+    path = np.empty((count, 3), np.int64)
+    n = goal
+    for i in range(count - 1, -1, -1):
+        path[i, 0] = n // nyz
+        path[i, 1] = (n // nz) % ny
+        path[i, 2] = n % nz
+        n = parent[n]
+    return path, status, expansions, los_checks
+
+
+@njit(cache=True)
+def flood_reaches(  # type: ignore[no-untyped-def]
+    occ, sx, sy, sz, gx, gy, gz, no_vertical, limit
+):
+    """Breadth-first flood from s with the search's moves, at most `limit` cells.
+
+    Returns 1 when g is reached, 0 when s's free component is exhausted without reaching g
+    (no path exists), 2 when the limit was hit first (unknown).
+    """
+    nx, ny, nz = occ.shape
+    nyz = ny * nz
+    offs, _ = _offsets(no_vertical)
+    seen = np.zeros(nx * nyz, np.bool_)
+    queue = np.empty(limit + 27, np.int64)
+    head = 0
+    tail = 0
+    s = (sx * ny + sy) * nz + sz
+    goal = (gx * ny + gy) * nz + gz
+    seen[s] = True
+    queue[tail] = s
+    tail += 1
+    if s == goal:
+        return 1
+    while head < tail:
+        c = queue[head]
+        head += 1
+        x = c // nyz
+        y = (c // nz) % ny
+        z = c % nz
+        for k in range(offs.shape[0]):
+            tx = x + offs[k, 0]
+            ty = y + offs[k, 1]
+            tz = z + offs[k, 2]
+            if tx < 0 or ty < 0 or tz < 0 or tx >= nx or ty >= ny or tz >= nz:
+                continue
+            t = (tx * ny + ty) * nz + tz
+            if seen[t] or occ[tx, ty, tz]:
+                continue
+            if not los_supercover(occ, x, y, z, tx, ty, tz):
+                continue
+            if t == goal:
+                return 1
+            seen[t] = True
+            if tail >= limit:
+                return 2
+            queue[tail] = t
+            tail += 1
+    return 0
