@@ -1,0 +1,283 @@
+"""Sorties: the targets split into trips that fit the tank and the battery, over one or more
+drones, with refill points.
+
+Model and assumptions (what a field operator should know):
+- Nodes 0..d-1 of the cost matrix are depots: 0 is home, where every drone starts and ends;
+  the others are refill points. Refilling the tank and swapping the battery are both possible
+  at every depot, so a sortie may end at any depot and the next one start from there.
+- A sortie's flight time is its length / speed plus the service (hover + spray) time of its
+  targets; the battery limit applies to each sortie, depot to depot. Time on the ground at a
+  depot is not counted; a drone's working time is the sum of its sorties' flight times.
+- Method: route first, cluster second. A giant tour over home + targets (``planner.tsp``,
+  both directions tried) is split optimally into feasible sorties by dynamic programming;
+  each sortie's own order is then re-optimised. For several drones, "distance" deals the
+  home-to-home blocks of that split to the drones (longest first, to the least busy drone);
+  "makespan" also cuts the giant tour into K consecutive parts minimising the longest working
+  time, and keeps whichever plan finishes sooner.
+- With one drone and no tank or battery limit the plan is exactly ``tsp.solve`` over home and
+  the targets (other depots unused).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from planner import tsp
+from planner.errors import CapacityError, TourError
+from planner.sorties_check import check_problem
+from planner.sorties_split import home_costs, min_max_partition, split_from
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+OBJECTIVES = ("distance", "makespan")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SortieProblem:
+    """``cost_m`` (d + n, d + n) travel metres, depots first (0 = home); ``demand_l`` (n,)
+    litres per target; ``service_s`` scalar or (n,) seconds per target. ``tank_l`` and
+    ``max_sortie_s`` None mean unlimited."""
+
+    cost_m: FloatArray
+    demand_l: FloatArray
+    n_depots: int = 1
+    tank_l: float | None = None
+    speed_m_s: float = 5.0
+    service_s: FloatArray | float = 0.0
+    max_sortie_s: float | None = None
+    n_drones: int = 1
+    objective: str = "distance"
+    service_arr: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        cost, demand, service = check_problem(
+            cost_m=self.cost_m,
+            demand_l=self.demand_l,
+            n_depots=self.n_depots,
+            tank_l=self.tank_l,
+            speed_m_s=self.speed_m_s,
+            service_s=self.service_s,
+            max_sortie_s=self.max_sortie_s,
+            n_drones=self.n_drones,
+        )
+        if self.objective not in OBJECTIVES:
+            raise CapacityError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        object.__setattr__(self, "cost_m", cost)
+        object.__setattr__(self, "demand_l", demand)
+        object.__setattr__(self, "service_arr", service)
+
+    @property
+    def n_targets(self) -> int:
+        return int(self.demand_l.shape[0])
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Sortie:
+    """One trip of one drone: from ``start_depot`` through ``targets`` (target indices 0..n-1
+    in visiting order) to ``end_depot``."""
+
+    drone: int
+    start_depot: int
+    end_depot: int
+    targets: tuple[int, ...]
+    litres: float
+    length_m: float
+    flight_time_s: float
+
+    def __post_init__(self) -> None:
+        if self.drone < 0 or self.start_depot < 0 or self.end_depot < 0:
+            raise CapacityError(f"sortie with a negative drone or depot index: {self}")
+        if not self.targets:
+            raise CapacityError("a sortie must visit at least one target")
+        if min(self.litres, self.length_m, self.flight_time_s) < 0.0:
+            raise CapacityError(f"sortie with negative litres, length or time: {self}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SortiePlan:
+    """All sorties (per drone in flying order); total ``length_m``; ``makespan_s`` the longest
+    drone working time; the ``solver`` that made it."""
+
+    sorties: tuple[Sortie, ...]
+    length_m: float
+    makespan_s: float
+    solver: str
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.length_m) or not math.isfinite(self.makespan_s):
+            raise CapacityError("sortie plan length and makespan must be finite")
+
+    def drone_sorties(self, drone: int) -> tuple[Sortie, ...]:
+        """The sorties of one drone, in flying order."""
+        return tuple(s for s in self.sorties if s.drone == drone)
+
+
+def solve_sorties(
+    problem: SortieProblem, *, seed: int = 0, time_limit_s: float = 1.0
+) -> SortiePlan:
+    """Plan the sorties of ``problem``; raises CapacityError when no plan can exist."""
+    d, n = problem.n_depots, problem.n_targets
+    cost = problem.cost_m
+    nodes = np.concatenate(([0], np.arange(d, d + n)))
+    tour = tsp.solve(cost[np.ix_(nodes, nodes)], seed=seed, time_limit_s=time_limit_s, is_cost=True)
+    seq0 = nodes[tour.order[1:]]
+    unlimited = problem.tank_l is None and problem.max_sortie_s is None
+    if unlimited and problem.n_drones == 1:
+        sortie = _make_sortie(problem, 0, 0, 0, seq0, tour.length)
+        return SortiePlan(
+            sorties=(sortie,), length_m=tour.length, makespan_s=sortie.flight_time_s, solver="tsp"
+        )
+    best: SortiePlan | None = None
+    for seq in (seq0, seq0[::-1].copy()):
+        for plan in _plans_for(problem, seq, seed):
+            if best is None or _key(problem, plan) < _key(problem, best):
+                best = plan
+    if best is None:
+        raise CapacityError("no split of the targets fits the tank and the battery")
+    return best
+
+
+def _key(problem: SortieProblem, plan: SortiePlan) -> tuple[float, float]:
+    if problem.objective == "makespan":
+        return (round(plan.makespan_s, 6), plan.length_m)
+    return (round(plan.length_m, 6), plan.makespan_s)
+
+
+def _limits(problem: SortieProblem) -> tuple[float, float]:
+    tank = math.inf if problem.tank_l is None else problem.tank_l
+    battery = math.inf if problem.max_sortie_s is None else problem.max_sortie_s
+    return tank, battery
+
+
+def _arrays(problem: SortieProblem, seq: IntArray) -> tuple[FloatArray, FloatArray]:
+    idx = seq - problem.n_depots
+    return problem.demand_l[idx].copy(), problem.service_arr[idx].copy()
+
+
+def _split(
+    problem: SortieProblem, seq: IntArray, a: int, b: int
+) -> list[tuple[int, int, IntArray]]:
+    """Sorties (start depot, end depot, node ids) of the best home-to-home split of seq[a:b]."""
+    if a == b:
+        return []
+    demand, service = _arrays(problem, seq)
+    tank, battery = _limits(problem)
+    best, from_j, from_dep = split_from(
+        problem.cost_m, seq, demand, service, problem.n_depots, a, tank, battery,
+        problem.speed_m_s,
+    )  # fmt: skip
+    if not math.isfinite(best[b, 0]):
+        raise CapacityError("no split of the targets fits the tank and the battery")
+    trips: list[tuple[int, int, IntArray]] = []
+    j, dep = b, 0
+    while j > a:
+        k, prev = int(from_j[j, dep]), int(from_dep[j, dep])
+        trips.append((prev, dep, seq[k:j]))
+        j, dep = k, prev
+    return trips[::-1]
+
+
+def _plans_for(problem: SortieProblem, seq: IntArray, seed: int) -> list[SortiePlan]:
+    n = seq.shape[0]
+    trips = [_polish(problem, t, seed) for t in _split(problem, seq, 0, n)]
+    plans = [_deal_blocks(problem, trips)]
+    if problem.objective == "makespan" and problem.n_drones > 1:
+        demand, service = _arrays(problem, seq)
+        tank, battery = _limits(problem)
+        metres = home_costs(
+            problem.cost_m, seq, demand, service, problem.n_depots, tank, battery,
+            problem.speed_m_s,
+        )  # fmt: skip
+        cum = np.concatenate(([0.0], np.cumsum(service)))
+        seconds = metres / problem.speed_m_s + (cum[None, :] - cum[:, None])
+        cuts = min_max_partition(seconds, problem.n_drones)
+        per_drone = [
+            [_polish(problem, t, seed) for t in _split(problem, seq, int(a), int(b))]
+            for a, b in itertools.pairwise(cuts)
+        ]
+        plans.append(_assemble(problem, per_drone, "split+partition"))
+    return plans
+
+
+def _polish(
+    problem: SortieProblem, trip: tuple[int, int, IntArray], seed: int
+) -> tuple[int, int, IntArray]:
+    """Re-optimise the order inside a round trip (same start and end depot)."""
+    start, end, nodes = trip
+    if start != end or nodes.shape[0] < 3:
+        return trip
+    sub = np.concatenate(([start], nodes))
+    tour = tsp.solve(problem.cost_m[np.ix_(sub, sub)], seed=seed, is_cost=True)
+    if tour.length < _trip_length(problem, start, end, nodes) - 1e-9:
+        nodes = sub[tour.order[1:]]
+    return start, end, nodes
+
+
+def _trip_length(problem: SortieProblem, start: int, end: int, nodes: IntArray) -> float:
+    c = problem.cost_m
+    path = np.concatenate(([start], nodes, [end]))
+    return float(c[path[:-1], path[1:]].sum())
+
+
+def _deal_blocks(problem: SortieProblem, trips: list[tuple[int, int, IntArray]]) -> SortiePlan:
+    """Deal the home-to-home blocks of one split to the drones, longest first, least busy."""
+    blocks: list[list[tuple[int, int, IntArray]]] = []
+    for trip in trips:
+        if not blocks or blocks[-1][-1][1] == 0:
+            blocks.append([])
+        blocks[-1].append(trip)
+    busy = [0.0] * problem.n_drones
+    per_drone: list[list[tuple[int, int, IntArray]]] = [[] for _ in range(problem.n_drones)]
+    for block in sorted(blocks, key=lambda blk: -_block_time(problem, blk)):
+        drone = int(np.argmin(busy))
+        busy[drone] += _block_time(problem, block)
+        per_drone[drone].extend(block)
+    solver = "split" if problem.n_drones == 1 else "split+deal"
+    return _assemble(problem, per_drone, solver)
+
+
+def _block_time(problem: SortieProblem, block: list[tuple[int, int, IntArray]]) -> float:
+    return sum(_make_sortie(problem, 0, *t).flight_time_s for t in block)
+
+
+def _assemble(
+    problem: SortieProblem, per_drone: list[list[tuple[int, int, IntArray]]], solver: str
+) -> SortiePlan:
+    sorties: list[Sortie] = []
+    busy = []
+    for drone, trips in enumerate(per_drone):
+        made = [_make_sortie(problem, drone, *t) for t in trips]
+        sorties.extend(made)
+        busy.append(sum(s.flight_time_s for s in made))
+    length = sum(s.length_m for s in sorties)
+    return SortiePlan(sorties=tuple(sorties), length_m=length, makespan_s=max(busy), solver=solver)
+
+
+def _make_sortie(
+    problem: SortieProblem,
+    drone: int,
+    start: int,
+    end: int,
+    nodes: IntArray,
+    length_m: float | None = None,
+) -> Sortie:
+    idx = np.asarray(nodes, dtype=np.int64) - problem.n_depots
+    if idx.size == 0 or idx.min() < 0:
+        raise TourError(f"sortie visits a depot as a target: {nodes}")
+    length = _trip_length(problem, start, end, nodes) if length_m is None else length_m
+    flight = length / problem.speed_m_s + float(problem.service_arr[idx].sum())
+    return Sortie(
+        drone=drone,
+        start_depot=start,
+        end_depot=end,
+        targets=tuple(int(i) for i in idx),
+        litres=float(problem.demand_l[idx].sum()),
+        length_m=float(length),
+        flight_time_s=flight,
+    )
