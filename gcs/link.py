@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.errors import LinkError, TransferError, TransferTimeoutError, VerifyError
 from gcs.mission import Mission, MissionItem, mission_from_wire
@@ -228,7 +229,11 @@ def _open(url: str, source_system: int, source_component: int) -> Any:
         device, baud = url.rsplit(",", 1)
         kwargs["baud"] = int(baud)
     conn = mavutil.mavlink_connection(device, **kwargs)
+    # mavutil picks the MAVLink 1 dialect unless an environment variable is set; speak 2.
+    conn.mav = mavlink2.MAVLink(conn, srcSystem=source_system, srcComponent=source_component)
     conn.mav.robust_parsing = True
+    conn.WIRE_PROTOCOL_VERSION = "2.0"
+    conn.first_byte = False
     return conn
 
 

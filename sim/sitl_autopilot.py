@@ -1,0 +1,494 @@
+"""The SITL autopilot logic: an ArduCopter-like MAVLink 2 vehicle with no I/O inside.
+
+`Autopilot.handle(msg, wall_s)` answers one received message (commands, modes, the mission
+protocol via sim.mission_server); `Autopilot.step(dt_s, wall_s)` advances the flight model by
+`dt_s` of simulated time, runs the mode / mission executor and returns the telemetry that fell
+due. Timestamps (`time_boot_ms`, `time_usec`) are simulated time, so they stay consistent at
+any speed-up; the mission protocol's retry timers run on the wall clock the ground station uses.
+
+Modes are ArduCopter's custom modes (STABILIZE 0, AUTO 3, GUIDED 4, RTL 6, LAND 9). The mission
+list follows ArduPilot: seq 0 is home and the mission starts at seq 1. Positions use the ENU
+frame of planner.geo anchored at home (origin altitude = ground AMSL at home).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from planner.geo import GeoOrigin, enu_to_geodetic, geodetic_to_enu
+from sim.mission_server import MISSION, MissionServer, StoredItem
+from sim.sitl_model import FlightModel
+from sim.sitl_telemetry import Telemetry
+
+__all__ = ["Autopilot", "AutopilotConfig", "Mode"]
+
+log = logging.getLogger(__name__)
+
+
+class Mode:
+    STABILIZE = 0
+    AUTO = 3
+    GUIDED = 4
+    RTL = 6
+    LAND = 9
+    ALL = frozenset({0, 3, 4, 6, 9})
+    NAMES = {0: "STABILIZE", 3: "AUTO", 4: "GUIDED", 6: "RTL", 9: "LAND"}
+
+
+R = mavlink  # short alias for enum constants
+_FORCE_DISARM = 21196.0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class AutopilotConfig:
+    """Vehicle parameters the autopilot uses (metres, seconds, m/s)."""
+
+    system_id: int = 1
+    component_id: int = 1
+    cruise_speed_m_s: float = 5.0
+    acceptance_m: float = 1.0  # WPNAV_RADIUS-like default when an item's param2 is 0
+    takeoff_tolerance_m: float = 0.5
+    rtl_alt_m: float = 15.0
+    min_battery_pct: float = 20.0
+    spray_servo: int = 9
+    spray_relay: int = 0
+    spray_rate_l_s: float = 0.05
+    mission_capacity: int = 1000
+
+    def __post_init__(self) -> None:
+        if not (1 <= self.system_id <= 255 and 0 <= self.component_id <= 255):
+            raise ValueError("system/component id out of range")
+        if self.cruise_speed_m_s <= 0.0 or self.acceptance_m <= 0.0:
+            raise ValueError("cruise speed and acceptance radius must be > 0")
+
+
+class Autopilot:
+    """The vehicle: flight model + modes + mission executor + telemetry, fed with messages.
+
+    `ground_m(x, y)` is the terrain height (ENU up) for frame-10 items and AGL; `home` is the
+    home's geodetic position, its `alt_m` the ground AMSL there.
+    """
+
+    def __init__(
+        self,
+        model: FlightModel,
+        home: GeoOrigin,
+        *,
+        config: AutopilotConfig | None = None,
+        ground_m: Callable[[float, float], float] | None = None,
+        mav: Any | None = None,
+    ) -> None:
+        self.model = model
+        self.home = home
+        self.config = config or AutopilotConfig()
+        self.ground_m = ground_m
+        self.mav = mav or mavlink.MAVLink(None, self.config.system_id, self.config.component_id)
+        self.mode = Mode.STABILIZE
+        self.speed_m_s = self.config.cruise_speed_m_s
+        self.server = MissionServer(
+            mav=self.mav,
+            capacity=self.config.mission_capacity,
+            home=lambda: (self.home.lat_deg, self.home.lon_deg, self.home.alt_m),
+            on_change=self._mission_changed,
+        )
+        self.telemetry = Telemetry(self)
+        self.current_seq = 1
+        self.mission_state = R.MISSION_STATE_NO_MISSION
+        self.reached: list[int] = []
+        self.events: list[str] = []
+        self._outbox: list[Any] = []
+        self._item_phase = "idle"  # "goto", "hold", "landing", "climb"
+        self._hold_until_s = 0.0
+        self._target_enu: np.ndarray | None = None
+        self._rtl_phase = ""
+
+    # -- time and frames ---------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        return float(self.model.t_s)
+
+    def ground_at(self, x_m: float, y_m: float) -> float:
+        if self.ground_m is None:
+            return 0.0
+        h = float(self.ground_m(x_m, y_m))
+        return h if math.isfinite(h) else 0.0
+
+    def item_enu(self, item: StoredItem) -> np.ndarray | None:
+        """The ENU target of a positioned item (None when it has no position: x = y = 0)."""
+        if item.x == 0 and item.y == 0:
+            return None
+        enu = geodetic_to_enu(self.home, item.lat_deg, item.lon_deg, self.home.alt_m)
+        x, y = float(enu[0]), float(enu[1])
+        if item.frame in (0, 5):
+            up = item.z - self.home.alt_m
+        elif item.frame in (10, 11):
+            up = self.ground_at(x, y) + item.z
+        else:
+            up = item.z
+        return np.array([x, y, up])
+
+    def position_geodetic(self) -> tuple[float, float, float]:
+        """(lat_deg, lon_deg, alt_m AMSL) of the vehicle."""
+        lat, lon, alt = enu_to_geodetic(self.home, np.asarray(self.model.pos_enu, dtype=float))
+        return float(lat), float(lon), float(alt)
+
+    # -- messages -----------------------------------------------------------------------------
+    def statustext(self, text: str, severity: int = R.MAV_SEVERITY_INFO) -> None:
+        log.info("vehicle: %s", text)
+        self.events.append(text)
+        self._outbox.append(self.mav.statustext_encode(severity, text[:50].encode()))
+
+    def handle(self, msg: Any, wall_s: float) -> list[Any]:
+        """Answer one message from a ground station (any malformed field is refused, not fatal)."""
+        kind = msg.get_type()
+        target = getattr(msg, "target_system", None)
+        if target not in (None, 0, self.config.system_id):
+            return []
+        try:
+            if kind.startswith("MISSION_") and kind != "MISSION_SET_CURRENT":
+                out = self.server.handle(msg, wall_s)
+            elif kind in ("COMMAND_LONG", "COMMAND_INT"):
+                out = self._command(msg)
+            elif kind == "SET_MODE":
+                self._set_mode(int(msg.custom_mode))
+                out = []
+            elif kind == "MISSION_SET_CURRENT":
+                self._set_current(int(msg.seq))
+                out = []
+            else:
+                out = []
+        except (ValueError, OverflowError, TypeError) as exc:
+            log.warning("refused malformed %s: %s", kind, exc)
+            out = []
+        out, self._outbox = self._outbox + out, []
+        return out
+
+    def step(self, dt_s: float, wall_s: float) -> list[Any]:
+        """Fly `dt_s` seconds of simulated time; return the telemetry due and pending events."""
+        self.model.advance(dt_s)
+        self._run_mode()
+        out = self.server.tick(wall_s)
+        out += self.telemetry.due(self.t_s)
+        out, self._outbox = self._outbox + out, []
+        return out
+
+    # -- commands -----------------------------------------------------------------------------
+    def _ack(self, command: int, result: int) -> Any:
+        return self.mav.command_ack_encode(command, result, 0, 0, 0, 0)
+
+    def _command(self, msg: Any) -> list[Any]:
+        cmd = int(msg.command)
+        p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
+        if msg.get_type() == "COMMAND_INT":
+            p7 = float(msg.z)
+        else:
+            p7 = float(msg.param7)
+        handler = {
+            R.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm,
+            R.MAV_CMD_DO_SET_MODE: lambda p, _z: self._set_mode(int(p[1])),
+            R.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
+            R.MAV_CMD_MISSION_START: self._cmd_mission_start,
+            R.MAV_CMD_DO_SET_MISSION_CURRENT: lambda p, _z: self._set_current(int(p[0])),
+            R.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p, _z: self._set_mode(Mode.RTL),
+            R.MAV_CMD_NAV_LAND: lambda p, _z: self._set_mode(Mode.LAND),
+            R.MAV_CMD_DO_CHANGE_SPEED: self._cmd_change_speed,
+            R.MAV_CMD_SET_MESSAGE_INTERVAL: self.telemetry.set_interval,
+            R.MAV_CMD_REQUEST_MESSAGE: self.telemetry.request,
+            R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p, _z: self.telemetry.request(
+                [148.0, 0, 0, 0], 0.0
+            ),
+        }.get(cmd)
+        if handler is None:
+            return [self._ack(cmd, R.MAV_RESULT_UNSUPPORTED)]
+        if any(math.isinf(v) for v in (*p, p7)):
+            return [self._ack(cmd, R.MAV_RESULT_DENIED)]
+        result = handler(p, p7)
+        return [self._ack(cmd, result)]
+
+    def _cmd_arm(self, p: list[float], _z: float) -> int:
+        if p[0] == 1.0:
+            return self._arm()
+        if p[0] == 0.0:
+            if not self.model.armed:
+                return R.MAV_RESULT_ACCEPTED
+            if not self.model.landed and p[1] != _FORCE_DISARM:
+                self.statustext("Disarm refused: vehicle is flying", R.MAV_SEVERITY_WARNING)
+                return R.MAV_RESULT_DENIED
+            self._disarm("disarmed by command")
+            return R.MAV_RESULT_ACCEPTED
+        return R.MAV_RESULT_DENIED
+
+    def prearm_failure(self) -> str | None:
+        """Why the vehicle may not arm now (None when it may)."""
+        if self.model.armed:
+            return "already armed"
+        if self.mode not in (Mode.STABILIZE, Mode.GUIDED, Mode.AUTO):
+            return f"mode {Mode.NAMES[self.mode]} not armable"
+        if self.model.battery_pct < self.config.min_battery_pct:
+            return f"battery {self.model.battery_pct:.0f}% below {self.config.min_battery_pct:.0f}%"
+        if not self.model.landed:
+            return "not on the ground"
+        if self.mode == Mode.AUTO and len(self.server.lists[MISSION]) <= 1:
+            return "AUTO mode without a mission"
+        return None
+
+    def _arm(self) -> int:
+        problem = self.prearm_failure()
+        if problem is not None:
+            self.statustext(f"PreArm: {problem}", R.MAV_SEVERITY_CRITICAL)
+            return R.MAV_RESULT_DENIED if problem != "already armed" else R.MAV_RESULT_ACCEPTED
+        self.model.arm()
+        self.statustext("Arming motors")
+        if self.mode == Mode.AUTO:
+            self._start_item()
+        else:
+            self._hold_here()
+        return R.MAV_RESULT_ACCEPTED
+
+    def _disarm(self, why: str) -> None:
+        self.model.disarm()
+        self.statustext(f"Disarming motors ({why})")
+
+    def _cmd_takeoff(self, _p: list[float], alt_m: float) -> int:
+        if self.mode != Mode.GUIDED or not self.model.armed or not math.isfinite(alt_m):
+            return R.MAV_RESULT_DENIED
+        if alt_m <= 0.0:
+            return R.MAV_RESULT_DENIED
+        pos = np.asarray(self.model.pos_enu, dtype=float)
+        self._goto(np.array([pos[0], pos[1], alt_m]))
+        self.statustext(f"Takeoff to {alt_m:.1f} m")
+        return R.MAV_RESULT_ACCEPTED
+
+    def _cmd_mission_start(self, p: list[float], _z: float) -> int:
+        items = self.server.lists[MISSION]
+        if len(items) <= 1:
+            self.statustext("Mission start refused: no mission", R.MAV_SEVERITY_WARNING)
+            return R.MAV_RESULT_DENIED
+        first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 1 else 1
+        if first >= len(items):
+            return R.MAV_RESULT_DENIED
+        self.current_seq = first
+        self.mode = Mode.AUTO
+        if self.model.armed:
+            self._start_item()
+        return R.MAV_RESULT_ACCEPTED
+
+    def _cmd_change_speed(self, p: list[float], _z: float) -> int:
+        if not math.isfinite(p[1]) or p[1] <= 0.0:
+            return R.MAV_RESULT_DENIED
+        self.speed_m_s = p[1]
+        if self._target_enu is not None and self.model.armed:
+            self._goto(self._target_enu)
+        return R.MAV_RESULT_ACCEPTED
+
+    def _set_mode(self, custom_mode: int) -> int:
+        if custom_mode not in Mode.ALL:
+            return R.MAV_RESULT_UNSUPPORTED
+        if custom_mode == self.mode:
+            return R.MAV_RESULT_ACCEPTED
+        self.mode = custom_mode
+        self.statustext(f"Mode {Mode.NAMES[custom_mode]}")
+        if not self.model.armed:
+            return R.MAV_RESULT_ACCEPTED
+        if custom_mode == Mode.AUTO:
+            self._start_item()
+        elif custom_mode == Mode.RTL:
+            self._rtl_phase = "climb"
+            self._item_phase = "idle"
+        elif custom_mode == Mode.LAND:
+            self.model.land()
+        else:
+            self._hold_here()
+        return R.MAV_RESULT_ACCEPTED
+
+    def _set_current(self, seq: int) -> int:
+        items = self.server.lists[MISSION]
+        if not 1 <= seq < len(items):
+            return R.MAV_RESULT_DENIED
+        self.current_seq = seq
+        self.telemetry.mission_current_now()
+        if self.mode == Mode.AUTO and self.model.armed:
+            self._start_item()
+        return R.MAV_RESULT_ACCEPTED
+
+    def _mission_changed(self, mission_type: int) -> None:
+        if mission_type != MISSION:
+            return
+        n = len(self.server.lists[MISSION])
+        self.current_seq = 1
+        self.mission_state = R.MISSION_STATE_NOT_STARTED if n > 1 else R.MISSION_STATE_NO_MISSION
+        self.reached.clear()
+        self._item_phase = "idle"
+        self.telemetry.mission_current_now()
+
+    # -- flight -------------------------------------------------------------------------------
+    def _goto(self, target: np.ndarray) -> None:
+        self._target_enu = np.asarray(target, dtype=float)
+        self.model.set_position_target(self._target_enu, speed_m_s=self.speed_m_s)
+
+    def _hold_here(self) -> None:
+        if not self.model.landed:
+            self._goto(np.asarray(self.model.pos_enu, dtype=float).copy())
+
+    def _run_mode(self) -> None:
+        if not self.model.armed:
+            return
+        if self.mode in (Mode.LAND, Mode.RTL) and self.model.landed and self._rtl_phase != "climb":
+            self._disarm("landed")
+            self._rtl_phase = ""
+            return
+        if self.mode == Mode.RTL:
+            self._run_rtl()
+        elif self.mode == Mode.AUTO:
+            self._run_mission()
+
+    def _run_rtl(self) -> None:
+        pos = np.asarray(self.model.pos_enu, dtype=float)
+        alt = max(self.config.rtl_alt_m, float(pos[2]))
+        if self._rtl_phase == "climb":
+            self._goto(np.array([pos[0], pos[1], alt]))
+            self._rtl_phase = "rising"
+        elif self._rtl_phase == "rising" and abs(pos[2] - self._target_enu[2]) < 0.5:  # type: ignore[index]
+            self._goto(np.array([0.0, 0.0, self._target_enu[2]]))  # type: ignore[index]
+            self._rtl_phase = "home"
+        elif self._rtl_phase == "home" and math.hypot(pos[0], pos[1]) < self.config.acceptance_m:
+            self.model.land()
+            self._rtl_phase = "landing"
+        elif self._rtl_phase == "":
+            self._rtl_phase = "climb"
+
+    def _items(self) -> tuple[StoredItem, ...]:
+        return self.server.lists[MISSION]
+
+    def _start_item(self) -> None:
+        """Begin executing `current_seq` (non-navigation items run at once, in a chain)."""
+        items = self._items()
+        for _ in range(len(items) + 1):
+            if self.current_seq >= len(items):
+                self._finish_mission()
+                return
+            self.mission_state = R.MISSION_STATE_ACTIVE
+            item = items[self.current_seq]
+            if self._begin(item):
+                self.telemetry.mission_current_now()
+                return
+            self._reached(self.current_seq)
+            self.current_seq += 1
+
+    def _finish_mission(self) -> None:
+        if self.mission_state != R.MISSION_STATE_COMPLETE:
+            self.mission_state = R.MISSION_STATE_COMPLETE
+            self.statustext("Mission complete")
+            self.telemetry.mission_current_now()
+        self._item_phase = "idle"
+        self._hold_here()
+
+    def _begin(self, item: StoredItem) -> bool:
+        """Start an item; True when it takes time (navigation), False when it is done."""
+        cmd = item.command
+        pos = np.asarray(self.model.pos_enu, dtype=float)
+        if cmd == R.MAV_CMD_NAV_TAKEOFF:
+            up = item.z if item.frame not in (0, 5) else item.z - self.home.alt_m
+            if item.frame in (10, 11):
+                up = self.ground_at(pos[0], pos[1]) + item.z
+            self._goto(np.array([pos[0], pos[1], up]))
+            self._item_phase = "climb"
+            return True
+        if cmd in (R.MAV_CMD_NAV_WAYPOINT, R.MAV_CMD_NAV_LOITER_TIME):
+            target = self.item_enu(item)
+            self._goto(target if target is not None else pos.copy())
+            self._item_phase = "goto"
+            return True
+        if cmd == R.MAV_CMD_NAV_LAND:
+            target = self.item_enu(item)
+            if target is not None:
+                self._goto(np.array([target[0], target[1], pos[2]]))
+                self._item_phase = "goto_land"
+            else:
+                self.model.land()
+                self._item_phase = "landing"
+            return True
+        if cmd == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            alt = max(self.config.rtl_alt_m, float(pos[2]))
+            self._goto(np.array([pos[0], pos[1], alt]))
+            self._item_phase = "rtl_climb"
+            return True
+        self._do(item)
+        return False
+
+    def _do(self, item: StoredItem) -> None:
+        cmd, cfg = item.command, self.config
+        if cmd == R.MAV_CMD_DO_CHANGE_SPEED:
+            if math.isfinite(item.param2) and item.param2 > 0.0:
+                self.speed_m_s = item.param2
+                if self._target_enu is not None:
+                    self._goto(self._target_enu)
+        elif cmd == R.MAV_CMD_DO_SPRAYER:
+            self._spray(item.param1 >= 0.5)
+        elif cmd == R.MAV_CMD_DO_SET_SERVO and int(item.param1) == cfg.spray_servo:
+            self._spray(item.param2 > 1500.0)
+        elif cmd == R.MAV_CMD_DO_SET_RELAY and int(item.param1) == cfg.spray_relay:
+            self._spray(item.param2 >= 0.5)
+
+    def _spray(self, on: bool) -> None:
+        self.model.set_spray(on, rate_l_s=self.config.spray_rate_l_s)
+        self.statustext("Sprayer on" if on else "Sprayer off")
+
+    def _reached(self, seq: int) -> None:
+        self.reached.append(seq)
+        self._outbox.append(self.mav.mission_item_reached_encode(seq))
+
+    def _run_mission(self) -> None:
+        items = self._items()
+        if self.current_seq >= len(items) or self._item_phase == "idle":
+            return
+        item = items[self.current_seq]
+        pos = np.asarray(self.model.pos_enu, dtype=float)
+        target = self._target_enu if self._target_enu is not None else pos
+        phase = self._item_phase
+        if phase == "climb":
+            if abs(pos[2] - target[2]) <= self.config.takeoff_tolerance_m:
+                self._advance()
+        elif phase == "goto":
+            radius = item.param2 if math.isfinite(item.param2) and item.param2 > 0 else None
+            radius = radius or self.config.acceptance_m
+            if float(np.linalg.norm(pos - target)) <= radius:
+                hold = item.param1 if math.isfinite(item.param1) and item.param1 > 0 else 0.0
+                self._hold_until_s = self.t_s + hold
+                self._item_phase = "hold"
+        elif phase == "hold":
+            if self.t_s >= self._hold_until_s:
+                self._advance()
+        elif phase == "goto_land":
+            if math.hypot(*(pos[:2] - target[:2])) <= self.config.acceptance_m:
+                self.model.land()
+                self._item_phase = "landing"
+        elif phase == "landing":
+            if self.model.landed:
+                self._reached(self.current_seq)
+                self.current_seq += 1
+                self._item_phase = "idle"
+                self._disarm("landed")
+                self._finish_after_landing()
+        elif phase == "rtl_climb":
+            if abs(pos[2] - target[2]) <= 0.5:
+                self._goto(np.array([0.0, 0.0, target[2]]))
+                self._item_phase = "goto_land"
+
+    def _finish_after_landing(self) -> None:
+        if self.current_seq >= len(self._items()):
+            self.mission_state = R.MISSION_STATE_COMPLETE
+            self.statustext("Mission complete")
+        self.telemetry.mission_current_now()
+
+    def _advance(self) -> None:
+        self._reached(self.current_seq)
+        self.current_seq += 1
+        self._start_item()

@@ -1,0 +1,181 @@
+"""The flight model the SITL autopilot flies, as a Protocol, and a kinematic stand-in.
+
+The SITL (sim/sitl_autopilot.py) only needs what a position-controlled multirotor offers: a
+position target with a speed, landing, arming, spraying and a clock. sim/vehicle.py's 6-DoF
+`Vehicle` satisfies `FlightModel`; `KinematicModel` is a first-order point mass with
+acceleration and climb limits, used where the 6-DoF dynamics are not the point (protocol and
+mission-logic tests, fast benchmarks). It is not a substitute for the 6-DoF model in validation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+__all__ = ["FlightModel", "KinematicModel"]
+
+
+@runtime_checkable
+class FlightModel(Protocol):
+    """A position-controlled multirotor with a clock (ENU metres, seconds)."""
+
+    t_s: float
+    pos_enu: FloatArray  # (3,)
+    vel_enu: FloatArray  # (3,)
+    euler_rad: FloatArray  # (3,) roll, pitch, yaw (yaw from north, clockwise: NED heading)
+    armed: bool
+    landed: bool
+    energy_used_wh: float
+    battery_pct: float
+    tank_l: float
+    spraying: bool
+
+    def arm(self) -> None: ...
+    def disarm(self) -> None: ...
+    def set_position_target(
+        self, pos_enu: FloatArray, *, speed_m_s: float, yaw_deg: float | None = None
+    ) -> None: ...
+    def land(self) -> None: ...
+    def set_spray(self, on: bool, *, rate_l_s: float = ...) -> None: ...
+    def advance(self, duration_s: float) -> None: ...
+
+
+class KinematicModel:
+    """A point mass that flies at `speed_m_s` towards its target with limited acceleration.
+
+    `ground_m(x, y)` gives the ground height (ENU up) under a point; the model stands on it when
+    landed. Energy: constant hover power plus a term in speed; the tank drains at the spray
+    rate while spraying and stops spraying when empty.
+    """
+
+    def __init__(
+        self,
+        *,
+        start_enu: FloatArray | None = None,
+        ground_m: object = None,
+        capacity_wh: float = 400.0,
+        hover_power_w: float = 700.0,
+        tank_l: float = 10.0,
+        accel_m_s2: float = 3.0,
+        climb_m_s: float = 2.5,
+        descent_m_s: float = 1.5,
+        dt_s: float = 0.02,
+    ) -> None:
+        self.t_s = 0.0
+        self.pos_enu = np.zeros(3) if start_enu is None else np.asarray(start_enu, float).copy()
+        self.vel_enu = np.zeros(3)
+        self.euler_rad = np.zeros(3)
+        self.armed = False
+        self.landed = True
+        self.energy_used_wh = 0.0
+        self.capacity_wh = capacity_wh
+        self.hover_power_w = hover_power_w
+        self.tank_l = tank_l
+        self.spraying = False
+        self.rate_l_s = 0.0
+        self.accel_m_s2 = accel_m_s2
+        self.climb_m_s = climb_m_s
+        self.descent_m_s = descent_m_s
+        self.dt_s = dt_s
+        self._ground = ground_m
+        self._target: FloatArray = self.pos_enu.copy()
+        self._speed_m_s = 5.0
+        self._landing = False
+        self._yaw_rad = 0.0
+        self.pos_enu[2] = max(self.pos_enu[2], self.ground_at(self.pos_enu))
+
+    @property
+    def battery_pct(self) -> float:
+        return max(0.0, 100.0 * (1.0 - self.energy_used_wh / self.capacity_wh))
+
+    def ground_at(self, pos: FloatArray) -> float:
+        if self._ground is None:
+            return 0.0
+        h = float(self._ground(float(pos[0]), float(pos[1])))  # type: ignore[operator]
+        return h if math.isfinite(h) else 0.0
+
+    def arm(self) -> None:
+        self.armed = True
+        self._target = self.pos_enu.copy()
+        self._landing = False
+
+    def disarm(self) -> None:
+        self.armed = False
+        self.spraying = False
+        self.vel_enu[:] = 0.0
+
+    def set_position_target(
+        self, pos_enu: FloatArray, *, speed_m_s: float, yaw_deg: float | None = None
+    ) -> None:
+        self._target = np.asarray(pos_enu, dtype=float).copy()
+        self._speed_m_s = max(float(speed_m_s), 0.1)
+        self._landing = False
+        if yaw_deg is not None and math.isfinite(yaw_deg):
+            self._yaw_rad = math.radians(yaw_deg)
+
+    def land(self) -> None:
+        self._landing = True
+
+    def set_spray(self, on: bool, *, rate_l_s: float = 0.05) -> None:
+        self.spraying = bool(on) and self.tank_l > 0.0
+        self.rate_l_s = rate_l_s
+
+    def advance(self, duration_s: float) -> None:
+        steps = max(1, math.ceil(duration_s / self.dt_s - 1e-9))
+        dt = duration_s / steps
+        for _ in range(steps):
+            self._step(dt)
+
+    def _step(self, dt: float) -> None:
+        self.t_s += dt
+        if not self.armed:
+            return
+        ground = self.ground_at(self.pos_enu)
+        if self._landing:
+            target = np.array([self.pos_enu[0], self.pos_enu[1], ground - 1.0])
+        else:
+            target = self._target
+        delta = target - self.pos_enu
+        horiz = delta[:2]
+        dist = float(np.hypot(*horiz))
+        # stop in time: v = sqrt(2 a d), capped by the commanded speed
+        v_h = min(self._speed_m_s, math.sqrt(2.0 * self.accel_m_s2 * dist))
+        want = np.zeros(3)
+        if dist > 1e-6:
+            want[:2] = horiz / dist * v_h
+        v_z = math.sqrt(2.0 * self.accel_m_s2 * abs(delta[2]))
+        want[2] = np.clip(math.copysign(v_z, delta[2]), -self.descent_m_s, self.climb_m_s)
+        change = want - self.vel_enu
+        limit = self.accel_m_s2 * dt
+        norm = float(np.linalg.norm(change))
+        if norm > limit:
+            change *= limit / norm
+        self.vel_enu = self.vel_enu + change
+        self.pos_enu = self.pos_enu + self.vel_enu * dt
+        if self.pos_enu[2] <= ground:
+            self.pos_enu[2] = ground
+            self.vel_enu[2] = max(self.vel_enu[2], 0.0)
+            if self._landing or want[2] <= 0.0:
+                self.vel_enu[:] = 0.0
+        self.landed = self.pos_enu[2] <= ground + 0.05 and self.vel_enu[2] <= 0.0
+        speed = float(np.linalg.norm(self.vel_enu))
+        power_w = self.hover_power_w * (1.0 + 0.01 * speed * speed) if not self.landed else 30.0
+        self.energy_used_wh += power_w * dt / 3600.0
+        if self.spraying:
+            self.tank_l = max(0.0, self.tank_l - self.rate_l_s * dt)
+            if self.tank_l <= 0.0:
+                self.spraying = False
+        # attitude: tilt with acceleration, yaw along the track (NED heading)
+        if speed > 0.5:
+            self._yaw_rad = math.atan2(self.vel_enu[0], self.vel_enu[1])
+        acc = change / dt
+        forward = acc[0] * math.sin(self._yaw_rad) + acc[1] * math.cos(self._yaw_rad)
+        right = acc[0] * math.cos(self._yaw_rad) - acc[1] * math.sin(self._yaw_rad)
+        self.euler_rad = np.array(
+            [math.atan2(right, 9.81), math.atan2(-forward, 9.81), self._yaw_rad]
+        )
