@@ -16,9 +16,11 @@ Mission content, in order:
    `refill_time_s` (refill="loiter"), then DO_CHANGE_SPEED again;
 4. the `return_path_enu` waypoints, then NAV_RETURN_TO_LAUNCH.
 
-Altitudes: frame 3 "relative": up - home_up; frame 0 "amsl": up - home_up + home_ground_amsl_m;
-frame 10 "terrain": up - terrain_height_at(xy) (terrain_height_at returns the ENU up of the
-ground).
+Altitudes: frame 3 "relative": height above home's ground; frame 0 "amsl": that plus
+`home_ground_amsl_m`; frame 10 "terrain": height above the ground under the point
+(terrain_height_at(xy) returns the ENU up of the ground). Heights are compared as geodetic
+heights (enu_to_geodetic), which equals ENU up minus home's up near home and stays right
+kilometres away, where the tangent plane rises d^2/2R above the ellipsoid.
 """
 
 from __future__ import annotations
@@ -113,39 +115,40 @@ class _Writer:
         *,
         origin: GeoOrigin,
         frame: int,
-        home_up_m: float,
+        home: FloatArray,
         home_ground_amsl_m: float,
         terrain_height_at: TerrainHeightAt | None,
         acceptance_m: float,
     ) -> None:
         self.origin = origin
         self.frame = frame
-        self.home_up_m = home_up_m
+        self.home_h_m = float(enu_to_geodetic(origin, home)[2])  # geodetic height, home ground
         self.home_ground_amsl_m = home_ground_amsl_m
         self.terrain_height_at = terrain_height_at
         self.acceptance_m = acceptance_m
         self.items: list[MissionItem] = []
 
-    def altitudes(self, points: FloatArray) -> FloatArray:
-        """(k, 3) ENU -> (k,) altitudes in the writer's frame."""
-        up = points[:, 2]
+    def geodetic(self, points: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(k, 3) ENU -> lat (k,), lon (k,), altitude (k,) in the writer's frame.
+
+        Heights are compared as geodetic heights, so the Earth's curvature under the tangent
+        plane (d^2 / 2R: 8 cm at 1 km) does not creep into the altitudes.
+        """
+        lat, lon, h = enu_to_geodetic(self.origin, points)
         if self.frame == MavFrame.GLOBAL_RELATIVE_ALT:
-            return up - self.home_up_m
+            return lat, lon, h - self.home_h_m
         if self.frame == MavFrame.GLOBAL:
-            return up - self.home_up_m + self.home_ground_amsl_m
+            return lat, lon, h - self.home_h_m + self.home_ground_amsl_m
         assert self.terrain_height_at is not None
-        ground = np.asarray(self.terrain_height_at(points[:, :2]), dtype=np.float64)
-        bad = ~np.isfinite(ground)
+        ground_up = np.asarray(self.terrain_height_at(points[:, :2]), dtype=np.float64)
+        bad = ~np.isfinite(ground_up)
         if bad.any():
             x, y = points[int(np.argmax(bad)), :2]
             raise MissionError(
                 f"no terrain height at ENU ({x:.1f}, {y:.1f}) m for a terrain-frame waypoint"
             )
-        return up - ground
-
-    def geodetic(self, points: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        lat, lon, _ = enu_to_geodetic(self.origin, points)
-        return lat, lon, self.altitudes(points)
+        ground = np.column_stack([points[:, :2], ground_up])
+        return lat, lon, h - enu_to_geodetic(self.origin, ground)[2]
 
     def waypoints(self, points: FloatArray, *, hold_s: float = 0.0) -> None:
         if len(points) == 0:
@@ -228,7 +231,7 @@ def build_mission(
     w = _Writer(
         origin=origin,
         frame=frame,
-        home_up_m=float(home[2]),
+        home=home,
         home_ground_amsl_m=float(home_ground_amsl_m),
         terrain_height_at=terrain_height_at,
         acceptance_m=acceptance_m,
