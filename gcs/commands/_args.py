@@ -1,0 +1,38 @@
+"""Parsers for command-line values shared by several commands (LAT,LON and SPEED,FROM_DEG)."""
+
+from __future__ import annotations
+
+import math
+
+from gcs.errors import GcsError
+
+__all__ = ["parse_lat_lon", "parse_wind"]
+
+
+def _two_numbers(text: str, what: str) -> tuple[float, float]:
+    parts = text.replace(" ", "").split(",")
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise GcsError(f"{what} must be two numbers separated by a comma, got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise GcsError(f"{what} must be finite numbers, got {text!r}")
+    return a, b
+
+
+def parse_lat_lon(text: str) -> tuple[float, float]:
+    """'45.1,7.6' -> (45.1, 7.6), checked to be a latitude and a longitude."""
+    lat, lon = _two_numbers(text, "the position LAT,LON")
+    if not -90.0 < lat < 90.0 or not -180.0 <= lon <= 180.0:
+        raise GcsError(f"{text!r} is not a valid LAT,LON")
+    return lat, lon
+
+
+def parse_wind(text: str) -> object:
+    """'5,270' -> a sim.wind.ConstantWind of 5 m/s blowing from 270 deg (west)."""
+    speed_m_s, from_deg = _two_numbers(text, "the wind SPEED,FROM_DEG")
+    if speed_m_s < 0.0:
+        raise GcsError(f"wind speed must be >= 0, got {speed_m_s}")
+    from sim.wind import ConstantWind
+
+    return ConstantWind(speed_m_s=speed_m_s, from_deg=from_deg)

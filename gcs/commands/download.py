@@ -1,0 +1,33 @@
+"""`gcs download --connect URL -o MISSION.plan [--signing-key HEX] [--timeout S]`."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from gcs.commands._progress import transfer_progress
+from gcs.link import download, parse_signing_key
+from gcs.mission_io import write_mission
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser("download", help="download the vehicle's mission to a file")
+    parser.add_argument(
+        "--connect", required=True, help="MAVLink connection, e.g. udpin:0.0.0.0:14550"
+    )
+    parser.add_argument("-o", "--output", required=True, help="mission file to write (.plan)")
+    parser.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
+    parser.add_argument(
+        "--timeout", type=float, default=10.0, help="seconds to wait for the vehicle (default 10)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    key = parse_signing_key(args.signing_key) if args.signing_key else None
+    with transfer_progress(not args.no_progress) as progress:
+        mission = download(args.connect, signing_key=key, timeout_s=args.timeout, progress=progress)
+    path = write_mission(mission, args.output)
+    print(f"downloaded {len(mission.items)} items ({mission.firmware} vehicle) to {path}")
+    return 0

@@ -1,0 +1,67 @@
+"""`gcs sim --dem DEM --home LAT,LON --connect URL [--speedup X] [--wind SPEED,FROM_DEG]`.
+
+A standalone SITL vehicle (ArduCopter-like, sysid 1) that QGroundControl, MAVProxy or MAVSDK
+can fly; runs until interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from typing import Any
+
+from gcs.commands._args import parse_lat_lon, parse_wind
+from gcs.errors import GcsError, LinkError
+from gcs.link import parse_signing_key
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser("sim", help="run the simulator as a MAVLink vehicle (SITL)")
+    parser.add_argument("--dem", help="terrain GeoTIFF (AMSL heights)")
+    parser.add_argument("--home", required=True, help="home as LAT,LON (degrees)")
+    parser.add_argument(
+        "--connect", required=True,
+        help="where to talk MAVLink: udpout:127.0.0.1:14550 (to a GCS) or udpin:0.0.0.0:14550",
+    )  # fmt: skip
+    parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per second")
+    parser.add_argument("--wind", help="constant wind as SPEED_M_S,FROM_DEG")
+    parser.add_argument("--signing-key", help="MAVLink 2 signing key: refuse unsigned messages")
+    parser.add_argument(
+        "--model", choices=("auto", "6dof", "kinematic"), default="auto",
+        help="flight model (default: the 6-DoF model when available)",
+    )  # fmt: skip
+    parser.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim.sitl import Sitl, build_autopilot
+
+    home = parse_lat_lon(args.home)
+    wind = parse_wind(args.wind) if args.wind else None
+    key = parse_signing_key(args.signing_key) if args.signing_key else None
+    if not args.speedup > 0.0:
+        raise GcsError(f"--speedup must be > 0, got {args.speedup}")
+    autopilot = build_autopilot(home_lat_lon=home, dem_path=args.dem, wind=wind, model=args.model)
+    try:
+        sitl = Sitl(autopilot, args.connect, speedup=args.speedup, signing_key=key)
+    except (OSError, ValueError) as exc:
+        raise LinkError(f"cannot open {args.connect!r}: {exc}") from exc
+    print(
+        f"SITL vehicle 1/1 at {home[0]:.7f},{home[1]:.7f} (ground {autopilot.home.alt_m:.1f} m "
+        f"AMSL) on {args.connect}, x{args.speedup:g}, model {type(autopilot.model).__name__}",
+        file=sys.stderr,
+    )
+    if args.duration is not None:
+        signal.signal(signal.SIGALRM, lambda *_: sitl.stop_event.set())
+        signal.setitimer(signal.ITIMER_REAL, args.duration)
+    signal.signal(signal.SIGTERM, lambda *_: sitl.stop_event.set())
+    try:
+        sitl.run()
+    finally:
+        sitl.stop()
+    return 0

@@ -1,0 +1,46 @@
+"""`gcs upload MISSION.plan --connect URL [--signing-key HEX] [--timeout S]`.
+
+Exit 0 only when the vehicle accepted the mission and the mission downloaded back matches it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from gcs.commands._progress import transfer_progress
+from gcs.link import parse_signing_key, upload
+from gcs.mission_io import read_mission
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "upload", help="upload a mission to a vehicle and verify it by downloading it back"
+    )
+    parser.add_argument("mission", help="mission file (.plan or QGC WPL 110)")
+    parser.add_argument(
+        "--connect", required=True, help="MAVLink connection, e.g. udpin:0.0.0.0:14550"
+    )
+    parser.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
+    parser.add_argument(
+        "--timeout", type=float, default=10.0, help="seconds to wait for the vehicle (default 10)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    mission = read_mission(args.mission)
+    key = parse_signing_key(args.signing_key) if args.signing_key else None
+    with transfer_progress(not args.no_progress) as progress:
+        result = upload(
+            args.connect, mission, signing_key=key, timeout_s=args.timeout, progress=progress
+        )
+    print(
+        f"uploaded {len(mission.items)} items ({result.wire_items} on the wire, "
+        f"{result.vehicle.firmware} vehicle {result.vehicle.system_id}) in "
+        f"{result.upload_s:.2f} s; verified by download in {result.verify_s:.2f} s",
+        file=sys.stdout,
+    )
+    return 0
