@@ -1,0 +1,189 @@
+"""planner.sorties: every target once, tank and battery limits hold on every sortie, depots
+chain, more drones never finish later, and the unlimited single-drone case is the TSP."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner import tsp
+from planner.errors import CapacityError, TourError
+from planner.sorties import SortiePlan, SortieProblem, solve_sorties
+
+
+def field(n: int, depots: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cost matrix (d + n, d + n) over depots then n targets in a 200 m x 200 m field."""
+    rng = np.random.default_rng(seed)
+    pts = np.vstack((depots, rng.random((n, 3)) * [200.0, 200.0, 10.0]))
+    cost = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
+    return cost, pts
+
+
+def check_plan(problem: SortieProblem, plan: SortiePlan) -> None:
+    """Independent check of every promise a plan makes."""
+    d, n = problem.n_depots, problem.n_targets
+    visited = [t for s in plan.sorties for t in s.targets]
+    assert sorted(visited) == list(range(n)), "every target exactly once"
+    busy = np.zeros(problem.n_drones)
+    for drone in range(problem.n_drones):
+        mine = plan.drone_sorties(drone)
+        if not mine:
+            continue
+        assert mine[0].start_depot == 0 and mine[-1].end_depot == 0, "drones start/end at home"
+        for prev, nxt in itertools.pairwise(mine):
+            assert nxt.start_depot == prev.end_depot, "a sortie starts where the last ended"
+    for s in plan.sorties:
+        assert 0 <= s.start_depot < d and 0 <= s.end_depot < d
+        nodes = [s.start_depot, *(d + t for t in s.targets), s.end_depot]
+        length = sum(problem.cost_m[a, b] for a, b in itertools.pairwise(nodes))
+        assert s.length_m == pytest.approx(length)
+        litres = float(np.sum(problem.demand_l[list(s.targets)]))
+        assert s.litres == pytest.approx(litres)
+        service = float(np.sum(problem.service_arr[list(s.targets)]))
+        assert s.flight_time_s == pytest.approx(length / problem.speed_m_s + service)
+        if problem.tank_l is not None:
+            assert s.litres <= problem.tank_l + 1e-9, "tank"
+        if problem.max_sortie_s is not None:
+            assert s.flight_time_s <= problem.max_sortie_s + 1e-9, "battery"
+        busy[s.drone] += s.flight_time_s
+    assert plan.length_m == pytest.approx(sum(s.length_m for s in plan.sorties))
+    assert plan.makespan_s == pytest.approx(busy.max())
+
+
+HOME = np.array([[0.0, 0.0, 0.0]])
+TWO_DEPOTS = np.array([[0.0, 0.0, 0.0], [150.0, 150.0, 0.0]])
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    n=st.integers(1, 40),
+    seed=st.integers(0, 10_000),
+    two_depots=st.booleans(),
+    tank=st.one_of(st.none(), st.floats(1.5, 12.0)),
+    battery=st.one_of(st.none(), st.floats(130.0, 400.0)),
+    drones=st.integers(1, 3),
+    objective=st.sampled_from(["distance", "makespan"]),
+)
+def test_limits_hold_on_every_sortie(
+    n: int,
+    seed: int,
+    two_depots: bool,
+    tank: float | None,
+    battery: float | None,
+    drones: int,
+    objective: str,
+) -> None:
+    depots = TWO_DEPOTS if two_depots else HOME
+    cost, _ = field(n, depots, seed)
+    demand = np.random.default_rng(seed + 1).uniform(0.1, 1.5, n)
+    problem = SortieProblem(
+        cost_m=cost,
+        demand_l=demand,
+        n_depots=depots.shape[0],
+        tank_l=tank,
+        speed_m_s=5.0,
+        service_s=2.0,
+        max_sortie_s=battery,
+        n_drones=drones,
+        objective=objective,
+    )
+    check_plan(problem, solve_sorties(problem, seed=seed))
+
+
+def test_single_drone_unlimited_is_the_tsp() -> None:
+    cost, pts = field(50, TWO_DEPOTS, 3)
+    problem = SortieProblem(cost_m=cost, demand_l=np.ones(50), n_depots=2)
+    plan = solve_sorties(problem)
+    nodes = np.concatenate(([0], np.arange(2, 52)))
+    tour = tsp.solve(pts[nodes])
+    assert len(plan.sorties) == 1 and plan.solver == "tsp"
+    assert plan.length_m == pytest.approx(tour.length)
+    assert [2 + t for t in plan.sorties[0].targets] == nodes[tour.order[1:]].tolist()
+
+
+def test_small_tank_gives_refill_trips() -> None:
+    cost, _ = field(30, HOME, 4)
+    problem = SortieProblem(cost_m=cost, demand_l=np.full(30, 0.5), tank_l=4.0)
+    plan = solve_sorties(problem)
+    check_plan(problem, plan)
+    assert len(plan.sorties) >= 4  # 15 l in a 4 l tank
+    free = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.full(30, 0.5)))
+    assert plan.length_m >= free.length_m - 1e-9  # refilling never shortens the flight
+
+
+def test_refill_point_near_the_work_saves_distance() -> None:
+    rng = np.random.default_rng(8)
+    corner = rng.random((25, 2)) * 50.0
+    targets = np.c_[1000.0 + corner[:, 0], corner[:, 1], np.zeros(25)]
+    depots = np.array([[0.0, 0.0, 0.0], [1025.0, -20.0, 0.0]])
+    pts = np.vstack((depots, targets))
+    cost = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    demand = np.full(25, 1.0)
+    only_home = np.delete(np.delete(cost, 1, axis=0), 1, axis=1)
+    far = solve_sorties(SortieProblem(cost_m=only_home, demand_l=demand, tank_l=5.0))
+    near = solve_sorties(SortieProblem(cost_m=cost, demand_l=demand, n_depots=2, tank_l=5.0))
+    assert len(far.sorties) >= 5 and len(near.sorties) >= 5
+    assert near.length_m < 0.5 * far.length_m
+    assert any(s.end_depot == 1 for s in near.sorties)
+
+
+@pytest.mark.parametrize("objective", ["distance", "makespan"])
+def test_more_drones_never_finish_later(objective: str) -> None:
+    cost, _ = field(60, HOME, 5)
+    demand = np.random.default_rng(2).uniform(0.2, 1.0, 60)
+    spans = []
+    for drones in (1, 2, 3):
+        problem = SortieProblem(
+            cost_m=cost,
+            demand_l=demand,
+            tank_l=5.0,
+            service_s=3.0,
+            max_sortie_s=200.0,
+            n_drones=drones,
+            objective=objective,
+        )
+        plan = solve_sorties(problem)
+        check_plan(problem, plan)
+        spans.append(plan.makespan_s)
+    assert spans[1] <= spans[0] + 1e-9 and spans[2] <= spans[1] + 1e-9
+    assert spans[2] < 0.6 * spans[0]
+
+
+def test_makespan_splits_an_unlimited_field_between_drones() -> None:
+    cost, _ = field(80, HOME, 6)
+    one = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.ones(80)))
+    problem = SortieProblem(cost_m=cost, demand_l=np.ones(80), n_drones=3, objective="makespan")
+    three = solve_sorties(problem)
+    check_plan(problem, three)
+    assert {s.drone for s in three.sorties} == {0, 1, 2}
+    assert three.makespan_s < 0.5 * one.makespan_s
+
+
+def test_bad_input_raises_capacity_error() -> None:
+    cost, _ = field(5, HOME, 0)
+    ok = {"cost_m": cost, "demand_l": np.ones(5)}
+    with pytest.raises(CapacityError, match=r"target 2 needs 9\.0 l"):
+        SortieProblem(**ok | {"demand_l": np.array([1, 1, 9.0, 1, 1])}, tank_l=5.0)
+    with pytest.raises(CapacityError, match="target 3 has an invalid dose -1"):
+        SortieProblem(**ok | {"demand_l": np.array([1, 1, 1, -1.0, 1])})
+    with pytest.raises(CapacityError, match="at least one drone"):
+        SortieProblem(**ok, n_drones=0)
+    with pytest.raises(CapacityError, match="battery"):
+        SortieProblem(**ok, max_sortie_s=1.0)
+    with pytest.raises(CapacityError, match="objective"):
+        SortieProblem(**ok, objective="fastest")
+    with pytest.raises(CapacityError, match="tank must be > 0"):
+        SortieProblem(**ok, tank_l=0.0)
+    with pytest.raises(TourError, match="1 depots and 4 targets"):
+        SortieProblem(cost_m=cost, demand_l=np.ones(4))
+
+
+def test_battery_message_names_the_unreachable_target() -> None:
+    pts = np.array([[0.0, 0, 0], [10.0, 0, 0], [500.0, 0, 0], [20.0, 0, 0]])
+    cost = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    with pytest.raises(CapacityError, match=r"target 1 needs 200\.0 s"):
+        SortieProblem(cost_m=cost, demand_l=np.ones(3), speed_m_s=5.0, max_sortie_s=60.0)
