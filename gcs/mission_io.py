@@ -203,6 +203,9 @@ def _fence_items(raw: Any, path: Path) -> tuple[MissionItem, ...]:
         raise MissionFileError(path, "'geoFence' is not a JSON object")
     items: list[MissionItem] = []
     polygons = raw.get("polygons", [])
+    legacy = raw.get("polygon")  # geoFence version 1: one inclusion polygon of [lat, lon]
+    if isinstance(legacy, list) and legacy and isinstance(polygons, list):
+        polygons = [{"inclusion": True, "polygon": legacy}, *polygons]
     circles = raw.get("circles", [])
     if not isinstance(polygons, list) or not isinstance(circles, list):
         raise MissionFileError(path, "geoFence 'polygons'/'circles' are not lists")

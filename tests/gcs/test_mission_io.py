@@ -386,6 +386,20 @@ def test_unreadable_file(tmp_path: Path) -> None:
     _expect(Path(path), "cannot read")
 
 
+@pytest.mark.skipif(not Path("/proc/self/mem").exists(), reason="needs Linux /proc")
+def test_file_that_fails_to_read() -> None:
+    _expect(Path("/proc/self/mem"), "cannot read")  # open() works, read() fails with EIO
+
+
+def test_geofence_version_1_polygon(tmp_path: Path) -> None:
+    doc = json.loads((DATA / "qgc_SectionTest.plan").read_text())
+    assert read_plan(DATA / "qgc_SectionTest.plan").fence == ()
+    doc["geoFence"]["polygon"] = [[47.63, -122.09], [47.63, -122.08], [47.64, -122.08]]
+    mission = read_plan(_write(tmp_path, "v1.plan", json.dumps(doc)))
+    assert [f.command for f in mission.fence] == [MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION] * 3
+    assert {f.param1 for f in mission.fence} == {3.0}
+
+
 def test_binary_file(tmp_path: Path) -> None:
     _expect(_write(tmp_path, "bin.plan", b"\x89PNG\r\n\x1a\n\xff\xfe"), "not a text file")
 
