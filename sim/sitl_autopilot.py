@@ -359,10 +359,16 @@ class Autopilot:
             self._goto(np.array([0.0, 0.0, self._target_enu[2]]))  # type: ignore[index]
             self._rtl_phase = "home"
         elif self._rtl_phase == "home" and math.hypot(pos[0], pos[1]) < self.config.acceptance_m:
+            if not self._slow():
+                return
             self.model.land()
             self._rtl_phase = "landing"
         elif self._rtl_phase == "":
             self._rtl_phase = "climb"
+
+    def _slow(self) -> bool:
+        vel = np.asarray(self.model.vel_enu, dtype=float)
+        return math.hypot(float(vel[0]), float(vel[1])) < 0.5
 
     def _items(self) -> tuple[StoredItem, ...]:
         return self.server.lists[MISSION]
@@ -467,7 +473,7 @@ class Autopilot:
             if self.t_s >= self._hold_until_s:
                 self._advance()
         elif phase == "goto_land":
-            if math.hypot(*(pos[:2] - target[:2])) <= self.config.acceptance_m:
+            if math.hypot(*(pos[:2] - target[:2])) <= self.config.acceptance_m and self._slow():
                 self.model.land()
                 self._item_phase = "landing"
         elif phase == "landing":

@@ -119,6 +119,7 @@ class KinematicModel:
             self._yaw_rad = math.radians(yaw_deg)
 
     def land(self) -> None:
+        """Descend to the ground below the current horizontal target, then stop."""
         self._landing = True
 
     def set_spray(self, on: bool, *, rate_l_s: float = 0.05) -> None:
@@ -137,7 +138,7 @@ class KinematicModel:
             return
         ground = self.ground_at(self.pos_enu)
         if self._landing:
-            target = np.array([self.pos_enu[0], self.pos_enu[1], ground - 1.0])
+            target = np.array([self._target[0], self._target[1], ground - 1.0])
         else:
             target = self._target
         delta = target - self.pos_enu
