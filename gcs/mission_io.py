@@ -462,7 +462,7 @@ def write_plan(mission: Mission, path: str | os.PathLike[str]) -> Path:
 
 
 def _wpl_float(value: float) -> str:
-    return "nan" if math.isnan(value) else repr(float(value))
+    return "NaN" if math.isnan(value) else repr(float(value))  # NaN: .NET, Qt and C all parse it
 
 
 def _wpl_row(index: int, item: MissionItem, current: int) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -490,9 +491,11 @@ def _free_udp_port() -> int:
         return int(sock.getsockname()[1])
 
 
-@pytest.fixture(scope="module")
-def mavsdk_mission_raw() -> Iterator[object]:
-    """MAVSDK's MissionRaw plugin, bound to a system that a pymavlink heartbeat provides."""
+@pytest.fixture(scope="module", params=["ardupilot", "px4"])
+def mavsdk_mission_raw(request: pytest.FixtureRequest) -> Iterator[tuple[object, str]]:
+    """(MAVSDK's MissionRaw plugin, firmware) for a vehicle a pymavlink heartbeat announces."""
+    firmware: str = request.param
+    autopilot = {"ardupilot": 3, "px4": 12}[firmware]
     mavsdk = pytest.importorskip("mavsdk")
     from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
     from pymavlink import mavutil
@@ -509,7 +512,7 @@ def mavsdk_mission_raw() -> Iterator[object]:
 
     def beat() -> None:
         while not stop.is_set():
-            link.mav.heartbeat_send(2, 3, 0, 0, 4)  # quadrotor, ArduPilot
+            link.mav.heartbeat_send(2, autopilot, 0, 0, 4)  # quadrotor
             time.sleep(0.1)
 
     thread = threading.Thread(target=beat, daemon=True)
@@ -519,7 +522,7 @@ def mavsdk_mission_raw() -> Iterator[object]:
         if system is None:
             pytest.fail("MAVSDK saw no autopilot on the loopback link")
         plugin = MissionRaw(system)
-        yield plugin
+        yield plugin, firmware
         plugin.destroy()
     finally:
         stop.set()
@@ -551,30 +554,40 @@ def _compare_with_mavsdk(imported: list, ours: tuple[MissionItem, ...]) -> None:
             assert (raw.x, raw.y) == (0, 0)
 
 
-@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
-def test_mavsdk_importer_agrees(mavsdk_mission_raw, firmware: str, tmp_path: Path) -> None:
-    mission = spray_mission(firmware)
-    path = write_plan(mission, tmp_path / "ours.plan")
-    data = mavsdk_mission_raw.import_qgroundcontrol_mission(str(path))  # type: ignore[attr-defined]
+def _import(mavsdk_mission_raw, mission: Mission, path: Path) -> tuple[list, object]:
+    """Write `mission`, import it with MAVSDK; compare with our wire items for that vehicle.
+
+    MAVSDK puts the planned home at seq 0 when the connected vehicle is ArduPilot (whatever
+    the plan's firmwareType says), as ArduPilot stores it, and not for PX4: exactly what
+    `Mission.wire_items()` does for the vehicle's firmware.
+    """
+    plugin, firmware = mavsdk_mission_raw
+    write_plan(mission, path)
+    data = plugin.import_qgroundcontrol_mission(str(path))
     imported = list(data.mission_items)
     assert [r.seq for r in imported] == list(range(len(imported)))
-    # The loopback vehicle says it is ArduPilot, so MAVSDK puts the planned home at seq 0
-    # (whatever the plan's firmwareType), as ArduPilot stores it.
-    home, imported = imported[0], imported[1:]
-    assert (home.x, home.y) == (446000000, 79000000)
-    assert home.z == pytest.approx(mission.home_alt_m)
-    _compare_with_mavsdk(imported, mission.items)
-    assert len(data.rally_items) == 1
-    assert (data.rally_items[0].x, data.rally_items[0].y) == (446007000, 79003000)
-    fence = list(data.geofence_items)
+    wire = dataclasses.replace(mission, firmware=firmware).wire_items()
+    if firmware == "ardupilot":  # MAVSDK labels the home GLOBAL_INT (5); we, like ArduPilot, 0
+        assert (imported[0].command, imported[0].frame, wire[0].frame) == (16, 5, 0)
+        imported[0].frame = 0
+    _compare_with_mavsdk(imported, wire)
+    return imported, data
+
+
+@pytest.mark.parametrize("plan_firmware", ["ardupilot", "px4"])
+def test_mavsdk_importer_agrees(mavsdk_mission_raw, plan_firmware: str, tmp_path: Path) -> None:
+    mission = spray_mission(plan_firmware)
+    imported, data = _import(mavsdk_mission_raw, mission, tmp_path / "ours.plan")
+    if mavsdk_mission_raw[1] == "ardupilot":
+        assert (imported[0].x, imported[0].y) == (446000000, 79000000)
+        assert imported[0].z == pytest.approx(mission.home_alt_m)
+    assert len(data.rally_items) == 1  # type: ignore[attr-defined]
+    assert (data.rally_items[0].x, data.rally_items[0].y) == (446007000, 79003000)  # type: ignore[attr-defined]
+    fence = list(data.geofence_items)  # type: ignore[attr-defined]
     assert [f.command for f in fence] == [5001] * 4 + [5004]
     assert fence[-1].param1 == pytest.approx(7.5)
 
 
 def test_mavsdk_importer_agrees_on_samples(mavsdk_mission_raw, tmp_path: Path) -> None:
     for sample in PLANS:
-        mission = read_plan(sample)
-        path = write_plan(mission, tmp_path / sample.name)
-        data = mavsdk_mission_raw.import_qgroundcontrol_mission(str(path))  # type: ignore[attr-defined]
-        imported = list(data.mission_items)[1:]  # the home (see above)
-        _compare_with_mavsdk(imported, mission.items)
+        _import(mavsdk_mission_raw, read_plan(sample), tmp_path / sample.name)
