@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -53,6 +53,7 @@ class SortieProblem:
     max_sortie_s: float | None = None
     n_drones: int = 1
     objective: str = "distance"
+    tsp_method: str = "auto"  # planner.tsp method for the giant tour and each sortie's order
     service_arr: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -68,6 +69,10 @@ class SortieProblem:
         )
         if self.objective not in OBJECTIVES:
             raise CapacityError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        if self.tsp_method not in tsp.METHODS:
+            raise TourError(
+                f"unknown TSP method {self.tsp_method!r}; use one of {', '.join(tsp.METHODS)}"
+            )
         object.__setattr__(self, "cost_m", cost)
         object.__setattr__(self, "demand_l", demand)
         object.__setattr__(self, "service_arr", service)
@@ -119,19 +124,32 @@ class SortiePlan:
 
 
 def solve_sorties(
-    problem: SortieProblem, *, seed: int = 0, time_limit_s: float = 1.0
+    problem: SortieProblem, *, seed: int = 0, time_limit_s: float | None = 1.0
 ) -> SortiePlan:
-    """Plan the sorties of ``problem``; raises CapacityError when no plan can exist."""
+    """Plan the sorties of ``problem``; raises CapacityError when no plan can exist.
+
+    ``time_limit_s`` caps the giant-tour search (None: the TSP's fixed, seed-only budget).
+    ``SortiePlan.solver`` names the TSP method and the split, e.g. "ils", "ils+split+deal".
+    """
     d, n = problem.n_depots, problem.n_targets
     cost = problem.cost_m
     nodes = np.concatenate(([0], np.arange(d, d + n)))
-    tour = tsp.solve(cost[np.ix_(nodes, nodes)], seed=seed, time_limit_s=time_limit_s, is_cost=True)
+    tour = tsp.solve(
+        cost[np.ix_(nodes, nodes)],
+        method=problem.tsp_method,
+        seed=seed,
+        time_limit_s=time_limit_s,
+        is_cost=True,
+    )
     seq0 = nodes[tour.order[1:]]
     unlimited = problem.tank_l is None and problem.max_sortie_s is None
     if unlimited and problem.n_drones == 1:
         sortie = _make_sortie(problem, 0, 0, 0, seq0, tour.length)
         return SortiePlan(
-            sorties=(sortie,), length_m=tour.length, makespan_s=sortie.flight_time_s, solver="tsp"
+            sorties=(sortie,),
+            length_m=tour.length,
+            makespan_s=sortie.flight_time_s,
+            solver=tour.method,
         )
     best: SortiePlan | None = None
     for seq in (seq0, seq0[::-1].copy()):
@@ -140,7 +158,7 @@ def solve_sorties(
                 best = plan
     if best is None:
         raise CapacityError("no split of the targets fits the tank and the battery")
-    return best
+    return replace(best, solver=f"{tour.method}+{best.solver}")
 
 
 def _key(problem: SortieProblem, plan: SortiePlan) -> tuple[float, float]:
@@ -213,7 +231,8 @@ def _polish(
     if start != end or nodes.shape[0] < 3:
         return trip
     sub = np.concatenate(([start], nodes))
-    tour = tsp.solve(problem.cost_m[np.ix_(sub, sub)], seed=seed, is_cost=True)
+    method = problem.tsp_method
+    tour = tsp.solve(problem.cost_m[np.ix_(sub, sub)], method=method, seed=seed, is_cost=True)
     if tour.length < _trip_length(problem, start, end, nodes) - 1e-9:
         nodes = sub[tour.order[1:]]
     return start, end, nodes

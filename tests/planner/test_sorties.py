@@ -100,7 +100,7 @@ def test_single_drone_unlimited_is_the_tsp() -> None:
     plan = solve_sorties(problem)
     nodes = np.concatenate(([0], np.arange(2, 52)))
     tour = tsp.solve(pts[nodes])
-    assert len(plan.sorties) == 1 and plan.solver == "tsp"
+    assert len(plan.sorties) == 1 and plan.solver == tour.method == "ils"
     assert plan.length_m == pytest.approx(tour.length)
     assert [2 + t for t in plan.sorties[0].targets] == nodes[tour.order[1:]].tolist()
 
@@ -161,6 +161,20 @@ def test_makespan_splits_an_unlimited_field_between_drones() -> None:
     check_plan(problem, three)
     assert {s.drone for s in three.sorties} == {0, 1, 2}
     assert three.makespan_s < 0.5 * one.makespan_s
+
+
+def test_tsp_method_is_passed_through() -> None:
+    cost, _ = field(25, HOME, 9)
+    nn = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.ones(25), tsp_method="nn"))
+    assert nn.solver == "nn"
+    auto = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.ones(25)))
+    assert auto.length_m <= nn.length_m + 1e-9
+    tank = SortieProblem(cost_m=cost, demand_l=np.ones(25), tank_l=6.0, tsp_method="nn+ga")
+    plan = solve_sorties(tank, time_limit_s=None)
+    check_plan(tank, plan)
+    assert plan.solver == "nn+ga+split"
+    with pytest.raises(TourError, match="unknown TSP method"):
+        SortieProblem(cost_m=cost, demand_l=np.ones(25), tsp_method="lkh")
 
 
 def test_bad_input_raises_capacity_error() -> None:
