@@ -591,3 +591,30 @@ def test_mavsdk_importer_agrees(mavsdk_mission_raw, plan_firmware: str, tmp_path
 def test_mavsdk_importer_agrees_on_samples(mavsdk_mission_raw, tmp_path: Path) -> None:
     for sample in PLANS:
         _import(mavsdk_mission_raw, read_plan(sample), tmp_path / sample.name)
+
+
+def test_write_over_a_folder(tmp_path: Path) -> None:
+    (tmp_path / "m.plan").mkdir()
+    with pytest.raises(MissionFileError, match="cannot write"):
+        write_plan(spray_mission(), tmp_path / "m.plan")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan"]
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        ("not json at all", "not JSON"),
+        ('{"fileType": "Mission", "version": 1}', "fileType"),
+        ('{"fileType": "Plan", "version": 7}', "plan version"),
+        ('{"fileType": "Plan", "version": 1, "mission": {"version": 2, "items": 3}}', "list"),
+    ],
+)
+def test_cli_reports_bad_plan_in_one_line(tmp_path: Path, capsys, content, problem) -> None:
+    from gcs.cli import main
+
+    path = _write(tmp_path, "bad.plan", content)
+    status = main(["upload", str(path), "--connect", "udpout:127.0.0.1:9", "--timeout", "0.1"])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert err.count("\n") == 1 and str(path) in err and problem in err
+    assert "Traceback" not in err
