@@ -118,7 +118,12 @@ def _num(value: Any, what: str, path: Path) -> float:
 
 
 def _int(value: Any, what: str, path: Path) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value != int(value)
+    ):
         raise MissionFileError(path, f"{what} is not an integer: {value!r}")
     return int(value)
 
