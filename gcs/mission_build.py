@@ -208,6 +208,11 @@ def build_mission(
         raise MissionError("terrain-frame altitudes need the terrain (terrain_height_at)")
     if firmware not in FIRMWARES:
         raise MissionError(f"unknown firmware {firmware!r}: use one of {FIRMWARES}")
+    if firmware == "px4" and spray_action == "sprayer":
+        raise MissionError(
+            "PX4 does not run DO_SPRAYER (MAV_CMD 216) in missions: "
+            "use the 'servo' or 'relay' spray action"
+        )
     if refill not in ("land", "loiter"):
         raise MissionError(f"unknown refill mode {refill!r}: use 'land' or 'loiter'")
     if not math.isfinite(takeoff_alt_m) or takeoff_alt_m <= 0.0:

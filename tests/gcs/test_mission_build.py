@@ -177,6 +177,12 @@ def test_refill_land_and_loiter() -> None:
     assert item.param1 == 45.0 and item.alt_m == pytest.approx(10.0)
 
 
+def test_px4_with_servo() -> None:
+    m = _build(firmware="px4", spray_action="servo")
+    assert m.firmware == "px4"
+    assert MavCmd.DO_SPRAYER not in [i.command for i in m.items]
+
+
 def test_return_path_before_rtl() -> None:
     m = _build(return_path_enu=[[2.0, 2.0, 12.0]])
     assert m.items[-1].command == MavCmd.NAV_RETURN_TO_LAUNCH
@@ -196,6 +202,7 @@ def test_return_path_before_rtl() -> None:
         {"home_ground_amsl_m": math.nan},
         {"home_enu": (0.0, 0.0)},
         {"spray_action": "hose"},
+        {"firmware": "px4"},  # with the default DO_SPRAYER, which PX4 does not run
     ],
 )
 def test_bad_arguments(kw) -> None:
