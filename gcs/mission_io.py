@@ -196,7 +196,9 @@ def _complex_items(raw: dict[str, Any], where: str, path: Path) -> list[MissionI
     items = container.get("Items")
     if not isinstance(items, list):
         raise MissionFileError(
-            path, f"{where} (complex item {kind!r}) has no 'Items' list of simple items"
+            path,
+            f"{where} (complex item {kind!r}) stores no 'Items': QGC builds them itself and"
+            " this tool cannot; save the mission from QGC as plain items or WPL",
         )
     return [_simple_item(it, f"{where} ({kind}) item {j + 1}", path) for j, it in enumerate(items)]
 
