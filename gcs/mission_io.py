@@ -534,7 +534,8 @@ def read_wpl_text(
     for lineno, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
-        fields = line.split("\t") if "\t" in line else line.split()
+        row = line.strip()  # a trailing tab or space is not a 13th column
+        fields = row.split("\t") if "\t" in row else row.split()
         fields = [f.strip() for f in fields]
         if len(fields) != 12:
             raise MissionFileError(

@@ -483,6 +483,8 @@ def test_wpl_crlf_and_spaces_tolerated(tmp_path: Path) -> None:
     text = WPL_QGC.read_text()
     crlf = read_wpl(_write(tmp_path, "crlf.txt", text.replace("\n", "\r\n").encode()))
     spaced = read_wpl(_write(tmp_path, "sp.txt", text.replace("\t", "  ")))
+    trailing = read_wpl(_write(tmp_path, "tr.txt", text.replace("\n", "\t\n")))
+    assert trailing.matches(read_wpl(WPL_QGC))
     base = read_wpl(WPL_QGC)
     assert crlf.matches(base) and spaced.matches(base)
 
