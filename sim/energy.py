@@ -1,0 +1,213 @@
+"""Energy: electrical power of a quadrotor from its rotor thrusts, and battery bookkeeping.
+
+Model (documented here because the route planner relies on it for its battery limit):
+
+* Each rotor i gives thrust T_i = K_T w_i^2. Its ideal power follows axial momentum theory:
+  with the hover induced velocity v_h = sqrt(T_i / (2 rho A)) and the air-relative speed along
+  the rotor axis v_c (climb positive), P_i = T_i (v_c/2 + sqrt(v_c^2/4 + v_h^2)); in descent
+  (v_c < 0) the hover value T_i v_h is kept (no windmill credit). Translational lift in forward
+  flight is ignored: the estimate errs on the safe side for battery planning.
+* Shaft power = sum P_i / FM (figure of merit) plus the parasitic power of the body drag,
+  sum_j k_dj v_air,j^2 (the same linear drag as the dynamics, so wind costs energy).
+* Electrical power = shaft / drive efficiency (motor + ESC) + avionics + pump (while spraying).
+* Battery: `battery_wh` capacity, of which `battery_reserve_pct` stays unused by planning.
+
+`electrical_power_w` is the compiled per-step form the simulator integrates; `hover_power_w`,
+`cruise_power_w`, `leg_energy_wh` and `sortie_energy_wh` are closed-form estimates from the same
+model for the planner (steady flight, thrust = sqrt(weight^2 + drag^2)).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from sim.errors import SimulationError
+from sim.params import Airframe
+from sim.state import P_KDX, P_KDY, P_KDZ, P_KT, FloatArray
+
+E_RHO_A2 = 0  # 2 rho A
+E_FM = 1
+E_ETA = 2
+E_AVIONICS_W = 3
+E_PUMP_W = 4
+N_EPARAMS = 5
+
+
+def energy_params(airframe: Airframe) -> FloatArray:
+    """Packed (N_EPARAMS,) vector for `electrical_power_w`."""
+    out = np.zeros(N_EPARAMS)
+    out[E_RHO_A2] = 2.0 * airframe.air_density_kg_m3 * airframe.disk_area_m2
+    out[E_FM] = airframe.figure_of_merit
+    out[E_ETA] = airframe.drive_efficiency
+    out[E_AVIONICS_W] = airframe.avionics_power_w
+    out[E_PUMP_W] = airframe.pump_power_w
+    return out
+
+
+@njit(cache=True)
+def rotor_power_w(thrust_n: float, climb_m_s: float, rho_a2: float) -> float:
+    """Ideal (momentum theory) power of one rotor at thrust T and axial climb speed v_c."""
+    if thrust_n <= 0.0:
+        return 0.0
+    vh = math.sqrt(thrust_n / rho_a2)
+    if climb_m_s <= 0.0:
+        return thrust_n * vh
+    half = 0.5 * climb_m_s
+    return thrust_n * (half + math.sqrt(half * half + vh * vh))
+
+
+@njit(cache=True)
+def electrical_power_w(
+    eparams: FloatArray, params: FloatArray, x: FloatArray, wind_ned: FloatArray, pumping: bool
+) -> float:
+    """Battery power (W) drawn in state x (16,) with air moving at wind_ned (3,)."""
+    vax = x[3] - wind_ned[0]
+    vay = x[4] - wind_ned[1]
+    vaz = x[5] - wind_ned[2]
+    phi = x[6]
+    theta = x[7]
+    psi = x[8]
+    # body z axis (down) in the ground frame; the thrust points along -z_b
+    zx = math.cos(psi) * math.sin(theta) * math.cos(phi) + math.sin(psi) * math.sin(phi)
+    zy = math.sin(psi) * math.sin(theta) * math.cos(phi) - math.cos(psi) * math.sin(phi)
+    zz = math.cos(theta) * math.cos(phi)
+    climb = -(vax * zx + vay * zy + vaz * zz)
+    kt = params[P_KT]
+    rho_a2 = eparams[E_RHO_A2]
+    ideal = 0.0
+    for i in range(4):
+        w = x[12 + i]
+        ideal += rotor_power_w(kt * w * w, climb, rho_a2)
+    parasitic = params[P_KDX] * vax * vax + params[P_KDY] * vay * vay + params[P_KDZ] * vaz * vaz
+    shaft = ideal / eparams[E_FM] + parasitic
+    power = shaft / eparams[E_ETA] + eparams[E_AVIONICS_W]
+    if pumping:
+        power += eparams[E_PUMP_W]
+    return power
+
+
+def cruise_power_w(
+    airframe: Airframe,
+    airspeed_m_s: float,
+    *,
+    tank_l: float | None = None,
+    climb_m_s: float = 0.0,
+    pumping: bool = False,
+) -> float:
+    """Steady electrical power (W) at a horizontal airspeed and a climb rate (closed form).
+
+    tank_l: litres on board (default: a full tank)."""
+    if not (airspeed_m_s >= 0.0 and math.isfinite(climb_m_s)):
+        raise SimulationError("airspeed must be >= 0 and the climb rate finite")
+    tank = airframe.tank_capacity_l if tank_l is None else tank_l
+    kx, _, kz = airframe.drag_n_s_m
+    drag_h = kx * airspeed_m_s
+    weight = airframe.weight_n(tank) + kz * climb_m_s
+    thrust = math.hypot(weight, drag_h)
+    cos_tilt = weight / thrust if thrust > 0.0 else 1.0
+    sin_tilt = drag_h / thrust if thrust > 0.0 else 0.0
+    axial = climb_m_s * cos_tilt + airspeed_m_s * sin_tilt
+    rho_a2 = 2.0 * airframe.air_density_kg_m3 * airframe.disk_area_m2
+    ideal = 4.0 * float(rotor_power_w(thrust / 4.0, axial, rho_a2))
+    parasitic = kx * airspeed_m_s**2 + kz * climb_m_s**2
+    shaft = ideal / airframe.figure_of_merit + parasitic
+    power = shaft / airframe.drive_efficiency + airframe.avionics_power_w
+    return power + (airframe.pump_power_w if pumping else 0.0)
+
+
+def hover_power_w(
+    airframe: Airframe, *, tank_l: float | None = None, wind_m_s: float = 0.0, pumping: bool = False
+) -> float:
+    """Electrical power (W) to hover with `tank_l` litres (default full) in a steady wind."""
+    return cruise_power_w(airframe, abs(wind_m_s), tank_l=tank_l, pumping=pumping)
+
+
+def leg_energy_wh(
+    airframe: Airframe,
+    start_enu: npt.ArrayLike,
+    end_enu: npt.ArrayLike,
+    *,
+    speed_m_s: float,
+    tank_l: float | None = None,
+    wind_m_s: float = 0.0,
+    climb_m_s: float = 2.5,
+    descent_m_s: float = 1.5,
+) -> float:
+    """Energy (Wh) of a straight leg at `speed_m_s` (capped by the climb/descent limits), with
+    the wind taken as a headwind (the safe side): airspeed = ground speed + wind."""
+    a = np.asarray(start_enu, dtype=np.float64)
+    b = np.asarray(end_enu, dtype=np.float64)
+    d = b - a
+    length = float(np.linalg.norm(d))
+    if length < 1e-9:
+        return 0.0
+    if not speed_m_s > 0.0:
+        raise SimulationError("leg speed must be > 0")
+    dz = float(d[2])
+    speed = speed_m_s
+    if dz > 0.0:
+        speed = min(speed, climb_m_s * length / dz)
+    elif dz < 0.0:
+        speed = min(speed, descent_m_s * length / -dz)
+    duration_s = length / speed
+    horizontal = float(np.hypot(d[0], d[1])) / duration_s
+    climb = dz / duration_s
+    power = cruise_power_w(airframe, horizontal + abs(wind_m_s), tank_l=tank_l, climb_m_s=climb)
+    return power * duration_s / 3600.0
+
+
+def sortie_energy_wh(
+    airframe: Airframe,
+    points_enu: npt.ArrayLike,
+    *,
+    speed_m_s: float,
+    hold_s: float | npt.ArrayLike = 0.0,
+    spray_l: float | npt.ArrayLike = 0.0,
+    tank_l: float | None = None,
+    wind_m_s: float = 0.0,
+    takeoff_up_m: float | None = None,
+) -> float:
+    """Estimated energy (Wh) of one sortie through points_enu (n, 3).
+
+    hold_s, spray_l: per point (n,) or one value for all: hover time and litres sprayed there
+    (the tank, and so the mass, falls after each point; the pump runs while hovering).
+    takeoff_up_m: ground height (ENU up) at the first and last point: adds the vertical climb
+    from it and the descent back to it. The estimate includes 10 s of ground idle margin.
+    """
+    pts = np.asarray(points_enu, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1:
+        raise SimulationError("sortie points must be an (n, 3) array")
+    n = len(pts)
+    holds = np.broadcast_to(np.asarray(hold_s, dtype=np.float64), (n,))
+    sprays = np.broadcast_to(np.asarray(spray_l, dtype=np.float64), (n,))
+    tank = airframe.tank_capacity_l if tank_l is None else float(tank_l)
+    total = 0.0
+    if takeoff_up_m is not None:
+        ground_first = pts[0].copy()
+        ground_first[2] = takeoff_up_m
+        total += leg_energy_wh(airframe, ground_first, pts[0], speed_m_s=1.5, tank_l=tank)
+    for i in range(n):
+        if i > 0:
+            total += leg_energy_wh(
+                airframe, pts[i - 1], pts[i], speed_m_s=speed_m_s, tank_l=tank, wind_m_s=wind_m_s
+            )
+        if holds[i] > 0.0:
+            pumping = bool(sprays[i] > 0.0)
+            power = hover_power_w(airframe, tank_l=tank, wind_m_s=wind_m_s, pumping=pumping)
+            total += power * holds[i] / 3600.0
+        tank = max(tank - float(sprays[i]), 0.0)
+    if takeoff_up_m is not None:
+        ground_last = pts[-1].copy()
+        ground_last[2] = takeoff_up_m
+        total += leg_energy_wh(airframe, pts[-1], ground_last, speed_m_s=0.7, tank_l=tank)
+    total += hover_power_w(airframe, tank_l=tank) * 10.0 / 3600.0
+    return total
+
+
+def battery_left_pct(airframe: Airframe, energy_used_wh: float) -> float:
+    """State of charge (%) after using `energy_used_wh` from a full battery."""
+    return 100.0 * max(airframe.battery_wh - energy_used_wh, 0.0) / airframe.battery_wh
