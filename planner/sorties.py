@@ -13,7 +13,8 @@ Model and assumptions (what a field operator should know):
   each sortie's own order is then re-optimised. For several drones, "distance" deals the
   home-to-home blocks of that split to the drones (longest first, to the least busy drone);
   "makespan" also cuts the giant tour into K consecutive parts minimising the longest working
-  time, and keeps whichever plan finishes sooner.
+  time, and keeps whichever plan finishes sooner. Where it applies, PyVRP's hybrid genetic
+  search (warm-started from the split) is a further candidate; the best plan wins.
 - With one drone and no tank or battery limit the plan is exactly ``tsp.solve`` over home and
   the targets (other depots unused).
 """
@@ -30,6 +31,7 @@ import numpy.typing as npt
 from planner import tsp
 from planner.errors import CapacityError, TourError
 from planner.sorties_check import check_problem
+from planner.sorties_pyvrp import Trip, pyvrp_trips
 from planner.sorties_split import home_costs, min_max_partition, split_from
 
 FloatArray = npt.NDArray[np.float64]
@@ -124,11 +126,17 @@ class SortiePlan:
 
 
 def solve_sorties(
-    problem: SortieProblem, *, seed: int = 0, time_limit_s: float | None = 1.0
+    problem: SortieProblem,
+    *,
+    seed: int = 0,
+    time_limit_s: float | None = 1.0,
+    use_pyvrp: bool = True,
 ) -> SortiePlan:
     """Plan the sorties of ``problem``; raises CapacityError when no plan can exist.
 
-    ``time_limit_s`` caps the giant-tour search (None: the TSP's fixed, seed-only budget).
+    ``time_limit_s`` caps the giant-tour search and, separately, PyVRP (None: fixed budgets,
+    PyVRP capped at a few seconds). ``use_pyvrp`` adds PyVRP's plan as a candidate where it
+    applies (see planner.sorties_pyvrp); the shorter (or sooner, for "makespan") plan wins.
     ``SortiePlan.solver`` names the TSP method and the split, e.g. "ils", "ils+split+deal".
     """
     d, n = problem.n_depots, problem.n_targets
@@ -152,12 +160,22 @@ def solve_sorties(
             solver=tour.method,
         )
     best: SortiePlan | None = None
+    warm: list[Trip] = []
     for seq in (seq0, seq0[::-1].copy()):
-        for plan in _plans_for(problem, seq, seed):
+        trips, plans = _plans_for(problem, seq, seed)
+        if not warm or _total(problem, trips) < _total(problem, warm):
+            warm = trips
+        for plan in plans:
             if best is None or _key(problem, plan) < _key(problem, best):
                 best = plan
     if best is None:
         raise CapacityError("no split of the targets fits the tank and the battery")
+    if use_pyvrp:
+        found = pyvrp_trips(problem, warm, seed=seed, time_limit_s=time_limit_s)
+        if found is not None and _feasible(problem, found):
+            plan = _deal_blocks(problem, [_polish(problem, t, seed) for t in found], "pyvrp")
+            if _key(problem, plan) < _key(problem, best):
+                best = plan
     return replace(best, solver=f"{tour.method}+{best.solver}")
 
 
@@ -178,9 +196,7 @@ def _arrays(problem: SortieProblem, seq: IntArray) -> tuple[FloatArray, FloatArr
     return problem.demand_l[idx].copy(), problem.service_arr[idx].copy()
 
 
-def _split(
-    problem: SortieProblem, seq: IntArray, a: int, b: int
-) -> list[tuple[int, int, IntArray]]:
+def _split(problem: SortieProblem, seq: IntArray, a: int, b: int) -> list[Trip]:
     """Sorties (start depot, end depot, node ids) of the best home-to-home split of seq[a:b]."""
     if a == b:
         return []
@@ -192,7 +208,7 @@ def _split(
     )  # fmt: skip
     if not math.isfinite(best[b, 0]):
         raise CapacityError("no split of the targets fits the tank and the battery")
-    trips: list[tuple[int, int, IntArray]] = []
+    trips: list[Trip] = []
     j, dep = b, 0
     while j > a:
         k, prev = int(from_j[j, dep]), int(from_dep[j, dep])
@@ -201,10 +217,13 @@ def _split(
     return trips[::-1]
 
 
-def _plans_for(problem: SortieProblem, seq: IntArray, seed: int) -> list[SortiePlan]:
+def _plans_for(
+    problem: SortieProblem, seq: IntArray, seed: int
+) -> tuple[list[Trip], list[SortiePlan]]:
+    """The distance split of ``seq`` and the plans made from it."""
     n = seq.shape[0]
     trips = [_polish(problem, t, seed) for t in _split(problem, seq, 0, n)]
-    plans = [_deal_blocks(problem, trips)]
+    plans = [_deal_blocks(problem, trips, "split")]
     if problem.objective == "makespan" and problem.n_drones > 1:
         demand, service = _arrays(problem, seq)
         tank, battery = _limits(problem)
@@ -220,12 +239,30 @@ def _plans_for(problem: SortieProblem, seq: IntArray, seed: int) -> list[SortieP
             for a, b in itertools.pairwise(cuts)
         ]
         plans.append(_assemble(problem, per_drone, "split+partition"))
-    return plans
+    return trips, plans
 
 
-def _polish(
-    problem: SortieProblem, trip: tuple[int, int, IntArray], seed: int
-) -> tuple[int, int, IntArray]:
+def _total(problem: SortieProblem, trips: list[Trip]) -> float:
+    return sum(_trip_length(problem, *t) for t in trips)
+
+
+def _feasible(problem: SortieProblem, trips: list[Trip]) -> bool:
+    """Every target once, a chain from home to home, every sortie within tank and battery."""
+    tank, battery = _limits(problem)
+    seen = np.concatenate([t[2] for t in trips]) if trips else np.empty(0, dtype=np.int64)
+    d = problem.n_depots
+    if not np.array_equal(np.sort(seen), np.arange(d, d + problem.n_targets)):
+        return False
+    where = 0
+    for start, end, nodes in trips:
+        s = _make_sortie(problem, 0, start, end, nodes)
+        if start != where or s.litres > tank + 1e-9 or s.flight_time_s > battery + 1e-9:
+            return False
+        where = end
+    return where == 0
+
+
+def _polish(problem: SortieProblem, trip: Trip, seed: int) -> Trip:
     """Re-optimise the order inside a round trip (same start and end depot)."""
     start, end, nodes = trip
     if start != end or nodes.shape[0] < 3:
@@ -244,30 +281,27 @@ def _trip_length(problem: SortieProblem, start: int, end: int, nodes: IntArray) 
     return float(c[path[:-1], path[1:]].sum())
 
 
-def _deal_blocks(problem: SortieProblem, trips: list[tuple[int, int, IntArray]]) -> SortiePlan:
+def _deal_blocks(problem: SortieProblem, trips: list[Trip], name: str) -> SortiePlan:
     """Deal the home-to-home blocks of one split to the drones, longest first, least busy."""
-    blocks: list[list[tuple[int, int, IntArray]]] = []
+    blocks: list[list[Trip]] = []
     for trip in trips:
         if not blocks or blocks[-1][-1][1] == 0:
             blocks.append([])
         blocks[-1].append(trip)
     busy = [0.0] * problem.n_drones
-    per_drone: list[list[tuple[int, int, IntArray]]] = [[] for _ in range(problem.n_drones)]
+    per_drone: list[list[Trip]] = [[] for _ in range(problem.n_drones)]
     for block in sorted(blocks, key=lambda blk: -_block_time(problem, blk)):
         drone = int(np.argmin(busy))
         busy[drone] += _block_time(problem, block)
         per_drone[drone].extend(block)
-    solver = "split" if problem.n_drones == 1 else "split+deal"
-    return _assemble(problem, per_drone, solver)
+    return _assemble(problem, per_drone, name if problem.n_drones == 1 else f"{name}+deal")
 
 
-def _block_time(problem: SortieProblem, block: list[tuple[int, int, IntArray]]) -> float:
+def _block_time(problem: SortieProblem, block: list[Trip]) -> float:
     return sum(_make_sortie(problem, 0, *t).flight_time_s for t in block)
 
 
-def _assemble(
-    problem: SortieProblem, per_drone: list[list[tuple[int, int, IntArray]]], solver: str
-) -> SortiePlan:
+def _assemble(problem: SortieProblem, per_drone: list[list[Trip]], solver: str) -> SortiePlan:
     sorties: list[Sortie] = []
     busy = []
     for drone, trips in enumerate(per_drone):

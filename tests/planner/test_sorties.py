@@ -91,7 +91,7 @@ def test_limits_hold_on_every_sortie(
         n_drones=drones,
         objective=objective,
     )
-    check_plan(problem, solve_sorties(problem, seed=seed))
+    check_plan(problem, solve_sorties(problem, seed=seed, time_limit_s=0.2))
 
 
 def test_single_drone_unlimited_is_the_tsp() -> None:
@@ -146,7 +146,7 @@ def test_more_drones_never_finish_later(objective: str) -> None:
             n_drones=drones,
             objective=objective,
         )
-        plan = solve_sorties(problem)
+        plan = solve_sorties(problem, time_limit_s=0.3)
         check_plan(problem, plan)
         spans.append(plan.makespan_s)
     assert spans[1] <= spans[0] + 1e-9 and spans[2] <= spans[1] + 1e-9
@@ -163,6 +163,29 @@ def test_makespan_splits_an_unlimited_field_between_drones() -> None:
     assert three.makespan_s < 0.5 * one.makespan_s
 
 
+@pytest.mark.parametrize(("depots", "battery"), [(HOME, 250.0), (HOME, None), (TWO_DEPOTS, None)])
+def test_pyvrp_candidate_is_feasible_and_never_worse(
+    depots: np.ndarray, battery: float | None
+) -> None:
+    cost, _ = field(60, depots, 11)
+    demand = np.random.default_rng(3).uniform(0.2, 1.0, 60)
+    problem = SortieProblem(
+        cost_m=cost,
+        demand_l=demand,
+        n_depots=depots.shape[0],
+        tank_l=4.0,
+        service_s=2.0,
+        max_sortie_s=battery,
+    )
+    split = solve_sorties(problem, use_pyvrp=False)
+    best = solve_sorties(problem, time_limit_s=0.5)
+    check_plan(problem, split)
+    check_plan(problem, best)
+    assert split.solver == "ils+split"
+    assert best.length_m <= split.length_m + 1e-9
+    assert best.solver in ("ils+split", "ils+pyvrp")
+
+
 def test_tsp_method_is_passed_through() -> None:
     cost, _ = field(25, HOME, 9)
     nn = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.ones(25), tsp_method="nn"))
@@ -170,7 +193,7 @@ def test_tsp_method_is_passed_through() -> None:
     auto = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.ones(25)))
     assert auto.length_m <= nn.length_m + 1e-9
     tank = SortieProblem(cost_m=cost, demand_l=np.ones(25), tank_l=6.0, tsp_method="nn+ga")
-    plan = solve_sorties(tank, time_limit_s=None)
+    plan = solve_sorties(tank, time_limit_s=None, use_pyvrp=False)
     check_plan(tank, plan)
     assert plan.solver == "nn+ga+split"
     with pytest.raises(TourError, match="unknown TSP method"):
