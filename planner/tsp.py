@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial.distance import cdist
 
 from planner.errors import TourError
 from planner.tsp_exact import MAX_EXACT_CITIES, held_karp
@@ -140,8 +141,7 @@ def cost_matrix(points_or_cost: npt.ArrayLike, *, is_cost: bool | None = None) -
     if same.size:
         i, j = sorted((int(order[same[0]]), int(order[same[0] + 1])))
         raise TourError(f"points {i} and {j} are duplicates at {arr[i]}")
-    diff = arr[:, None, :] - arr[None, :, :]
-    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    return np.asarray(cdist(arr, arr), dtype=np.float64)
 
 
 def _check_cost(arr: FloatArray) -> FloatArray:
