@@ -10,12 +10,14 @@ from __future__ import annotations
 import json
 import platform
 import statistics
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from planner import tsp
+from planner.sorties import SortieProblem, solve_sorties
 
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "tests" / "data" / "cube_best_known.json"
@@ -67,6 +69,35 @@ def default_solver(ref: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def sorties_table() -> list[dict[str, Any]]:
+    """Tank (4 l) + battery (250 s) sorties in a 300 m field: the split alone vs with PyVRP."""
+    rows = []
+    for n in (50, 100, 300):
+        for s in range(3):
+            rng = np.random.default_rng(s)
+            pts = np.vstack(([[0.0, 0.0, 0.0]], rng.random((n, 3)) * [300.0, 300.0, 10.0]))
+            cost = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+            problem = SortieProblem(
+                cost_m=cost,
+                demand_l=rng.uniform(0.2, 1.0, n),
+                tank_l=4.0,
+                service_s=2.0,
+                max_sortie_s=250.0,
+            )
+            row: dict[str, Any] = {"n": n, "seed": s}
+            for name, use in (("split", False), ("best", True)):
+                t0 = time.perf_counter()
+                plan = solve_sorties(problem, seed=s, time_limit_s=1.0, use_pyvrp=use)
+                row[name] = {
+                    "length_m": plan.length_m,
+                    "sorties": len(plan.sorties),
+                    "solver": plan.solver,
+                    "time_s": time.perf_counter() - t0,
+                }
+            rows.append(row)
+    return rows
+
+
 def main() -> dict[str, Any]:
     ref = json.loads(REFERENCE.read_text())
     tsp.solve(cube(50, 0))  # compile / load the numba caches outside the timings
@@ -109,11 +140,25 @@ def main() -> dict[str, Any]:
             f"{n:>5} {item['mean_gap_pct']:10.3f} {item['max_gap_pct']:10.3f} "
             f"{item['mean_time_s']:8.3f} {item['max_time_s']:8.3f}"
         )
+    sorties = sorties_table()
+    print("\nSorties (tank 4 l, battery 250 s, 300 m field): split vs split + PyVRP (1 s)")
+    print(
+        f"{'n':>5} {'seed':>4} {'split m':>9} {'#':>3} {'best m':>9} {'#':>3} "
+        f"{'gain %':>7} {'s':>6}"
+    )
+    for r in sorties:
+        a, b = r["split"], r["best"]
+        gain = 100.0 * (1.0 - b["length_m"] / a["length_m"])
+        print(
+            f"{r['n']:>5} {r['seed']:>4} {a['length_m']:9.1f} {a['sorties']:>3} "
+            f"{b['length_m']:9.1f} {b['sorties']:>3} {gain:7.2f} {b['time_s']:6.2f}"
+        )
     result = {
         "machine": platform.processor() or platform.machine(),
         "table_I": table,
         "auto": auto,
         "auto_summary": summary,
+        "sorties": sorties,
     }
     OUT.parent.mkdir(parents=True, exist_ok=True)
     tmp = OUT.with_suffix(".json.tmp")
