@@ -249,3 +249,14 @@ def los_pairs(occ: np.ndarray, idx: np.ndarray, pairs: np.ndarray) -> np.ndarray
             occ, idx[i, 0], idx[i, 1], idx[i, 2], idx[j, 0], idx[j, 1], idx[j, 2]
         )
     return out
+
+
+@njit(cache=True)
+def segments_free_pairs(occ: np.ndarray, pts: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """segment_free for many pairs: pts (n, 3) float index coordinates, pairs (m, 2) -> (m,)."""
+    out = np.zeros(pairs.shape[0], np.bool_)
+    for r in range(pairs.shape[0]):
+        i = pairs[r, 0]
+        j = pairs[r, 1]
+        out[r] = segment_free(occ, pts[i, 0], pts[i, 1], pts[i, 2], pts[j, 0], pts[j, 1], pts[j, 2])
+    return out

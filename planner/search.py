@@ -34,6 +34,7 @@ from planner.search_kernels import (
     MODE_THETA,
     STATUS_BUDGET,
     STATUS_FOUND,
+    Workspace,
     flood_reaches,
     search_kernel,
 )
@@ -141,8 +142,15 @@ def search(
     no_vertical: bool = False,
     max_expansions: int | None = None,
     direct_if_visible: bool | None = None,
+    precheck: bool = True,
+    workspace: Workspace | None = None,
 ) -> SearchResult:
-    """Plan from start to goal and report how (expansions, line-of-sight checks, time)."""
+    """Plan from start to goal and report how (expansions, line-of-sight checks, time).
+
+    precheck: run the bounded pocket flood first (quick None for a sealed start or goal).
+    workspace: reuse the search arrays of a batch (see search_kernels.Workspace); by default
+    each call allocates its own.
+    """
     if method not in METHODS:
         raise PathError(f"unknown search method {method!r} (use {', '.join(METHODS)})")
     if not (math.isfinite(alpha) and alpha > 0.0):
@@ -171,13 +179,27 @@ def search(
     vertical = s[0] == g[0] and s[1] == g[1]
     if direct_if_visible and not (no_vertical and vertical) and los_supercover(occ, *s, *g):
         return done(np.array([s, g], dtype=np.int64), "direct", los=1)
-    for a, b in ((g, s), (s, g)):
-        if flood_reaches(occ, *a, *b, no_vertical, _FLOOD_LIMIT) == 0:
-            log.info("no path: voxel %s is sealed off from %s", a, b)
-            return done(None, "no_path")
+    if precheck:
+        for a, b in ((g, s), (s, g)):
+            if flood_reaches(occ, *a, *b, no_vertical, _FLOOD_LIMIT) == 0:
+                log.info("no path: voxel %s is sealed off from %s", a, b)
+                return done(None, "no_path")
     budget = 0 if max_expansions is None else int(max_expansions)
+    ws = workspace if workspace is not None else Workspace(occ.shape)
+    if ws.shape != occ.shape:
+        raise PathError(f"workspace for a {ws.shape} grid used on a {occ.shape} grid")
     path, status, exp, los = search_kernel(
-        occ, *s, *g, METHODS[method], float(alpha), bool(no_vertical), budget
+        occ,
+        *s,
+        *g,
+        METHODS[method],
+        float(alpha),
+        bool(no_vertical),
+        budget,
+        ws.mark,
+        ws.g,
+        ws.parent,
+        ws.next_gen(),
     )
     if status == STATUS_FOUND:
         return done(path, "found", int(exp), int(los))

@@ -107,30 +107,83 @@ def _heap_pop(hf, hg, hn, size):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def _move_checks(offs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each move, the cells that must be free besides the target: the other voxels sharing
+    the crossed edge or corner (what the supercover test checks for a unit segment)."""
+    n = offs.shape[0]
+    extra = np.zeros((n, 6, 3), np.int64)
+    count = np.zeros(n, np.int64)
+    for k in range(n):
+        dx = offs[k, 0]
+        dy = offs[k, 1]
+        dz = offs[k, 2]
+        for sub in range(1, 7):
+            ox = dx if sub & 1 else 0
+            oy = dy if (sub >> 1) & 1 else 0
+            oz = dz if (sub >> 2) & 1 else 0
+            if (
+                (sub & 1 and dx == 0)
+                or ((sub >> 1) & 1 and dy == 0)
+                or ((sub >> 2) & 1 and dz == 0)
+            ):
+                continue
+            if ox == dx and oy == dy and oz == dz:
+                continue  # the target itself
+            extra[k, count[k], 0] = ox
+            extra[k, count[k], 1] = oy
+            extra[k, count[k], 2] = oz
+            count[k] += 1
+    return extra, count
+
+
+class Workspace:
+    """Search state reused across the searches of one batch (e.g. a cost matrix).
+
+    mark (ncell,) int32: 2 * gen = open, 2 * gen + 1 = closed in search number gen, anything
+    else unseen; g (ncell,) float64 and parent (ncell,) int64 are valid where marked.
+    """
+
+    def __init__(self, shape: tuple[int, int, int]) -> None:
+        ncell = int(shape[0]) * int(shape[1]) * int(shape[2])
+        self.shape = shape
+        self.mark = np.zeros(ncell, np.int32)
+        self.g = np.empty(ncell, np.float64)
+        self.parent = np.empty(ncell, np.int64)
+        self.gen = 0
+
+    def next_gen(self) -> int:
+        self.gen += 1
+        if self.gen >= 2**30 - 1:
+            self.mark[:] = 0
+            self.gen = 1
+        return self.gen
+
+
+@njit(cache=True)
 def search_kernel(  # type: ignore[no-untyped-def]
-    occ, sx, sy, sz, gx, gy, gz, mode, alpha, no_vertical, max_expansions
+    occ, sx, sy, sz, gx, gy, gz, mode, alpha, no_vertical, max_expansions, mark, g, parent, gen
 ):
     """Run one search. Returns (path (k, 3) int64, status, expansions, los_checks).
 
     mode: 0 A*, 1 Theta*, 2 Lazy Theta*. status: 0 found, 1 no path, 2 expansion budget spent.
+    mark, g, parent: a Workspace's arrays; gen: its fresh generation number.
     The caller guarantees that start and goal are free cells of the grid.
     """
     nx, ny, nz = occ.shape
     nyz = ny * nz
-    ncell = nx * nyz
     offs, ocost = _offsets(no_vertical)
+    extra, nextra = _move_checks(offs)
     nnb = offs.shape[0]
-    state = np.zeros(ncell, np.uint8)
-    g = np.empty(ncell, np.float64)
-    parent = np.empty(ncell, np.int64)
-    cap = 1024
+    m_open = np.int32(2 * gen)
+    m_closed = np.int32(2 * gen + 1)
+    cap = 4096
     hf = np.empty(cap, np.float64)
     hg = np.empty(cap, np.float64)
     hn = np.empty(cap, np.int64)
     size = 0
     start = (sx * ny + sy) * nz + sz
     goal = (gx * ny + gy) * nz + gz
-    state[start] = _OPEN
+    mark[start] = m_open
     g[start] = 0.0
     parent[start] = start
     size = _heap_push(hf, hg, hn, size, alpha * _dist(sx, sy, sz, gx, gy, gz), 0.0, start)
@@ -139,7 +192,7 @@ def search_kernel(  # type: ignore[no-untyped-def]
     status = STATUS_NO_PATH
     while size > 0:
         s, size = _heap_pop(hf, hg, hn, size)
-        if state[s] == _CLOSED:
+        if mark[s] == m_closed:
             continue
         x = s // nyz
         y = (s // nz) % ny
@@ -161,15 +214,15 @@ def search_kernel(  # type: ignore[no-untyped-def]
                     if qx < 0 or qy < 0 or qz < 0 or qx >= nx or qy >= ny or qz >= nz:
                         continue
                     q = (qx * ny + qy) * nz + qz
-                    if state[q] != _CLOSED:
+                    if mark[q] != m_closed:
                         continue
                     cand = g[q] + ocost[k]
-                    if cand < best and los_supercover(occ, qx, qy, qz, x, y, z):
+                    if cand < best and _move_ok(occ, qx, qy, qz, x, y, z):
                         best = cand
                         bestp = q
                 g[s] = best
                 parent[s] = bestp
-        state[s] = _CLOSED
+        mark[s] = m_closed
         if s == goal:
             status = STATUS_FOUND
             break
@@ -181,6 +234,8 @@ def search_kernel(  # type: ignore[no-untyped-def]
         ppx = ps // nyz
         ppy = (ps // nz) % ny
         ppz = ps % nz
+        gs = g[s]
+        gps = g[ps]
         for k in range(nnb):
             tx = x + offs[k, 0]
             ty = y + offs[k, 1]
@@ -188,28 +243,39 @@ def search_kernel(  # type: ignore[no-untyped-def]
             if tx < 0 or ty < 0 or tz < 0 or tx >= nx or ty >= ny or tz >= nz:
                 continue
             t = (tx * ny + ty) * nz + tz
-            st = state[t]
-            if st == _CLOSED or occ[tx, ty, tz]:
+            mt = mark[t]
+            if mt == m_closed or occ[tx, ty, tz]:
                 continue
-            if not los_supercover(occ, x, y, z, tx, ty, tz):
+            ok = True
+            for e in range(nextra[k]):
+                ex = x + extra[k, e, 0]
+                ey = y + extra[k, e, 1]
+                ez = z + extra[k, e, 2]
+                if ex < 0 or ey < 0 or ez < 0 or ex >= nx or ey >= ny or ez >= nz:
+                    ok = False
+                    break
+                if occ[ex, ey, ez]:
+                    ok = False
+                    break
+            if not ok:
                 continue
-            if st == _UNSEEN:
+            if mt != m_open:
                 g[t] = np.inf
-                state[t] = _OPEN
-            newg = np.inf
-            newp = -1
+                mark[t] = m_open
+            newg = gs + ocost[k]
+            newp = s
             shortcut = mode != MODE_A_STAR and ps != s
             if shortcut and no_vertical and ppx == tx and ppy == ty:
                 shortcut = False  # the climb restriction: no purely vertical segment
-            if shortcut and mode == MODE_THETA:
-                los_checks += 1
-                shortcut = los_supercover(occ, ppx, ppy, ppz, tx, ty, tz)
-            if shortcut:  # Theta*: parent in sight; Lazy Theta*: assumed, checked on expansion
-                newg = g[ps] + _dist(ppx, ppy, ppz, tx, ty, tz)
-                newp = ps
-            if newp < 0:
-                newg = g[s] + ocost[k]
-                newp = s
+            if shortcut:
+                cand = gps + _dist(ppx, ppy, ppz, tx, ty, tz)
+                if cand < g[t]:
+                    if mode == MODE_THETA:
+                        los_checks += 1
+                        shortcut = los_supercover(occ, ppx, ppy, ppz, tx, ty, tz)
+                    if shortcut:  # Lazy Theta*: assumed visible, checked on expansion
+                        newg = cand
+                        newp = ps
             if newg < g[t]:
                 g[t] = newg
                 parent[t] = newp
@@ -241,6 +307,11 @@ def search_kernel(  # type: ignore[no-untyped-def]
         path[i, 2] = n % nz
         n = parent[n]
     return path, status, expansions, los_checks
+
+
+@njit(cache=True, inline="always")
+def _move_ok(occ, ax, ay, az, bx, by, bz):  # type: ignore[no-untyped-def]
+    return los_supercover(occ, ax, ay, az, bx, by, bz)
 
 
 @njit(cache=True)

@@ -2,17 +2,20 @@
 
 Everything solid here stands on the ground (terrain, vine rows, buildings, trees, poles, walls),
 so the solid set is a height field: per (x, y) column, the voxels below a top. The safety
-clearance is an ellipsoid (horizontal radius clearance_h_m, vertical clearance_v_m) around every
-solid voxel; grown around a height field it is again a height field, computed exactly with a
-2-D grey dilation (scipy.ndimage) with a non-flat structuring element, never a 3-D float array.
+clearance is an ellipsoid (horizontal radius clearance_h_m, vertical clearance_v_m) around the
+solid; grown around a height field it is again a height field, computed with a 2-D grey
+dilation (scipy.ndimage) with a non-flat structuring element, never a 3-D float array.
 
 Conservative by construction:
 * a voxel is solid when any part of its box is below the ground: the ground of a column is the
-  maximum of the bilinear DEM over a sub-sampled lattice covering the column's square;
+  exact maximum of the bilinear DEM over the column's square;
 * an obstacle covers every column whose square comes within reach of its footprint
   (footprint_mask padded by half the column diagonal);
-* a voxel is occupied when its box comes closer to a solid voxel's box than the clearance
-  ellipsoid, so any point of a free voxel keeps the clearance from the solid voxels;
+* a voxel is occupied when it is solid or when its centre lies inside the clearance ellipsoid
+  of any solid column (the distance taken from the voxel's centre to that column's square, the
+  height to the column's exact top). Segments between free voxel centres can therefore cut a
+  little (at most about half a voxel) into the clearance at corners: planner.paths checks every
+  final segment against the terrain itself and lifts it where needed;
 * a ceiling at ceiling_agl_m above the lowest ground of the column is occupied (not solid);
 * DEM holes and cells beyond the DEM are solid to the top.
 """
@@ -121,63 +124,66 @@ def _fill(
                 occ[i, j, k] = k < o or k >= c
 
 
-def _column_ground_max(
-    terrain: Terrain, xc: FloatArray, yc: FloatArray, voxel_m: float
-) -> tuple[FloatArray, FloatArray]:
-    """(nx, ny) max and min ground over each column's square (NaN where any sample is a hole).
+def _lattice(lo: float, voxel_m: float, n: int, nodes: FloatArray) -> tuple[FloatArray, IntArray]:
+    """Sorted sample coordinates: the n + 1 column boundaries plus the DEM grid lines between
+    them; and the position of each boundary in that list."""
+    bounds = lo + voxel_m * np.arange(n + 1)
+    inner = nodes[(nodes > bounds[0]) & (nodes < bounds[-1])]
+    coords = np.unique(np.concatenate([bounds, inner]))
+    return coords, np.searchsorted(coords, bounds)
 
-    The square of every column is sampled on a lattice no coarser than the DEM cells, corners
-    and edges included, so the bilinear surface cannot peak unseen between two samples by more
-    than the DEM's own curvature within a cell.
+
+def _reduce_columns(h: FloatArray, pos: IntArray, axis: int) -> tuple[FloatArray, FloatArray]:
+    """Max and min of h over the closed index intervals [pos[i], pos[i + 1]] along axis."""
+    starts = pos[:-1]
+    hi = np.maximum.reduceat(h, starts, axis=axis)
+    lo = np.minimum.reduceat(h, starts, axis=axis)
+    ends = np.take(h, pos[1:], axis=axis)
+    return np.maximum(hi, ends), np.minimum(lo, ends)
+
+
+def _column_ground_max(
+    terrain: Terrain, x_lo: float, y_lo: float, nx: int, ny: int, voxel_m: float
+) -> tuple[FloatArray, FloatArray]:
+    """(nx, ny) exact max and min of the bilinear ground over each column's closed square.
+
+    Sampled at every column boundary and every DEM grid line crossing the square: between those
+    lines the bilinear surface is bilinear on a rectangle, whose extremes are at its corners.
+    NaN where any sample is a hole or outside the DEM.
     """
-    sub = max(1, math.ceil(voxel_m / terrain.cell_m))
-    step = voxel_m / sub
-    nx, ny = xc.size, yc.size
-    xs = xc[0] - voxel_m / 2 + step * np.arange(nx * sub + 1)
+    xs, xpos = _lattice(x_lo, voxel_m, nx, terrain.x_m)
+    ys, ypos = _lattice(y_lo, voxel_m, ny, terrain.y_m)
     gmax = np.empty((nx, ny))
     gmin = np.empty((nx, ny))
-    band = max(1, 4_000_000 // (xs.size * (sub + 1)))  # bound the lattice memory
+    per_row = max(1, (ypos[-1] + 1) // max(1, ny))
+    band = max(1, 2_000_000 // (xs.size * per_row))  # columns per band, bounds the memory
     for j0 in range(0, ny, band):
         j1 = min(ny, j0 + band)
-        ys = yc[j0] - voxel_m / 2 + step * np.arange((j1 - j0) * sub + 1)
-        gx, gy = np.meshgrid(xs, ys, indexing="ij")
-        h = terrain.height_at(np.stack([gx, gy], axis=-1))  # (xs.size, ys.size)
-        hi = np.full((nx, j1 - j0), -np.inf)
-        lo = np.full((nx, j1 - j0), np.inf)
-        for oi in range(sub + 1):
-            for oj in range(sub + 1):
-                part = h[oi : oi + nx * sub : sub, oj : oj + (j1 - j0) * sub : sub]
-                hi = np.maximum(hi, part)  # NaN propagates: a hole makes the column unknown
-                lo = np.minimum(lo, part)
-        gmax[:, j0:j1] = hi
-        gmin[:, j0:j1] = lo
+        sl = slice(ypos[j0], ypos[j1] + 1)
+        gx, gy = np.meshgrid(xs, ys[sl], indexing="ij")
+        h = terrain.height_at(np.stack([gx, gy], axis=-1))  # (xs.size, band samples)
+        hx_hi, hx_lo = _reduce_columns(h, xpos, axis=0)
+        local = ypos[j0 : j1 + 1] - ypos[j0]
+        gmax[:, j0:j1] = _reduce_columns(hx_hi, local, axis=1)[0]
+        gmin[:, j0:j1] = _reduce_columns(hx_lo, local, axis=1)[1]
     return gmax, gmin
 
 
-def _clearance_structure(voxel_m: float, ch_m: float, cv_m: float) -> npt.NDArray[np.float64]:
-    """Per horizontal voxel offset, how many voxels above a solid top the clearance reaches.
-
-    The gap between two voxel boxes offset by (di, dj, dk) is max(0, |d| - 1) voxels per axis;
-    a box is too close when (gap_h / ch)^2 + (gap_v / cv)^2 < 1. -inf marks offsets out of reach.
-    """
-    r = math.ceil(ch_m / voxel_m) + 1 if ch_m > 0 else 0
+def _clearance_structure(voxel_m: float, ch_m: float, cv_m: float) -> FloatArray:
+    """Per horizontal column offset, the clearance (m) a solid top there demands above the
+    centre of this column: cv * sqrt(1 - (h / ch)^2), h the distance from this column's centre
+    to the other column's square. -inf marks offsets out of reach (h >= ch)."""
+    r = math.ceil(ch_m / voxel_m + 0.5) if ch_m > 0 else 0
     d = np.arange(-r, r + 1)
-    gap = np.maximum(np.abs(d) - 1, 0) * voxel_m
-    gap_h = np.hypot(gap[:, None], gap[None, :])
+    gap = np.maximum(np.abs(d) - 0.5, 0.0) * voxel_m
+    h = np.hypot(gap[:, None], gap[None, :])
     if ch_m > 0:
-        inside = gap_h < ch_m
-        frac = np.sqrt(np.clip(1.0 - (gap_h / ch_m) ** 2, 0.0, 1.0))
+        inside = h < ch_m
+        frac = np.sqrt(np.clip(1.0 - (h / ch_m) ** 2, 0.0, 1.0))
     else:
-        inside = gap_h == 0.0  # the 3 x 3 neighbours: their boxes share a face or an edge
-        frac = np.ones(gap_h.shape)
-    if ch_m == 0 and cv_m == 0:
-        return np.where(
-            inside & (gap_h == 0) & (np.abs(d)[:, None] + np.abs(d)[None, :] == 0), 0.0, -np.inf
-        )
-    # The box level with the solid top (vertical gap 0) is too close whenever the horizontal
-    # gap is inside the ellipse; above it, cv * frac metres of vertical gap are needed.
-    reach = np.maximum(1.0, np.ceil(cv_m * frac / voxel_m - 1e-9))
-    return np.where(inside, reach, -np.inf)
+        inside = h == 0.0
+        frac = np.ones(h.shape)
+    return np.where(inside, cv_m * frac, -np.inf)
 
 
 def voxelize(
@@ -237,7 +243,7 @@ def voxelize(
     origin = np.array([xmin + voxel_m / 2, ymin + voxel_m / 2, z_bottom + voxel_m / 2])
     xc = origin[0] + voxel_m * np.arange(nx)
     yc = origin[1] + voxel_m * np.arange(ny)
-    gmax, gmin = _column_ground_max(terrain, xc, yc, voxel_m)
+    gmax, gmin = _column_ground_max(terrain, xmin, ymin, nx, ny, voxel_m)
     holes = np.isnan(gmax)
     if holes.any():
         log.warning(
@@ -256,16 +262,18 @@ def voxelize(
         obstacle_top = (np.nanmax(base) if item.flat_roof else base) + item.height_m
         top[mask] = np.maximum(top[mask], obstacle_top)
     # Solid voxel k when its bottom is below the top: k < (top - z_bottom) / voxel.
+    # Solid voxel k when its bottom is below the top: k < (top - z_bottom) / voxel.
+    top = np.where(np.isfinite(top), top, 1e9)
     solid_k = np.clip(np.ceil((top - z_bottom) / voxel_m - 1e-9), 0, nz).astype(np.int64)
+    # Clearance: a voxel is occupied when its centre lies below what the solid around demands.
     structure = _clearance_structure(voxel_m, clearance_h_m, clearance_v_m)
     footprint = np.isfinite(structure)
-    grown = ndimage.grey_dilation(
-        solid_k.astype(np.float64),
-        footprint=footprint,
-        structure=np.where(footprint, structure, 0.0),
-        mode="nearest",
+    need_m = ndimage.grey_dilation(
+        top, footprint=footprint, structure=np.where(footprint, structure, 0.0), mode="nearest"
     )
-    occ_k = np.clip(np.maximum(grown, solid_k), 0, nz).astype(np.int64)
+    centre0 = z_bottom + voxel_m / 2
+    occ_k = np.clip(np.ceil((need_m - centre0) / voxel_m), 0, nz).astype(np.int64)
+    occ_k = np.maximum(occ_k, solid_k)
     ceiling_m = np.where(holes, -np.inf, gmin + ceiling_agl_m)
     # Occupied above the ceiling: voxel top above ceiling -> k > (ceiling - z_bottom)/v - 1.
     ceil_k = np.clip(np.floor((ceiling_m - z_bottom) / voxel_m + 1e-9), 0, nz).astype(np.int64)

@@ -1,0 +1,336 @@
+"""From a voxel path to flyable ENU waypoints, checked against the terrain itself.
+
+plan_leg(grid, start_enu, goal_enu, terrain=..., obstacles=...) does the whole job for one leg:
+no search when the exact end points see each other through the grid; otherwise Theta* (or the
+method asked for) between their voxels, the exact end points re-attached, string pulling through
+the grid, collinear points dropped, long segments split, and every final segment checked by
+dense sampling of terrain.height_at and the obstacle footprints (not the grid) before it is
+returned. A leg that fails the check raises PathError naming the segment and the clearance.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.errors import PathError, UnreachableTargetError
+from planner.geo import FloatArray, GeoOrigin, enu_to_geodetic
+from planner.los import segment_free
+from planner.obstacles import Obstacle, Obstacles
+from planner.search import IntArray, search
+from planner.terrain import Terrain
+from planner.voxels import VoxelGrid
+
+DEFAULT_MAX_SEGMENT_M = 30.0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Leg:
+    """One flight leg. points_enu: (k, 3), k >= 2, from start to goal; direct when no search
+    was needed; expansions of the search that made it (0 when direct)."""
+
+    points_enu: FloatArray
+    length_m: float
+    direct: bool
+    expansions: int = 0
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points_enu, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise PathError(f"a leg needs (k >= 2, 3) points, got shape {pts.shape}")
+        if not np.isfinite(pts).all():
+            raise PathError("a leg has non-finite coordinates")
+        pts.setflags(write=False)
+        object.__setattr__(self, "points_enu", pts)
+
+    def geodetic(self, origin: GeoOrigin) -> FloatArray:
+        """(k, 3) latitude (deg), longitude (deg), altitude (m, same datum as origin.alt_m)."""
+        lat, lon, alt = enu_to_geodetic(origin, self.points_enu)
+        return np.stack([lat, lon, alt], axis=-1)
+
+
+def polyline_length(points: npt.ArrayLike) -> float:
+    p = np.asarray(points, dtype=np.float64)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+
+def drop_collinear(points: npt.ArrayLike, *, tol_m: float = 1e-6) -> FloatArray:
+    """Remove interior points within tol_m of the line through their kept neighbours, and
+    repeated points. (k, 3) -> (k', 3) with the same ends."""
+    p = np.asarray(points, dtype=np.float64)
+    if len(p) <= 2:
+        return p.copy()
+    keep = [p[0]]
+    for i in range(1, len(p) - 1):
+        a = keep[-1]
+        b = p[i]
+        c = p[i + 1]
+        ac = c - a
+        n = float(np.linalg.norm(ac))
+        if float(np.linalg.norm(b - a)) <= tol_m:
+            continue
+        if n > 0.0:
+            off = float(np.linalg.norm(np.cross(b - a, ac))) / n
+            along = float(np.dot(b - a, ac)) / (n * n)
+            if off <= tol_m and 0.0 <= along <= 1.0:
+                continue
+        keep.append(b)
+    keep.append(p[-1])
+    return np.array(keep)
+
+
+def split_long_segments(points: npt.ArrayLike, max_segment_m: float) -> FloatArray:
+    """Insert evenly spaced points so no segment is longer than max_segment_m."""
+    if not max_segment_m > 0:
+        raise PathError(f"maximum segment length must be positive, got {max_segment_m}")
+    p = np.asarray(points, dtype=np.float64)
+    out = [p[0]]
+    for a, b in itertools.pairwise(p):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / max_segment_m - 1e-9))
+        for k in range(1, n + 1):
+            out.append(a + (b - a) * (k / n))
+    return np.array(out)
+
+
+def _free(grid: VoxelGrid, a_enu: FloatArray, b_enu: FloatArray) -> bool:
+    pa = grid.to_index_coords(a_enu)
+    pb = grid.to_index_coords(b_enu)
+    return bool(segment_free(grid.occupied, *pa, *pb))
+
+
+def string_pull(grid: VoxelGrid, points: npt.ArrayLike) -> FloatArray:
+    """Greedy shortcut: from each kept point jump to the farthest later point in sight."""
+    p = np.asarray(points, dtype=np.float64)
+    out = [p[0]]
+    i = 0
+    while i < len(p) - 1:
+        j = len(p) - 1
+        while j > i + 1 and not _free(grid, p[i], p[j]):
+            j -= 1
+        out.append(p[j])
+        i = j
+    return np.array(out)
+
+
+def _ring(clearance_h_m: float) -> tuple[FloatArray, FloatArray]:
+    """Horizontal offsets (m, 2) sampling the clearance disc and their radii (m,)."""
+    offs = [np.zeros(2)]
+    if clearance_h_m > 0:
+        for frac, count in ((0.5, 8), (1.0, 16)):
+            ang = np.linspace(0.0, 2 * math.pi, count, endpoint=False)
+            r = frac * clearance_h_m
+            offs.extend(np.stack([r * np.cos(ang), r * np.sin(ang)], axis=-1))
+    o = np.array(offs)
+    return o, np.hypot(o[:, 0], o[:, 1])
+
+
+def check_clearance(
+    points_enu: npt.ArrayLike,
+    terrain: Terrain,
+    obstacles: Obstacles | None = None,
+    *,
+    clearance_h_m: float,
+    clearance_v_m: float,
+    step_m: float | None = None,
+    tol_m: float = 1e-3,
+) -> float:
+    """Check every segment of a polyline against the terrain and obstacle footprints.
+
+    Samples each segment every step_m (default: half the DEM cell, at most 0.25 m); at each
+    sample the ground is read on a disc of radius clearance_h_m; a ground point at horizontal
+    distance r must lie at least clearance_v_m * sqrt(1 - (r / clearance_h_m)^2) below the
+    sample (the clearance ellipsoid). An obstacle at horizontal distance d < clearance_h_m
+    counts with its top at its nearest footprint point (ground there + height; flat roofs:
+    highest ground under the footprint + height). Returns the smallest vertical margin above the
+    required clearance (m); raises PathError when a segment comes closer than tol_m too close.
+    """
+    p = np.asarray(points_enu, dtype=np.float64)
+    step = step_m if step_m is not None else min(0.25, terrain.cell_m / 2)
+    offs, radii = _ring(clearance_h_m)
+    need = (
+        clearance_v_m * np.sqrt(np.clip(1.0 - (radii / clearance_h_m) ** 2, 0.0, 1.0))
+        if clearance_h_m > 0
+        else np.full(radii.shape, clearance_v_m)
+    )
+    items = obstacles.items if obstacles is not None else ()
+    roofs: dict[int, float] = {}
+    worst = math.inf
+    for s, (a, b) in enumerate(itertools.pairwise(p)):
+        n = max(2, math.ceil(float(np.linalg.norm(b - a)) / step) + 1)
+        t = np.linspace(0.0, 1.0, n)[:, None]
+        q = a + (b - a) * t  # (n, 3)
+        ground = terrain.height_at(q[:, None, :2] + offs[None, :, :])  # (n, m)
+        if np.isnan(ground).any():
+            raise PathError(
+                f"segment {s + 1} of the leg passes where the terrain has no data "
+                f"(near E {q[0, 0]:.1f} m, N {q[0, 1]:.1f} m)"
+            )
+        margin = q[:, 2:3] - ground - need[None, :]
+        low = float(margin.min())
+        lo_at = q[int(np.argmin(margin.min(axis=1)))]
+        xmin, xmax = min(a[0], b[0]), max(a[0], b[0])
+        ymin, ymax = min(a[1], b[1]), max(a[1], b[1])
+        for item in items:
+            x0, y0, x1, y1 = item.bbox()
+            r = clearance_h_m
+            if x0 > xmax + r or x1 < xmin - r or y0 > ymax + r or y1 < ymin - r:
+                continue
+            d = item.distance_to(q[:, :2])
+            near = d < r if r > 0 else d <= 0.0
+            if not near.any():
+                continue
+            frac = np.sqrt(np.clip(1.0 - (d / r) ** 2, 0.0, 1.0)) if r > 0 else np.ones_like(d)
+            top = _obstacle_top(item, terrain, q[:, :2], d, roofs)
+            m_obs = np.where(near, q[:, 2] - top - clearance_v_m * frac, np.inf)
+            if float(m_obs.min()) < low:
+                low = float(m_obs.min())
+                lo_at = q[int(np.argmin(m_obs))]
+        worst = min(worst, low)
+        if low < -tol_m:
+            raise PathError(
+                f"segment {s + 1} of the leg comes {-low:.2f} m too close to the terrain or an "
+                f"obstacle near E {lo_at[0]:.1f} m, N {lo_at[1]:.1f} m, up {lo_at[2]:.1f} m"
+            )
+    return worst
+
+
+def _obstacle_top(
+    item: Obstacle, terrain: Terrain, xy: FloatArray, dist: FloatArray, roofs: dict[int, float]
+) -> FloatArray:
+    """(n,) top (ENU up) of an obstacle at its footprint point nearest to each xy (n, 2)."""
+    if item.flat_roof:
+        key = id(item)
+        if key not in roofs:
+            x0, y0, x1, y1 = item.bbox()
+            step = min(0.25, terrain.cell_m / 2)
+            xs = np.arange(x0, x1 + step, step)
+            ys = np.arange(y0, y1 + step, step)
+            mask = item.footprint_mask(xs, ys)
+            gx, gy = np.meshgrid(xs, ys)
+            under = terrain.height_at(np.stack([gx, gy], axis=-1))[mask]
+            roofs[key] = (
+                float(np.nanmax(under)) if under.size else float(np.nanmax(terrain.height_at(xy)))
+            )
+        return np.full(len(xy), roofs[key] + item.height_m)
+    # Nearest footprint point: step back along the gradient of the distance field.
+    ex = np.array([1e-4, 0.0])
+    ey = np.array([0.0, 1e-4])
+    gx = (item.distance_to(xy + ex) - item.distance_to(xy - ex)) / 2e-4
+    gy = (item.distance_to(xy + ey) - item.distance_to(xy - ey)) / 2e-4
+    norm = np.hypot(gx, gy)
+    scale = np.where(norm > 0, dist / np.where(norm > 0, norm, 1.0), 0.0)
+    nearest = xy - np.stack([gx, gy], axis=-1) * scale[:, None]
+    ground = terrain.height_at(nearest)
+    ground = np.where(np.isnan(ground), terrain.height_at(xy), ground)
+    return ground + item.height_m
+
+
+def voxel_path_to_enu(grid: VoxelGrid, path: npt.ArrayLike) -> FloatArray:
+    """(k, 3) voxel indices -> (k, 3) ENU voxel centres."""
+    return grid.centre_of(np.asarray(path, dtype=np.int64))
+
+
+def attach_ends(
+    grid: VoxelGrid, centres: FloatArray, start_enu: FloatArray, goal_enu: FloatArray
+) -> FloatArray:
+    """Put the exact end points on a path through voxel centres: replace the end centres when
+    the exact point sees the next one, else prepend / append it."""
+    pts = [np.asarray(start_enu, dtype=np.float64)]
+    inner = list(centres)
+    if len(inner) >= 2 and _free(grid, pts[0], inner[1]):
+        inner = inner[1:]
+    goal = np.asarray(goal_enu, dtype=np.float64)
+    if len(inner) >= 2 and _free(grid, inner[-2], goal):
+        inner = inner[:-1]
+    return np.array([*pts, *inner, goal])
+
+
+def plan_leg(
+    grid: VoxelGrid,
+    start_enu: npt.ArrayLike,
+    goal_enu: npt.ArrayLike,
+    *,
+    terrain: Terrain | None = None,
+    obstacles: Obstacles | None = None,
+    method: str = "theta",
+    max_segment_m: float = DEFAULT_MAX_SEGMENT_M,
+    name: str = "",
+    **options: Any,
+) -> Leg:
+    """Plan one leg from start_enu (3,) to goal_enu (3,); options go to planner.search.search.
+
+    With terrain given, every final segment is checked against it (and the obstacles).
+    Raises PathError when an end point is blocked or outside the grid, UnreachableTargetError
+    when no path exists.
+    """
+    a = np.asarray(start_enu, dtype=np.float64).reshape(3)
+    b = np.asarray(goal_enu, dtype=np.float64).reshape(3)
+    label = f" to {name}" if name else ""
+    for what, pt in (("start", a), ("goal", b)):
+        if not bool(grid.is_free(pt)):
+            raise PathError(
+                f"leg{label}: the {what} point (E {pt[0]:.1f}, N {pt[1]:.1f}, up {pt[2]:.1f} m) "
+                "is outside the planning grid or within the safety clearance of the terrain or "
+                "an obstacle"
+            )
+    expansions = 0
+    if _free(grid, a, b):
+        pts = np.array([a, b])
+        direct = True
+    else:
+        res = search(grid.occupied, grid.index_of(a), grid.index_of(b), method=method, **options)
+        if res.path is None:
+            why = "the search budget ran out" if res.status == "budget" else "no path exists"
+            raise UnreachableTargetError(
+                f"leg{label}: {why} between E {a[0]:.1f}, N {a[1]:.1f} and "
+                f"E {b[0]:.1f}, N {b[1]:.1f} keeping the safety clearance"
+            )
+        expansions = res.expansions
+        path: IntArray = res.path
+        pts = string_pull(grid, attach_ends(grid, voxel_path_to_enu(grid, path), a, b))
+        direct = False
+    pts = split_long_segments(drop_collinear(pts), max_segment_m)
+    if terrain is not None:
+        check_clearance(
+            pts,
+            terrain,
+            obstacles,
+            clearance_h_m=grid.clearance_h_m,
+            clearance_v_m=grid.clearance_v_m,
+        )
+    return Leg(points_enu=pts, length_m=polyline_length(pts), direct=direct, expansions=expansions)
+
+
+def flyable_path(
+    path_enu: npt.ArrayLike,
+    *,
+    terrain: Terrain,
+    grid: VoxelGrid | None = None,
+    obstacles: Obstacles | None = None,
+    clearance_m: float | None = None,
+    clearance_h_m: float | None = None,
+    clearance_v_m: float | None = None,
+    max_segment_m: float = DEFAULT_MAX_SEGMENT_M,
+) -> FloatArray:
+    """A planned ENU polyline (k, 3) -> the waypoints to fly (k', 3): collinear points dropped,
+    segments split to max_segment_m, every segment checked against the terrain and obstacles.
+
+    Clearances default to clearance_m, else to the grid's; PathError when a segment is unsafe.
+    """
+    ch = clearance_h_m if clearance_h_m is not None else clearance_m
+    cv = clearance_v_m if clearance_v_m is not None else clearance_m
+    if ch is None:
+        ch = grid.clearance_h_m if grid is not None else 0.0
+    if cv is None:
+        cv = grid.clearance_v_m if grid is not None else 0.0
+    p = np.asarray(path_enu, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2:
+        raise PathError(f"a path needs (k >= 2, 3) ENU points, got shape {p.shape}")
+    pts = split_long_segments(drop_collinear(p), max_segment_m)
+    check_clearance(pts, terrain, obstacles, clearance_h_m=ch, clearance_v_m=cv)
+    return pts
