@@ -11,6 +11,7 @@ import importlib
 import logging
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from gcs.errors import GcsError
 from planner.errors import PlanningError
@@ -18,8 +19,15 @@ from planner.errors import PlanningError
 COMMANDS = ("demo", "plan", "validate", "sim", "upload", "download", "tui")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line on stderr and exit 2 (argparse prints the whole usage)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="gcs", description="spray-gcs: plan, simulate and upload crop-spraying missions"
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")

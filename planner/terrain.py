@@ -319,11 +319,15 @@ def load_dem(
         coarse = cell_m * math.sqrt((width / cell_m + 1) * (height / cell_m + 1) / max_cells)
         log.warning("terrain grid too large; coarsening %.2f m -> %.2f m", cell_m, coarse)
         cell_m = coarse
-    # Grid nodes on multiples of the cell, so that home (0, 0) is a node and keeps its height.
-    x0 = math.ceil(box[0] / cell_m - 1e-9) * cell_m
-    y0 = math.ceil(box[1] / cell_m - 1e-9) * cell_m
-    nx = math.floor((box[2] - x0) / cell_m + 1e-9) + 1
-    ny = math.floor((box[3] - y0) / cell_m + 1e-9) + 1
+    # Grid nodes on multiples of the cell, so that home (0, 0) is a node and keeps its height;
+    # the area asked for is covered outward to whole cells, within the DEM.
+    want = area_enu if area_enu is not None else dem_box
+    i0 = max(math.floor(want[0] / cell_m + 1e-9), math.ceil(dem_box[0] / cell_m - 1e-9))
+    j0 = max(math.floor(want[1] / cell_m + 1e-9), math.ceil(dem_box[1] / cell_m - 1e-9))
+    i1 = min(math.ceil(want[2] / cell_m - 1e-9), math.floor(dem_box[2] / cell_m + 1e-9))
+    j1 = min(math.ceil(want[3] / cell_m - 1e-9), math.floor(dem_box[3] / cell_m + 1e-9))
+    x0, y0 = i0 * cell_m, j0 * cell_m
+    nx, ny = i1 - i0 + 1, j1 - j0 + 1
     if nx < 2 or ny < 2:
         raise TerrainError(f"{dem_path}: the area needed is smaller than one DEM cell")
 

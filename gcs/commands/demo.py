@@ -1,0 +1,77 @@
+"""`gcs demo`: the whole job on the paper's hillside vineyard, written to a folder.
+
+Writes the vineyard (dem.tif, targets.csv, rows.geojson), plans it (mission.plan, plan.json,
+route.png), then flies it in the simulator over MAVLink (validation.json, flight.png).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    parser = subparsers.add_parser(
+        "demo", help="plan and fly the demo vineyard", description=__doc__
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("demo-out"),
+        metavar="DIR",
+        help="folder for every output (default demo-out)",
+    )
+    parser.add_argument(
+        "--targets",
+        type=int,
+        default=30,
+        metavar="N",
+        help="plants to treat, picked at random (default 30)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the vineyard and solvers")
+    parser.add_argument("--tank", type=float, metavar="L", help="tank capacity: refill trips")
+    parser.add_argument("--drones", type=int, default=1, metavar="K")
+    parser.add_argument("--no-validate", action="store_true", help="skip the simulated flight")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs.planning import PlanRequest, plan_files, print_summary
+    from gcs.plots import plot_route
+    from planner.vineyard import write_vineyard
+
+    t0 = time.perf_counter()
+    out: Path = args.out
+    scenario = write_vineyard(out, n_targets=args.targets, seed=args.seed)
+    print(
+        f"vineyard written to {out}/ (dem.tif, targets.csv, rows.geojson), home {scenario.home_arg}"
+    )
+    request = PlanRequest(
+        dem=scenario.dem,
+        targets=scenario.targets,
+        obstacles=scenario.obstacles,
+        home=(scenario.home_lat_deg, scenario.home_lon_deg),
+        seed=args.seed,
+        tank_l=args.tank,
+        drones=args.drones,
+    )
+    result = plan_files(request, output=out / "mission.plan", report=out / "plan.json")
+    print_summary(result, sys.stdout)
+    png = plot_route(
+        result.route,
+        result.inputs.terrain,
+        result.inputs.obstacles,
+        out / "route.png",
+        title=f"demo vineyard: {args.targets} targets",
+    )
+    print(f"  wrote {png}")
+    status = 0
+    if not args.no_validate and importlib.util.find_spec("gcs.validate") is not None:
+        from gcs.validate import validate_demo
+
+        status = validate_demo(result, out, sys.stdout)
+    print(f"demo done in {time.perf_counter() - t0:.1f} s; outputs in {out}/")
+    return status

@@ -1,0 +1,184 @@
+"""`gcs plan`: load DEM, targets and obstacles, plan the route, write the mission(s) and report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from gcs.planning import PlanRequest
+
+
+def parse_lat_lon(text: str) -> tuple[float, float]:
+    """'LAT,LON' -> (lat, lon) for argparse."""
+    try:
+        lat_s, lon_s = text.split(",")
+        lat, lon = float(lat_s), float(lon_s)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees, got {text!r}") from exc
+    if not (-90.0 < lat < 90.0 and -180.0 <= lon <= 180.0):
+        raise argparse.ArgumentTypeError(f"LAT,LON out of range: {text!r}")
+    return lat, lon
+
+
+def positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def non_negative(text: str) -> float:
+    value = float(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags shared by `gcs plan` and `gcs demo`."""
+    parser.add_argument(
+        "--home",
+        type=parse_lat_lon,
+        metavar="LAT,LON",
+        help="launch point (default: centre of the targets' south edge)",
+    )
+    parser.add_argument(
+        "--clearance",
+        type=non_negative,
+        default=1.0,
+        metavar="M",
+        help="safety clearance from terrain and obstacles (default 1.0 m)",
+    )
+    parser.add_argument(
+        "--voxel",
+        type=positive,
+        default=0.5,
+        metavar="M",
+        help="voxel size of the path-planning grid (default 0.5 m)",
+    )
+    parser.add_argument(
+        "--speed", type=positive, default=5.0, metavar="M_S", help="cruise speed (default 5 m/s)"
+    )
+    parser.add_argument(
+        "--spray-height",
+        type=positive,
+        default=4.0,
+        metavar="M",
+        help="height of the spraying waypoint above the plant (default 4 m)",
+    )
+    parser.add_argument(
+        "--solver",
+        choices=("auto", "ga", "nn"),
+        default="auto",
+        help="tour solver: auto (best), ga (the paper's NN+GA), nn",
+    )
+    parser.add_argument("--tank", type=positive, metavar="L", help="tank capacity in litres")
+    parser.add_argument(
+        "--dose",
+        type=non_negative,
+        default=0.25,
+        metavar="L",
+        help="litres per plant when the targets file gives none (default 0.25)",
+    )
+    parser.add_argument("--drones", type=int, default=1, metavar="K", help="number of drones")
+    parser.add_argument(
+        "--objective",
+        choices=("distance", "makespan"),
+        default="makespan",
+        help="with several drones: all done soonest (makespan) or least distance",
+    )
+    parser.add_argument(
+        "--max-flight",
+        type=positive,
+        metavar="S",
+        help="battery limit: longest flight of one sortie in seconds",
+    )
+    parser.add_argument(
+        "--refill",
+        type=parse_lat_lon,
+        action="append",
+        default=[],
+        metavar="LAT,LON",
+        help="extra refill point (repeatable); home is one",
+    )
+    parser.add_argument(
+        "--refill-mode",
+        choices=("land", "loiter"),
+        default="land",
+        help="at a refill: land and take off again, or hover and wait",
+    )
+    parser.add_argument(
+        "--alt-frame",
+        choices=("relative", "amsl", "terrain"),
+        default="relative",
+        help="altitude frame of the mission items",
+    )
+    parser.add_argument(
+        "--spray-action",
+        choices=("sprayer", "servo", "relay"),
+        default="sprayer",
+        help="spray on/off command (DO_SPRAYER for ArduPilot)",
+    )
+    parser.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the solvers")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    parser = subparsers.add_parser("plan", help="plan a spraying mission", description=__doc__)
+    parser.add_argument("--dem", required=True, type=Path, help="DEM GeoTIFF (any CRS)")
+    parser.add_argument(
+        "--targets",
+        required=True,
+        type=Path,
+        help="plants to treat: CSV (lat,lon[,id,dose_l]) or GeoJSON points",
+    )
+    parser.add_argument("--obstacles", type=Path, help="GeoJSON of rows, buildings, trees ...")
+    add_planning_arguments(parser)
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        type=Path,
+        metavar="MISSION.plan",
+        help="mission file to write (.plan, or .waypoints/.txt for WPL 110)",
+    )
+    parser.add_argument("--report", type=Path, metavar="PLAN.json", help="JSON plan report")
+    parser.set_defaults(func=run)
+
+
+def request_from_args(args: argparse.Namespace) -> PlanRequest:
+    from gcs.planning import PlanRequest
+
+    return PlanRequest(
+        dem=args.dem,
+        targets=args.targets,
+        obstacles=args.obstacles,
+        home=args.home,
+        clearance_m=args.clearance,
+        voxel_m=args.voxel,
+        speed_m_s=args.speed,
+        spray_height_m=args.spray_height,
+        solver=args.solver,
+        tank_l=args.tank,
+        dose_l=args.dose,
+        drones=args.drones,
+        objective=args.objective,
+        max_sortie_s=args.max_flight,
+        refill=tuple(args.refill),
+        refill_mode=args.refill_mode,
+        alt_frame=args.alt_frame,
+        spray_action=args.spray_action,
+        firmware=args.firmware,
+        seed=args.seed,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs.planning import plan_files, print_summary
+
+    result = plan_files(request_from_args(args), output=args.output, report=args.report)
+    print_summary(result, sys.stdout)
+    return 0

@@ -1,0 +1,267 @@
+"""Plan from files: the work behind `gcs plan`, `gcs demo` and the TUI.
+
+Reads the DEM, targets and obstacles, plans the route, builds one Mission per drone and writes
+the mission file(s) and the JSON report, every file atomically.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from gcs.mission import Mission
+from gcs.mission_build import MissionLeg, build_mission
+from gcs.mission_io import write_mission
+from planner.atomic import write_text_atomic
+from planner.errors import PlanningError
+from planner.geo import geodetic_to_enu
+from planner.obstacles import Obstacles, read_obstacles
+from planner.route import Route, RouteOptions, RouteSortie, plan_route
+from planner.targets import TargetSet, Targets, locate_targets, read_targets
+from planner.terrain import Terrain, load_dem
+
+_HOME_OFFSET_M = 5.0
+_AREA_MARGIN_M = 60.0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlanRequest:
+    """Everything `gcs plan` takes (see its --help for meanings and units)."""
+
+    dem: Path
+    targets: Path
+    obstacles: Path | None = None
+    home: tuple[float, float] | None = None
+    clearance_m: float = 1.0
+    voxel_m: float = 0.5
+    speed_m_s: float = 5.0
+    spray_height_m: float = 4.0
+    solver: str = "auto"
+    tank_l: float | None = None
+    dose_l: float = 0.25
+    drones: int = 1
+    objective: str = "makespan"
+    max_sortie_s: float | None = None
+    refill: tuple[tuple[float, float], ...] = ()
+    refill_mode: str = "land"
+    alt_frame: str = "relative"
+    spray_action: str = "sprayer"
+    firmware: str = "ardupilot"
+    seed: int = 0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlanInputs:
+    terrain: Terrain
+    targets: Targets
+    obstacles: Obstacles
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlanResult:
+    inputs: PlanInputs
+    route: Route
+    missions: tuple[Mission, ...]
+    mission_paths: tuple[Path, ...] = ()
+    report_path: Path | None = None
+    report: dict[str, Any] = field(default_factory=dict)
+
+
+def default_home(target_set: TargetSet) -> tuple[float, float]:
+    """A launch point a few metres south of the southernmost target, at the targets' centre
+    longitude (the operator gives --home for anything else)."""
+    lat_c, lon_c = target_set.centre()
+    south = float(target_set.lat_deg.min())
+    return south - _HOME_OFFSET_M / 111_132.0, lon_c
+
+
+def load_inputs(request: PlanRequest) -> PlanInputs:
+    """Read the three input files into the ENU frame at home."""
+    target_set = read_targets(request.targets)
+    home = request.home or default_home(target_set)
+    probe = load_dem(request.dem, home_lat_lon=home, area_enu=(-1.0, -1.0, 1.0, 1.0), cell_m=1.0)
+    enu = geodetic_to_enu(probe.origin, target_set.lat_deg, target_set.lon_deg)
+    refill_enu = [geodetic_to_enu(probe.origin, lat, lon)[:2] for lat, lon in request.refill]
+    pts = np.vstack([enu[:, :2], np.zeros((1, 2)), *[r[None] for r in refill_enu]])
+    lo = pts.min(axis=0) - _AREA_MARGIN_M
+    hi = pts.max(axis=0) + _AREA_MARGIN_M
+    terrain = load_dem(request.dem, home_lat_lon=home, area_enu=(lo[0], lo[1], hi[0], hi[1]))
+    targets = locate_targets(target_set, terrain, default_dose_l=request.dose_l)
+    obstacles = (
+        read_obstacles(request.obstacles, terrain.origin)
+        if request.obstacles is not None
+        else Obstacles()
+    )
+    return PlanInputs(terrain=terrain, targets=targets, obstacles=obstacles)
+
+
+def route_options(request: PlanRequest, terrain: Terrain) -> RouteOptions:
+    refill_xy = tuple(
+        tuple(float(v) for v in geodetic_to_enu(terrain.origin, lat, lon)[:2])
+        for lat, lon in request.refill
+    )
+    return RouteOptions(
+        spray_height_m=request.spray_height_m,
+        clearance_m=request.clearance_m,
+        voxel_m=request.voxel_m,
+        speed_m_s=request.speed_m_s,
+        solver=request.solver,
+        tank_l=request.tank_l,
+        drones=request.drones,
+        objective=request.objective,
+        max_sortie_s=request.max_sortie_s,
+        refill_enu=refill_xy,
+        seed=request.seed,  # type: ignore[arg-type]
+    )
+
+
+def _inner(path: np.ndarray) -> np.ndarray:
+    return path[1:-1] if len(path) > 2 else np.zeros((0, 3))
+
+
+def mission_for_drone(
+    route: Route, sorties: tuple[RouteSortie, ...], request: PlanRequest, terrain: Terrain
+) -> Mission:
+    """The mission of one drone: its sorties in order, refills between them, RTL at the end."""
+    legs: list[MissionLeg] = []
+    for k, sortie in enumerate(sorties):
+        last_trip = k == len(sorties) - 1
+        for j, target in enumerate(sortie.target_index):
+            into = sortie.legs[j].path_enu
+            refill_after = j == len(sortie.target_index) - 1 and not last_trip
+            back = sortie.legs[-1].path_enu if refill_after else np.zeros((0, 3))
+            legs.append(
+                MissionLeg(
+                    path_enu=_inner(into),
+                    target_enu=route.spray_points_enu[target],
+                    target_id=route.target_ids[target],
+                    hover_s=float(route.hover_s[target]),
+                    litres=float(route.dose_l[target]),
+                    refill_after=refill_after,
+                    refill_path_enu=_inner(back),
+                )
+            )
+    refill_enu = route.depots_enu[sorties[0].end_depot] if sorties else None
+    return build_mission(
+        origin=route.origin,
+        home_ground_amsl_m=terrain.origin.alt_m,
+        legs=legs,
+        takeoff_alt_m=route.takeoff_alt_m,
+        speed_m_s=route.speed_m_s,
+        spray_action=request.spray_action,  # type: ignore[arg-type]
+        alt_frame=request.alt_frame,  # type: ignore[arg-type]
+        terrain_height_at=terrain.height_at,
+        firmware=request.firmware,
+        home_enu=route.home_enu,
+        refill=request.refill_mode,  # type: ignore[arg-type]
+        refill_enu=refill_enu,
+        return_path_enu=_inner(sorties[-1].legs[-1].path_enu) if sorties else None,
+    )
+
+
+def mission_paths(output: Path, drones: int) -> tuple[Path, ...]:
+    if drones == 1:
+        return (output,)
+    return tuple(
+        output.with_name(f"{output.stem}-{k}{output.suffix}") for k in range(1, drones + 1)
+    )
+
+
+def plan_report(
+    route: Route, missions: tuple[Mission, ...], inputs: PlanInputs, paths: tuple[Path, ...]
+) -> dict[str, Any]:
+    def r(value: float, nd: int = 3) -> float:
+        return round(float(value), nd)
+
+    return {
+        "targets": len(route.target_ids),
+        "sorties": [
+            {
+                "drone": s.drone,
+                "trip": s.trip,
+                "targets": list(s.target_ids),
+                "litres": r(s.litres),
+                "length_m": r(s.length_m, 2),
+                "flight_time_s": r(s.flight_time_s, 1),
+            }
+            for s in route.sorties
+        ],
+        "tour_length_m": r(route.tour_length_m, 2),
+        "path_length_m": r(route.path_length_m, 2),
+        "tsp_time_s": r(route.tsp_time_s, 4),
+        "path_time_s": r(route.path_time_s, 4),
+        "planning_time_s": r(route.planning_time_s, 4),
+        "items": sum(len(m.items) for m in missions),
+        "detoured_legs": route.detoured_legs,
+        "solver": route.solver,
+        "drones": route.drones,
+        "litres": r(float(route.dose_l.sum())),
+        "clearance_m": route.clearance_m,
+        "home": {
+            "lat_deg": inputs.terrain.origin.lat_deg,
+            "lon_deg": inputs.terrain.origin.lon_deg,
+            "ground_amsl_m": r(inputs.terrain.origin.alt_m, 2),
+        },
+        "missions": [str(p) for p in paths],
+    }
+
+
+def plan(request: PlanRequest) -> PlanResult:
+    """Plan without writing anything."""
+    inputs = load_inputs(request)
+    route = plan_route(
+        inputs.terrain, inputs.targets, inputs.obstacles, route_options(request, inputs.terrain)
+    )
+    missions = tuple(
+        mission_for_drone(route, route.sorties_of(k), request, inputs.terrain)
+        for k in range(1, route.drones + 1)
+    )
+    return PlanResult(inputs=inputs, route=route, missions=missions)
+
+
+def plan_files(request: PlanRequest, *, output: Path, report: Path | None = None) -> PlanResult:
+    """Plan and write the mission file(s) (mission-K.plan per drone when K > 1) and report."""
+    if output.suffix.lower() not in (".plan", ".waypoints", ".txt"):
+        raise PlanningError(f"{output}: mission file must end in .plan, .waypoints or .txt")
+    result = plan(request)
+    paths = mission_paths(output, len(result.missions))
+    for mission, path in zip(result.missions, paths, strict=True):
+        write_mission(mission, path)
+    data = plan_report(result.route, result.missions, result.inputs, paths)
+    if report is not None:
+        write_text_atomic(report, json.dumps(data, indent=2) + "\n")
+    return PlanResult(
+        inputs=result.inputs,
+        route=result.route,
+        missions=result.missions,
+        mission_paths=paths,
+        report_path=report,
+        report=data,
+    )
+
+
+def print_summary(result: PlanResult, out: TextIO) -> None:
+    rep = result.report
+    route = result.route
+    out.write(
+        f"planned {rep['targets']} targets, {rep['litres']:.2f} L, with {rep['drones']} drone(s) "
+        f"in {len(route.sorties)} sortie(s), solver {rep['solver']}\n"
+        f"  tour {rep['tour_length_m']:.1f} m straight, {rep['path_length_m']:.1f} m flown "
+        f"({rep['detoured_legs']} legs detoured around terrain/obstacles)\n"
+        f"  planning {rep['planning_time_s']:.2f} s (route {rep['tsp_time_s']:.2f} s, "
+        f"paths {rep['path_time_s']:.2f} s), {rep['items']} mission items\n"
+    )
+    for s in rep["sorties"]:
+        minutes = s["flight_time_s"] / 60.0
+        out.write(
+            f"  drone {s['drone']} trip {s['trip']}: {len(s['targets'])} targets, "
+            f"{s['litres']:.2f} L, {s['length_m']:.0f} m, ~{minutes:.1f} min\n"
+        )
+    for path in result.mission_paths:
+        out.write(f"  wrote {path}\n")
+    if result.report_path is not None:
+        out.write(f"  wrote {result.report_path}\n")

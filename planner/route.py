@@ -1,0 +1,315 @@
+"""plan_route: targets on a terrain -> a Route of sorties (per drone, per trip) and safe legs.
+
+The pipeline reads top to bottom: spraying points above the plants; a voxel grid of the field
+with the clearance grown around terrain and obstacles; the obstacle-aware cost matrix between
+depots (home, refill points) and targets (path lengths, direct where in sight); the sorties
+(TSP, or capacitated / battery-limited / multi-drone routing); the legs of every sortie as
+flyable waypoints checked against the terrain itself.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.errors import CapacityError, PathError, PlanningError, UnreachableTargetError
+from planner.geo import FloatArray, GeoOrigin
+from planner.leg_costs import leg_cost_matrix
+from planner.obstacles import Obstacles
+from planner.paths import flyable_path
+from planner.sorties import SortieProblem, solve_sorties
+from planner.targets import Targets
+from planner.terrain import Terrain
+from planner.voxels import VoxelGrid, voxelize
+
+CLIMB_RATE_M_S = 1.5
+_GRID_MARGIN_M = 12.0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RouteOptions:
+    """What the operator chose. Heights in metres, speed in m/s, times in seconds."""
+
+    spray_height_m: float = 4.0
+    clearance_m: float = 1.0
+    voxel_m: float = 0.5
+    speed_m_s: float = 5.0
+    solver: str = "auto"
+    tank_l: float | None = None
+    pump_l_s: float = 0.2
+    min_hover_s: float = 2.0
+    drones: int = 1
+    objective: str = "makespan"
+    max_sortie_s: float | None = None
+    refill_enu: tuple[tuple[float, float], ...] = ()
+    seed: int = 0
+    time_limit_s: float | None = None
+    max_segment_m: float = 15.0
+    search: str = "theta"
+
+    def __post_init__(self) -> None:
+        checks = {
+            "spray height": self.spray_height_m > 0,
+            "clearance": self.clearance_m >= 0,
+            "voxel size": self.voxel_m > 0,
+            "speed": self.speed_m_s > 0,
+            "pump rate": self.pump_l_s > 0,
+            "maximum segment": self.max_segment_m > 0,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise PlanningError(f"{name} must be positive (clearance may be 0)")
+        if self.clearance_m >= self.spray_height_m:
+            raise PlanningError(
+                f"clearance {self.clearance_m} m must be below the spray height "
+                f"{self.spray_height_m} m, or no spraying waypoint is safe"
+            )
+        if self.drones < 1:
+            raise CapacityError(f"number of drones must be at least 1, got {self.drones}")
+        if self.solver not in ("auto", "ga", "nn"):
+            raise PlanningError(f"unknown solver {self.solver!r} (use auto, ga or nn)")
+        if self.tank_l is not None and not self.tank_l > 0:
+            raise CapacityError(f"tank capacity must be > 0 litres, got {self.tank_l}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Leg:
+    """One leg: path_enu (k, 3) from its start to its end point, both included."""
+
+    start: str
+    end: str
+    path_enu: FloatArray
+    detoured: bool
+
+    @property
+    def length_m(self) -> float:
+        return float(np.linalg.norm(np.diff(self.path_enu, axis=0), axis=1).sum())
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RouteSortie:
+    """One trip of one drone: from a depot over its targets (in order) to a depot."""
+
+    drone: int
+    trip: int
+    target_ids: tuple[str, ...]
+    target_index: tuple[int, ...]
+    litres: float
+    legs: tuple[Leg, ...]
+    flight_time_s: float
+    start_depot: int = 0
+    end_depot: int = 0
+
+    @property
+    def length_m(self) -> float:
+        return float(sum(leg.length_m for leg in self.legs))
+
+    def track_enu(self) -> FloatArray:
+        """(k, 3) every waypoint of the trip in order."""
+        parts = [self.legs[0].path_enu] + [leg.path_enu[1:] for leg in self.legs[1:]]
+        return np.vstack(parts)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Route:
+    """A planned route. spray_points_enu (n, 3): the waypoint over each target (targets order);
+    depots_enu (d, 3): home (0) and refill points at flight height; hover_s (n,)."""
+
+    origin: GeoOrigin
+    home_enu: FloatArray
+    target_ids: tuple[str, ...]
+    spray_points_enu: FloatArray
+    hover_s: FloatArray
+    dose_l: FloatArray
+    depots_enu: FloatArray
+    sorties: tuple[RouteSortie, ...]
+    solver: str
+    tour_length_m: float
+    tsp_time_s: float
+    path_time_s: float
+    planning_time_s: float
+    clearance_m: float
+    speed_m_s: float
+    takeoff_alt_m: float
+    grid: VoxelGrid | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def path_length_m(self) -> float:
+        return float(sum(s.length_m for s in self.sorties))
+
+    @property
+    def detoured_legs(self) -> int:
+        return sum(leg.detoured for s in self.sorties for leg in s.legs)
+
+    @property
+    def drones(self) -> int:
+        return max(s.drone for s in self.sorties)
+
+    def all_points_enu(self) -> FloatArray:
+        return np.vstack([s.track_enu() for s in self.sorties])
+
+    def sorties_of(self, drone: int) -> tuple[RouteSortie, ...]:
+        return tuple(s for s in self.sorties if s.drone == drone)
+
+
+def _depots(terrain: Terrain, home_enu: FloatArray, options: RouteOptions) -> FloatArray:
+    xy = np.vstack([home_enu[None, :2], np.asarray(options.refill_enu, dtype=float).reshape(-1, 2)])
+    ground = terrain.height_at(xy)
+    if not np.isfinite(ground).all():
+        bad = int(np.nonzero(~np.isfinite(ground))[0][0])
+        where = "home" if bad == 0 else f"refill point {bad}"
+        raise PlanningError(f"{where} is outside the DEM")
+    return np.column_stack([xy, ground + options.spray_height_m])
+
+
+def _grid_for(
+    points: FloatArray, terrain: Terrain, obstacles: Obstacles, options: RouteOptions
+) -> VoxelGrid:
+    lo = points[:, :2].min(axis=0) - _GRID_MARGIN_M
+    hi = points[:, :2].max(axis=0) + _GRID_MARGIN_M
+    tb = terrain.bounds
+    area = (max(lo[0], tb[0]), max(lo[1], tb[1]), min(hi[0], tb[2]), min(hi[1], tb[3]))
+    top = float(points[:, 2].max()) + max(10.0, 3.0 * options.spray_height_m)
+    return voxelize(
+        terrain,
+        obstacles,
+        voxel_m=options.voxel_m,
+        clearance_h_m=options.clearance_m,
+        clearance_v_m=options.clearance_m,
+        area_enu=area,
+        top_m=top,
+    )
+
+
+def _check_free(
+    grid: VoxelGrid, points: FloatArray, names: list[str], options: RouteOptions
+) -> None:
+    free = grid.is_free(points)
+    if not free.all():
+        bad = [names[i] for i in np.nonzero(~free)[0]]
+        raise PathError(
+            f"spraying waypoint {options.spray_height_m} m above {', '.join(bad[:5])} is within "
+            f"{options.clearance_m} m of terrain or an obstacle: raise --spray-height or lower "
+            "--clearance"
+        )
+
+
+def plan_route(
+    terrain: Terrain,
+    targets: Targets,
+    obstacles: Obstacles,
+    options: RouteOptions,
+    *,
+    home_enu: npt.ArrayLike = (0.0, 0.0),
+) -> Route:
+    """Plan the whole spraying route over targets; see the module docstring for the steps."""
+    t_start = time.perf_counter()
+    n = len(targets)
+    if n < 1:
+        raise PlanningError("no targets to plan")
+    home_xy = np.asarray(home_enu, dtype=np.float64).reshape(-1)[:2]
+    home_ground = float(terrain.height_at(home_xy))
+    if not math.isfinite(home_ground):
+        raise PlanningError("home is outside the DEM")
+    home = np.array([home_xy[0], home_xy[1], home_ground])
+    depots = _depots(terrain, home, options)
+    spray = targets.points_enu + np.array([0.0, 0.0, options.spray_height_m])
+    hover = np.maximum(options.min_hover_s, targets.dose_l / options.pump_l_s)
+    nodes = np.vstack([depots, spray])
+    names = ["home"] + [f"refill {k}" for k in range(1, len(depots))] + list(targets.ids)
+
+    t_path = time.perf_counter()
+    grid = _grid_for(nodes, terrain, obstacles, options)
+    _check_free(grid, nodes, names, options)
+    costs = leg_cost_matrix(grid, nodes, method=options.search)
+    path_time = time.perf_counter() - t_path
+    unreachable = [names[i] for i in range(len(nodes)) if not np.isfinite(costs.lengths_m[0, i])]
+    if unreachable:
+        raise UnreachableTargetError(
+            f"no safe path from home to {', '.join(unreachable[:5])}"
+            + (f" and {len(unreachable) - 5} more" if len(unreachable) > 5 else "")
+        )
+
+    t_tsp = time.perf_counter()
+    plan = solve_sorties(
+        SortieProblem(
+            cost_m=costs.lengths_m,
+            n_depots=len(depots),
+            demand_l=targets.dose_l,
+            tank_l=options.tank_l,
+            speed_m_s=options.speed_m_s,
+            service_s=hover,
+            max_sortie_s=options.max_sortie_s,
+            n_drones=options.drones,
+            objective=options.objective if options.drones > 1 else "distance",
+            tsp_method=options.solver,
+        ),
+        seed=options.seed,
+        time_limit_s=options.time_limit_s,
+    )
+    tsp_time = time.perf_counter() - t_tsp
+
+    t_legs = time.perf_counter()
+    d = len(depots)
+    sorties: list[RouteSortie] = []
+    trips: dict[int, int] = {}
+    for sortie in plan.sorties:
+        stops = [sortie.start_depot, *(d + t for t in sortie.targets), sortie.end_depot]
+        legs = []
+        for a, b in zip(stops[:-1], stops[1:], strict=True):
+            raw = costs.path(a, b)
+            path = flyable_path(
+                raw,
+                terrain=terrain,
+                grid=grid,
+                obstacles=obstacles,
+                clearance_m=options.clearance_m,
+                max_segment_m=options.max_segment_m,
+            )
+            legs.append(Leg(start=names[a], end=names[b], path_enu=path, detoured=len(raw) > 2))
+        trips[sortie.drone] = trips.get(sortie.drone, 0) + 1
+        length = sum(leg.length_m for leg in legs)
+        climb = 2.0 * options.spray_height_m / CLIMB_RATE_M_S
+        sorties.append(
+            RouteSortie(
+                drone=sortie.drone + 1,
+                trip=trips[sortie.drone],
+                target_ids=tuple(targets.ids[t] for t in sortie.targets),
+                target_index=tuple(int(t) for t in sortie.targets),
+                litres=float(targets.dose_l[list(sortie.targets)].sum()),
+                legs=tuple(legs),
+                flight_time_s=length / options.speed_m_s
+                + float(hover[list(sortie.targets)].sum())
+                + climb,
+                start_depot=sortie.start_depot,
+                end_depot=sortie.end_depot,
+            )
+        )
+    path_time += time.perf_counter() - t_legs
+    tour = 0.0
+    for sortie in plan.sorties:
+        stops = [sortie.start_depot, *(d + t for t in sortie.targets), sortie.end_depot]
+        tour += float(np.linalg.norm(np.diff(nodes[stops], axis=0), axis=1).sum())
+    return Route(
+        origin=terrain.origin,
+        home_enu=home,
+        target_ids=targets.ids,
+        spray_points_enu=spray,
+        hover_s=hover,
+        dose_l=targets.dose_l,
+        depots_enu=depots,
+        sorties=tuple(sorties),
+        solver=plan.solver,
+        tour_length_m=tour,
+        tsp_time_s=tsp_time,
+        path_time_s=path_time,
+        planning_time_s=time.perf_counter() - t_start,
+        clearance_m=options.clearance_m,
+        speed_m_s=options.speed_m_s,
+        takeoff_alt_m=options.spray_height_m,
+        grid=grid,
+    )
