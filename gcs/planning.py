@@ -21,7 +21,7 @@ from planner.errors import PlanningError
 from planner.geo import geodetic_to_enu
 from planner.obstacles import Obstacles, read_obstacles
 from planner.route import Route, RouteOptions, RouteSortie, plan_route
-from planner.targets import TargetSet, Targets, locate_targets, read_targets
+from planner.targets import Targets, TargetSet, locate_targets, read_targets
 from planner.terrain import Terrain, load_dem
 
 _HOME_OFFSET_M = 5.0

@@ -8,14 +8,14 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import LightSource  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import LightSource
 
-from planner.atomic import atomic_path  # noqa: E402
-from planner.obstacles import Obstacles  # noqa: E402
-from planner.route import Route  # noqa: E402
-from planner.terrain import Terrain  # noqa: E402
+from planner.atomic import atomic_path
+from planner.obstacles import Obstacles
+from planner.route import Route
+from planner.terrain import Terrain
 
 _COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
 

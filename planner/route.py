@@ -9,6 +9,7 @@ flyable waypoints checked against the terrain itself.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -260,7 +261,7 @@ def plan_route(
     for sortie in plan.sorties:
         stops = [sortie.start_depot, *(d + t for t in sortie.targets), sortie.end_depot]
         legs = []
-        for a, b in zip(stops[:-1], stops[1:], strict=True):
+        for a, b in itertools.pairwise(stops):
             raw = costs.path(a, b)
             path = flyable_path(
                 raw,
