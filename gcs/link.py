@@ -32,6 +32,7 @@ from gcs.transfer import (
 __all__ = [
     "Link",
     "Progress",
+    "Timing",
     "UploadResult",
     "VehicleInfo",
     "download",
@@ -62,6 +63,22 @@ def parse_signing_key(key_hex: str) -> bytes:
     if len(key) != 32:
         raise LinkError(f"the signing key must be 32 bytes (64 hex digits), got {len(key)} bytes")
     return key
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Timing:
+    """Transfer timeouts (s) and retries in a row; the defaults are the protocol's."""
+
+    ack_timeout_s: float = 1.5
+    item_timeout_s: float = 0.25
+    retries: int = 5
+    attempts: int = 3  # whole transfers tried when one times out (downloads resume)
+
+    def __post_init__(self) -> None:
+        if self.ack_timeout_s <= 0 or self.item_timeout_s <= 0 or self.retries < 0:
+            raise LinkError("transfer timeouts must be > 0 and retries >= 0")
+        if self.attempts < 1:
+            raise LinkError("at least one transfer attempt is needed")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -206,14 +223,17 @@ class Link:
         if transfer.error is not None:
             raise transfer.error
 
-    def config(self, mission_type: int = 0, *, retries: int = 5) -> TransferConfig:
+    def config(self, mission_type: int = 0, *, timing: Timing | None = None) -> TransferConfig:
         if self.vehicle is None:
             raise LinkError("no vehicle yet: call wait_vehicle() first")
+        timing = timing or Timing()
         return TransferConfig(
             target_system=self.vehicle.system_id,
             target_component=self.vehicle.component_id,
             mission_type=mission_type,
-            retries=retries,
+            ack_timeout_s=timing.ack_timeout_s,
+            item_timeout_s=timing.item_timeout_s,
+            retries=timing.retries,
         )
 
 
@@ -241,15 +261,15 @@ def _download_list(
     link: Link,
     mission_type: int,
     *,
-    retries: int,
-    attempts: int,
+    timing: Timing,
     progress: Callable[[int, int], None] | None,
     cancel: threading.Event | None,
 ) -> tuple[MissionItem, ...]:
     known: dict[int, MissionItem] = {}
+    attempts = timing.attempts
     for attempt in range(1, attempts + 1):
         transfer = DownloadTransfer(
-            link.config(mission_type, retries=retries), mav=link.mav, known=known
+            link.config(mission_type, timing=timing), mav=link.mav, known=known
         )
         transfer.progress = progress
         try:
@@ -266,51 +286,45 @@ def _download_list(
 def download_mission(
     link: Link,
     *,
-    retries: int = 5,
-    attempts: int = 3,
+    timing: Timing | None = None,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
     fence_and_rally: bool = True,
 ) -> Mission:
-    """Download mission (and fence, rally) lists over an open link with a known vehicle."""
+    """Download mission (and fence, rally) lists over an open link."""
     vehicle = link.vehicle or link.wait_vehicle()
+    timing = timing or Timing()
 
     def report(done: int, total: int) -> None:
         if progress is not None:
             progress("download", done, total)
 
-    lists = [
-        _download_list(link, 0, retries=retries, attempts=attempts, progress=report, cancel=cancel)
-    ]
+    lists = [_download_list(link, 0, timing=timing, progress=report, cancel=cancel)]
     for mission_type in (1, 2) if fence_and_rally else ():
         try:
             lists.append(
-                _download_list(
-                    link,
-                    mission_type,
-                    retries=retries,
-                    attempts=attempts,
-                    progress=None,
-                    cancel=cancel,
-                )
+                _download_list(link, mission_type, timing=timing, progress=None, cancel=cancel)
             )
         except TransferError as exc:  # many vehicles have no fence or rally support
             log.info("no %s list: %s", ("fence", "rally")[mission_type - 1], exc)
             lists.append(())
     while len(lists) < 3:
         lists.append(())
-    if vehicle.firmware != "ardupilot" and not lists[0]:
-        raise TransferError("the vehicle holds no mission")
+    if not lists[0]:
+        if vehicle.firmware == "ardupilot":
+            raise TransferError("the vehicle sent an empty mission list without its home item")
+        return Mission(
+            items=(), home_lat_deg=0.0, home_lon_deg=0.0, home_alt_m=0.0,
+            firmware=vehicle.firmware, vehicle_type=vehicle.vehicle_type,
+            fence=lists[1], rally=lists[2],
+        )  # fmt: skip
     return mission_from_wire(
         lists[0],
         firmware=vehicle.firmware,
         fence=lists[1],
         rally=lists[2],
         vehicle_type=vehicle.vehicle_type,
-    ) if lists[0] else Mission(
-        items=(), home_lat_deg=0.0, home_lon_deg=0.0, home_alt_m=0.0,
-        firmware=vehicle.firmware, vehicle_type=vehicle.vehicle_type,
-    )  # fmt: skip
+    )
 
 
 def _wire(mission: Mission, firmware: str) -> tuple[MissionItem, ...]:
@@ -322,8 +336,7 @@ def upload_mission(
     link: Link,
     mission: Mission,
     *,
-    retries: int = 5,
-    attempts: int = 3,
+    timing: Timing | None = None,
     verify: bool = True,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
@@ -334,22 +347,21 @@ def upload_mission(
     seq 0. Raises TransferRejectedError / TransferTimeoutError / VerifyError.
     """
     vehicle = link.vehicle or link.wait_vehicle()
+    timing = timing or Timing()
     lists = [(0, _wire(mission, vehicle.firmware))]
     lists += [(t, items) for t, items in ((1, mission.fence), (2, mission.rally)) if items]
     started = time.monotonic()
     attempt = 1
     for mission_type, items in lists:
-        for attempt in range(1, attempts + 1):
-            transfer = UploadTransfer(
-                items, link.config(mission_type, retries=retries), mav=link.mav
-            )
+        for attempt in range(1, timing.attempts + 1):
+            transfer = UploadTransfer(items, link.config(mission_type, timing=timing), mav=link.mav)
             if progress is not None and mission_type == 0:
                 transfer.progress = lambda done, total: progress("upload", done, total)
             try:
                 link.run(transfer, cancel=cancel)
                 break
             except TransferTimeoutError:
-                if attempt == attempts:
+                if attempt == timing.attempts:
                     raise
                 log.info("upload attempt %d timed out; starting again", attempt)
     uploaded = time.monotonic()
@@ -360,8 +372,7 @@ def upload_mission(
         )  # fmt: skip
     back = download_mission(
         link,
-        retries=retries,
-        attempts=attempts,
+        timing=timing,
         progress=(lambda _s, d, t: progress("verify", d, t)) if progress else None,
         cancel=cancel,
         fence_and_rally=bool(mission.fence or mission.rally),
@@ -395,14 +406,14 @@ def upload(
     *,
     signing_key: bytes | None = None,
     timeout_s: float = 10.0,
-    retries: int = 5,
+    timing: Timing | None = None,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
 ) -> UploadResult:
     """Open `url`, wait for the vehicle (`timeout_s`), upload `mission` and verify it."""
     with Link(url, signing_key=signing_key) as link:
         link.wait_vehicle(timeout_s)
-        return upload_mission(link, mission, retries=retries, progress=progress, cancel=cancel)
+        return upload_mission(link, mission, timing=timing, progress=progress, cancel=cancel)
 
 
 def download(
@@ -410,11 +421,11 @@ def download(
     *,
     signing_key: bytes | None = None,
     timeout_s: float = 10.0,
-    retries: int = 5,
+    timing: Timing | None = None,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
 ) -> Mission:
     """Open `url`, wait for the vehicle (`timeout_s`) and download its mission."""
     with Link(url, signing_key=signing_key) as link:
         link.wait_vehicle(timeout_s)
-        return download_mission(link, retries=retries, progress=progress, cancel=cancel)
+        return download_mission(link, timing=timing, progress=progress, cancel=cancel)

@@ -61,6 +61,8 @@ class AutopilotConfig:
     spray_relay: int = 0
     spray_rate_l_s: float = 0.05
     mission_capacity: int = 1000
+    mission_item_timeout_s: float = 0.25  # re-request a lost item after this (wall clock)
+    mission_retries: int = 20
 
     def __post_init__(self) -> None:
         if not (1 <= self.system_id <= 255 and 0 <= self.component_id <= 255):
@@ -95,6 +97,8 @@ class Autopilot:
         self.server = MissionServer(
             mav=self.mav,
             capacity=self.config.mission_capacity,
+            item_timeout_s=self.config.mission_item_timeout_s,
+            retries=self.config.mission_retries,
             home=lambda: (self.home.lat_deg, self.home.lon_deg, self.home.alt_m),
             on_change=self._mission_changed,
         )

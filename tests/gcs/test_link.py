@@ -1,0 +1,132 @@
+"""The link and the SITL over real loopback sockets (UDP and TCP, free ports)."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+from sitl_helpers import free_tcp_port, free_udp_port, running_sitl, survey
+
+from gcs.cli import main
+from gcs.errors import LinkError, TransferRejectedError, VerifyError
+from gcs.link import Link, download, download_mission, parse_signing_key, upload, upload_mission
+from gcs.mission import Mission, MissionItem
+from gcs.mission_io import read_plan, write_plan
+
+KEY_HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
+
+
+def test_upload_verify_download_over_udp() -> None:
+    port = free_udp_port()
+    mission = survey(40)
+    stages: dict[str, tuple[int, int]] = {}
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        result = upload(
+            f"udpout:127.0.0.1:{port}", mission,
+            progress=lambda s, d, t: stages.__setitem__(s, (d, t)),
+        )  # fmt: skip
+        assert result.vehicle.firmware == "ardupilot" and result.vehicle.system_id == 1
+        assert result.wire_items == 41  # home at seq 0
+        assert stages["upload"] == (41, 41) and stages["verify"] == (41, 41)
+        assert len(sitl.ap.server.lists[0]) == 41
+        back = download(f"udpout:127.0.0.1:{port}")
+    assert back.matches(mission)
+    assert back.home_lat_deg == pytest.approx(45.0) and back.firmware == "ardupilot"
+
+
+def test_sitl_sending_to_a_listening_gcs_and_tcp() -> None:
+    port = free_udp_port()
+    with running_sitl(f"udpout:127.0.0.1:{port}"):
+        back = upload(f"udpin:127.0.0.1:{port}", survey(10)).downloaded
+        assert len(back.items) == 10
+    tport = free_tcp_port()
+    with running_sitl(f"tcpin:127.0.0.1:{tport}"):
+        time.sleep(0.2)
+        assert len(upload(f"tcp:127.0.0.1:{tport}", survey(12)).downloaded.items) == 12
+
+
+def test_rejected_upload_is_typed_and_keeps_the_old_mission() -> None:
+    port = free_udp_port()
+    bad = Mission(
+        items=(MissionItem.takeoff(10.0), MissionItem(command=31000, lat_deg=45.0, lon_deg=7.6)),
+        home_lat_deg=45.0, home_lon_deg=7.6, home_alt_m=0.0,
+    )  # fmt: skip
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl, Link(f"udpout:127.0.0.1:{port}") as link:
+        link.wait_vehicle(5.0)
+        upload_mission(link, survey(8))
+        with pytest.raises(TransferRejectedError) as info:
+            upload_mission(link, bad)
+        assert info.value.result_name == "MAV_MISSION_UNSUPPORTED"
+        assert len(sitl.ap.server.lists[0]) == 9
+        assert download_mission(link).matches(survey(8))
+
+
+def test_verify_catches_a_vehicle_that_changes_items() -> None:
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl, Link(f"udpout:127.0.0.1:{port}") as link:
+        link.wait_vehicle(5.0)
+        original = type(sitl.ap.server)._on_item
+
+        def corrupt(server, msg, partner, mtype, now_s):  # type: ignore[no-untyped-def]
+            if msg.seq == 3:
+                msg.z += 1.0  # a vehicle that stores a different altitude
+            return original(server, msg, partner, mtype, now_s)
+
+        sitl.ap.server._handlers = {**sitl.ap.server._handlers, "MISSION_ITEM_INT": corrupt}
+        with pytest.raises(VerifyError, match="item 2 differs"):
+            upload_mission(link, survey(8))
+
+
+def test_signing_sitl_refuses_unsigned_and_accepts_signed() -> None:
+    port = free_udp_port()
+    key = parse_signing_key(KEY_HEX)
+    with running_sitl(f"udpin:127.0.0.1:{port}", signing_key=key) as sitl:
+        for signing_key in (None, parse_signing_key("ff" * 32)):  # unsigned, then a wrong key
+            with Link(f"udpout:127.0.0.1:{port}", signing_key=signing_key) as link:
+                answers = []
+                for _ in range(10):
+                    link.heartbeat(time.monotonic() + 10.0 * _)
+                    link.send(link.mav.mission_count_encode(1, 1, 3, 0))
+                    link.send(link.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+                    msg = link.recv(0.05)
+                    if msg is not None and msg.get_type() in ("MISSION_REQUEST_INT", "COMMAND_ACK"):
+                        answers.append(msg)
+                assert answers == []
+        assert sitl.rejected >= 20 and sitl.received == 0
+        assert not sitl.ap.model.armed and not sitl.ap.server.uploading
+        result = upload(f"udpout:127.0.0.1:{port}", survey(6), signing_key=key)
+        assert len(result.downloaded.items) == 6
+        assert sitl.received > 0
+    with pytest.raises(LinkError, match="64 hex"):
+        parse_signing_key("abc")
+
+
+def test_sitl_survives_garbage_datagrams() -> None:
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for payload in (b"", b"\xfd", b"\xfd\xff" + bytes(300), bytes(range(256)) * 4,
+                            b"\xfe\x09\x00\xff\xbe\x00" + bytes(11)):  # fmt: skip
+                s.sendto(payload, ("127.0.0.1", port))
+        time.sleep(0.2)
+        assert sitl._thread is not None and sitl._thread.is_alive()
+        assert len(upload(f"udpout:127.0.0.1:{port}", survey(6)).downloaded.items) == 6
+
+
+def test_cli_upload_download_and_nobody_answering(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    port = free_udp_port()
+    plan = tmp_path / "m.plan"
+    write_plan(survey(20), plan)
+    with running_sitl(f"udpin:127.0.0.1:{port}"):
+        url = f"udpout:127.0.0.1:{port}"
+        assert main(["upload", str(plan), "--connect", url, "--no-progress"]) == 0
+        out = tmp_path / "back.plan"
+        assert main(["download", "--connect", url, "-o", str(out), "--no-progress"]) == 0
+    assert read_plan(out).matches(read_plan(plan))
+    dead = free_udp_port()
+    started = time.monotonic()
+    code = main(["upload", str(plan), "--connect", f"udpout:127.0.0.1:{dead}", "--timeout", "1"])
+    assert code == 2 and time.monotonic() - started < 5.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("gcs upload: no vehicle heartbeat")
