@@ -200,13 +200,15 @@ def control(
     x: FloatArray,
     pos_ref_ned: FloatArray,
     vel_ref_ned: FloatArray,
+    acc_ref_ned: FloatArray,
     yaw_ref_rad: float,
     dt_s: float,
     rotor_out: FloatArray,
     u_out: FloatArray,
 ) -> None:
     """One controller update: rotor speed commands into `rotor_out` (4,), the produced inputs
-    (u1..u4) into `u_out` (4,). `mem` (N_MEM,) holds integrators and the previous rates."""
+    (u1..u4) into `u_out` (4,). `mem` (N_MEM,) holds integrators and the previous rates.
+    The reference is a position, its velocity and its acceleration (feed-forward), NED."""
     g = params[P_G]
     m = params[P_MASS]
     tilt = gains[G_TILT]
@@ -230,8 +232,10 @@ def control(
     evy_b = -spsi * evn + cpsi * eve
     ix_b = cpsi * mem[M_IN] + spsi * mem[M_IE]
     iy_b = -spsi * mem[M_IN] + cpsi * mem[M_IE]
-    ax = gains[G_POS_KP] * ex_b + _clamp(ki * ix_b, -imax, imax) + gains[G_POS_KD] * evx_b
-    ay = gains[G_POS_KP] * ey_b + _clamp(ki * iy_b, -imax, imax) + gains[G_POS_KD] * evy_b
+    afx_b = cpsi * acc_ref_ned[0] + spsi * acc_ref_ned[1]
+    afy_b = -spsi * acc_ref_ned[0] + cpsi * acc_ref_ned[1]
+    ax = gains[G_POS_KP] * ex_b + _clamp(ki * ix_b, -imax, imax) + gains[G_POS_KD] * evx_b + afx_b
+    ay = gains[G_POS_KP] * ey_b + _clamp(ki * iy_b, -imax, imax) + gains[G_POS_KD] * evy_b + afy_b
     theta_raw = math.atan2(-ax, g)
     theta_cmd = _clamp(theta_raw, -tilt, tilt)
     phi_raw = math.atan2(ay * math.cos(theta_cmd), g)
@@ -247,6 +251,7 @@ def control(
     ki_z = gains[G_ALT_KI]
     imax_z = gains[G_ALT_IMAX]
     ad = gains[G_ALT_KP] * ed + _clamp(ki_z * mem[M_ID], -imax_z, imax_z) + gains[G_ALT_KD] * evd
+    ad += acc_ref_ned[2]
     cos_tilt = max(math.cos(phi) * math.cos(theta), gains[G_MIN_COS])
     u1 = m * (g - ad) / cos_tilt
     kt = params[P_KT]

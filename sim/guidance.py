@@ -290,8 +290,10 @@ def reference_update(
     leash_m: float,
     pos_ref_out: FloatArray,
     vel_ref_out: FloatArray,
+    acc_ref_out: FloatArray,
 ) -> float:
-    """Advance the reference by dt_s; write its position and velocity; return the pump rate
+    """Advance the reference by dt_s; write its position, velocity and along-path acceleration
+    (the speed profile's slope times the speed); return the pump rate
     (l/s) wanted now. `gs` (N_GS,) is the guidance memory, `wp_min_dist_m` (n,) the closest
     approach so far to each waypoint (updated here)."""
     n = wp_ned.shape[0]
@@ -308,11 +310,13 @@ def reference_update(
         for c in range(3):
             pos_ref_out[c] = wp_ned[n - 1, c]
             vel_ref_out[c] = 0.0
+            acc_ref_out[c] = 0.0
         return 0.0
     if gs[GS_PHASE] == PHASE_HOLD:
         for c in range(3):
             pos_ref_out[c] = wp_ned[k, c]
             vel_ref_out[c] = 0.0
+            acc_ref_out[c] = 0.0
         gs[GS_HOLD] -= dt_s
         rate = wp_spray_l_s[k]
         if gs[GS_HOLD] <= 0.0:
@@ -351,10 +355,15 @@ def reference_update(
     f = (s_new - s_m[j]) / seg if seg > 0.0 else 0.0
     if f > 1.0:
         f = 1.0
+    # along-path acceleration of the profile (dv/ds * v), only while the carrot runs freely
+    acc = 0.0
+    if seg > 0.0 and not at_stop and fade >= 1.0:
+        acc = v * (speed_m_s[j + 1] - speed_m_s[j]) / seg
     for c in range(3):
         d = points[j + 1, c] - points[j, c]
         pos_ref_out[c] = points[j, c] + f * d
         vel_ref_out[c] = 0.0 if at_stop or seg <= 0.0 else v * d / seg
+        acc_ref_out[c] = acc * d / seg if seg > 0.0 else 0.0
     gs[GS_S] = s_new
     gs[GS_SEG] = j
     # the selector: pass through non-stop waypoints, stop ones need the acceptance radius

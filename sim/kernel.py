@@ -1,6 +1,8 @@
 """The compiled inner loop: guidance -> control -> spray/mass -> energy -> RK4 -> contact checks.
 
-`fly` runs n steps of dt without returning to Python; `sim.vehicle.Vehicle` owns the arrays and
+`fly` runs n steps of dt without returning to Python; control and dynamics run every step,
+guidance and the power evaluation every `CF_NAV_EVERY` steps (5 ms at 1 kHz: the reference moves
+on with its velocity in between, and the power is held); `sim.vehicle.Vehicle` owns the arrays and
 calls it from `advance`. Terrain is a regular ENU grid (the planner's Terrain arrays); obstacles
 are the VoxelGrid's `solid` array. Array layouts are documented at the index constants below and
 in sim.state, sim.control and sim.guidance.
@@ -66,7 +68,8 @@ CF_LEASH = 1
 CF_CRASH_SPEED = 2  # contact faster than this (m/s) is a crash
 CF_CRASH_TILT = 3  # contact tilted more than this (rad) is a crash
 CF_FLYAWAY_M = 4  # farther than this from the reference: fly-away
-N_CF = 5
+CF_NAV_EVERY = 5  # guidance (and energy integration) run every this many steps
+N_CF = 6
 
 # Log columns.
 L_T = 0
@@ -191,6 +194,7 @@ def fly(
     (linear interpolation)."""
     pos_ref = np.empty(3)
     vel_ref = np.zeros(3)
+    acc_ref = np.zeros(3)
     rotor = np.zeros(4)
     u = np.zeros(4)
     wind = np.zeros(3)
@@ -199,8 +203,13 @@ def fly(
     n_wind = wind_table.shape[0]
     rows = 0
     crash_tilt_cos = math.cos(cf[CF_CRASH_TILT])
+    nav_every = max(int(cf[CF_NAV_EVERY]), 1)
+    nav_dt = nav_every * dt_s
     done = 0
+    guided_pump = 0.0
+    power = 0.0
     for it in range(n_steps):
+        nav_tick = it % nav_every == 0
         # wind at this instant
         fw = (vs[VS_T] - t_start) / wind_dt_s
         iw = int(fw)
@@ -211,14 +220,20 @@ def fly(
             tw = fw - iw
             for c in range(3):
                 wind[c] = wind_table[iw, c] * (1.0 - tw) + wind_table[iw + 1, c] * tw
-        guided_pump = 0.0
         if vs[VS_ARMED] > 0.0:
-            if vs[VS_MODE] == MODE_PATH:
+            if vs[VS_MODE] == MODE_PATH and not nav_tick:
+                for c in range(3):  # between guidance updates the reference moves on
+                    pos_ref[c] += vel_ref[c] * dt_s
+            elif vs[VS_MODE] == MODE_PATH:
                 guided_pump = reference_update(
                     points, s_m, speed_m_s, wp_ned, wp_s_m, wp_accept_m, wp_hold_s,
                     wp_spray_l_s, wp_stop, wp_next_stop, wp_min_dist_m, gs, x,
-                    dt_s, cf[CF_CREEP], cf[CF_LEASH], pos_ref, vel_ref,
+                    nav_dt, cf[CF_CREEP], cf[CF_LEASH], pos_ref, vel_ref, acc_ref,
                 )  # fmt: skip
+                # the reference was advanced to the end of this guidance period: start it
+                # where it was at the beginning and let it move on step by step
+                for c in range(3):
+                    pos_ref[c] -= vel_ref[c] * (nav_dt - dt_s)
                 if vs[VS_YAW_MODE] > 0.0 and gs[GS_PHASE] == PHASE_FOLLOW:
                     k = int(gs[GS_K])
                     dn = wp_ned[k, 0] - x[0]
@@ -230,6 +245,7 @@ def fly(
                 pos_ref[1] = vs[VS_HOLD_E]
                 pos_ref[2] = vs[VS_HOLD_D]
                 vel_ref[:] = 0.0
+                acc_ref[:] = 0.0
             idle = vs[VS_ON_GROUND] > 0.0 and pos_ref[2] > x[2] - 0.2
             if idle:
                 for i in range(4):
@@ -237,10 +253,13 @@ def fly(
                 mem[:6] = 0.0
                 u[:] = 0.0
             else:
-                control(params, gains, mem, x, pos_ref, vel_ref, vs[VS_YAW_REF], dt_s, rotor, u)
+                control(
+                    params, gains, mem, x, pos_ref, vel_ref, acc_ref, vs[VS_YAW_REF], dt_s, rotor, u
+                )
         else:
             rotor[:] = 0.0
             u[:] = 0.0
+            guided_pump = 0.0
             for c in range(3):
                 pos_ref[c] = x[c]
         # spraying drains the tank: mass and inertia follow
@@ -259,7 +278,8 @@ def fly(
             params[P_JZZ] = af[AF_JZZ] + liquid * af[AF_GYR2]
         rk4_inplace(params, x, rotor, dt_s, wind, scratch)
         if vs[VS_ARMED] > 0.0:
-            power = electrical_power_w(eparams, params, x, wind, pump > 0.0)
+            if nav_tick:
+                power = electrical_power_w(eparams, params, x, wind, pump > 0.0)
             vs[VS_POWER_W] = power
             vs[VS_ENERGY_J] += power * dt_s
         else:

@@ -61,6 +61,7 @@ from sim.kernel import (
     CF_CREEP,
     CF_FLYAWAY_M,
     CF_LEASH,
+    CF_NAV_EVERY,
     MODE_HOLD,
     MODE_PATH,
     N_AF,
@@ -140,6 +141,7 @@ class Vehicle:
         crash_tilt_deg: float = 35.0,
         flyaway_m: float = 30.0,
         yaw_to_waypoint: bool = False,
+        nav_period_s: float = 0.005,
     ) -> None:
         if not (0.0 < dt_s <= 0.02):
             raise SimulationError(f"time step must be in (0, 0.02] s, got {dt_s}")
@@ -190,6 +192,7 @@ class Vehicle:
         self._cf[CF_CRASH_SPEED] = crash_speed_m_s
         self._cf[CF_CRASH_TILT] = math.radians(crash_tilt_deg)
         self._cf[CF_FLYAWAY_M] = flyaway_m
+        self._cf[CF_NAV_EVERY] = max(1, round(nav_period_s / self.dt_s))
         self.yaw_to_waypoint = yaw_to_waypoint
         self._path: GuidancePath | None = None
         self._wp_min = np.zeros(0)
