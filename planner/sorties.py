@@ -161,8 +161,9 @@ def solve_sorties(
         )
     best: SortiePlan | None = None
     warm: list[Trip] = []
+    memo: dict[object, Trip] = {}
     for seq in (seq0, seq0[::-1].copy()):
-        trips, plans = _plans_for(problem, seq, seed)
+        trips, plans = _plans_for(problem, seq, seed, memo)
         if not warm or _total(problem, trips) < _total(problem, warm):
             warm = trips
         for plan in plans:
@@ -173,7 +174,8 @@ def solve_sorties(
     if use_pyvrp:
         found = pyvrp_trips(problem, warm, seed=seed, time_limit_s=time_limit_s)
         if found is not None and _feasible(problem, found):
-            plan = _deal_blocks(problem, [_polish(problem, t, seed) for t in found], "pyvrp")
+            polished = [_polish(problem, t, seed, memo) for t in found]
+            plan = _deal_blocks(problem, polished, "pyvrp")
             if _key(problem, plan) < _key(problem, best):
                 best = plan
     return replace(best, solver=f"{tour.method}+{best.solver}")
@@ -218,11 +220,11 @@ def _split(problem: SortieProblem, seq: IntArray, a: int, b: int) -> list[Trip]:
 
 
 def _plans_for(
-    problem: SortieProblem, seq: IntArray, seed: int
+    problem: SortieProblem, seq: IntArray, seed: int, memo: dict[object, Trip]
 ) -> tuple[list[Trip], list[SortiePlan]]:
     """The distance split of ``seq`` and the plans made from it."""
     n = seq.shape[0]
-    trips = [_polish(problem, t, seed) for t in _split(problem, seq, 0, n)]
+    trips = [_polish(problem, t, seed, memo) for t in _split(problem, seq, 0, n)]
     plans = [_deal_blocks(problem, trips, "split")]
     if problem.objective == "makespan" and problem.n_drones > 1:
         demand, service = _arrays(problem, seq)
@@ -235,7 +237,7 @@ def _plans_for(
         seconds = metres / problem.speed_m_s + (cum[None, :] - cum[:, None])
         cuts = min_max_partition(seconds, problem.n_drones)
         per_drone = [
-            [_polish(problem, t, seed) for t in _split(problem, seq, int(a), int(b))]
+            [_polish(problem, t, seed, memo) for t in _split(problem, seq, int(a), int(b))]
             for a, b in itertools.pairwise(cuts)
         ]
         plans.append(_assemble(problem, per_drone, "split+partition"))
@@ -262,11 +264,20 @@ def _feasible(problem: SortieProblem, trips: list[Trip]) -> bool:
     return where == 0
 
 
-def _polish(problem: SortieProblem, trip: Trip, seed: int) -> Trip:
-    """Re-optimise the order inside a round trip (same start and end depot)."""
+def _polish(problem: SortieProblem, trip: Trip, seed: int, memo: dict[object, Trip]) -> Trip:
+    """Re-optimise the order inside a round trip (same start and end depot); ``memo`` keeps
+    the sorties already polished in this solve. The whole giant tour is left as it is."""
     start, end, nodes = trip
-    if start != end or nodes.shape[0] < 3:
+    if start != end or nodes.shape[0] < 3 or nodes.shape[0] == problem.n_targets:
         return trip
+    key = (start, frozenset(nodes.tolist()))
+    if key in memo:
+        return memo[key]
+    memo[key] = _polished(problem, start, end, nodes, seed)
+    return memo[key]
+
+
+def _polished(problem: SortieProblem, start: int, end: int, nodes: IntArray, seed: int) -> Trip:
     sub = np.concatenate(([start], nodes))
     method = problem.tsp_method
     tour = tsp.solve(problem.cost_m[np.ix_(sub, sub)], method=method, seed=seed, is_cost=True)

@@ -184,7 +184,7 @@ def _genetic(cost: FloatArray, seed: int, deadline: float | None, *, nn_seed: bo
 
 def ils_iterations(n: int) -> int:
     """Default kick budget of the ILS for n cities (sized to the targets on a 2-core laptop)."""
-    return int(min(max(100 * n, 5_000), 150_000))
+    return int(min(max(100 * n, 1_000), 150_000))
 
 
 def _iterated_local_search(cost: FloatArray, seed: int, deadline: float | None) -> IntArray:
