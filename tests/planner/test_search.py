@@ -8,6 +8,7 @@ longer than A*.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -72,7 +73,7 @@ def segment_hits(occ: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
 def path_ok(occ: np.ndarray, path: np.ndarray, start, goal) -> bool:
     assert path.ndim == 2 and path.shape[1] == 3
     assert tuple(path[0]) == tuple(start) and tuple(path[-1]) == tuple(goal)
-    return not any(segment_hits(occ, u, w) for u, w in zip(path[:-1], path[1:], strict=True))
+    return not any(segment_hits(occ, u, w) for u, w in itertools.pairwise(path))
 
 
 # ---------------------------------------------------------------- scenarios
