@@ -1,0 +1,45 @@
+"""`gcs tui [--dem DEM] [--targets FILE] [--obstacles GEOJSON]`: the operator's terminal UI.
+
+Without --dem and --targets it opens with the demo vineyard loaded (written to a temporary
+folder). Keys: p plan, s save, v validate, u upload, d demo, q quit.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    parser = subparsers.add_parser(
+        "tui", help="terminal UI: plan, save, validate, upload", description=__doc__
+    )
+    parser.add_argument("--dem", type=Path, help="DEM GeoTIFF (any CRS)")
+    parser.add_argument("--targets", type=Path, help="plants to treat: CSV or GeoJSON points")
+    parser.add_argument("--obstacles", type=Path, help="GeoJSON of rows, buildings, trees ...")
+    parser.add_argument("--home", default="", metavar="LAT,LON", help="launch point")
+    parser.add_argument(
+        "-o",
+        "--output",
+        default="mission.plan",
+        metavar="MISSION.plan",
+        help="mission file the Save action writes (default mission.plan)",
+    )
+    parser.add_argument(
+        "--connect",
+        default="udpin:0.0.0.0:14550",
+        metavar="URL",
+        help="vehicle connection for Upload (default udpin:0.0.0.0:14550)",
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs.tui.app import SprayGcsApp
+
+    app = SprayGcsApp(
+        dem=args.dem, targets=args.targets, obstacles=args.obstacles, home=args.home,
+        mission_path=args.output, connect=args.connect,
+    )  # fmt: skip
+    app.run()
+    return int(app.return_code or 0)

@@ -1,0 +1,317 @@
+"""SprayGcsApp: the operator's one screen (inputs, parameters, map, sorties, save/validate/upload).
+
+Attributes down, messages up: the app owns the state (the loaded inputs, the last plan), runs
+every blocking job (reading files, planning, validation, pymavlink) in a thread worker, and the
+worker reports with a message; the handlers set widget attributes. Typed errors (PlanningError,
+GcsError) end up as one-line error notifications, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+import threading
+from pathlib import Path
+from typing import ClassVar
+
+from textual import work
+from textual.app import App, ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.widgets import Button, Footer, Header, Label
+
+from gcs.errors import GcsError
+from gcs.tui import jobs
+from gcs.tui.messages import InputsLoaded, PlanFinished, TaskFailed, TaskFinished, TaskProgress
+from gcs.tui.params import plan_request
+from gcs.tui.validation import validate_text, validation_available
+from gcs.tui.widgets.actions_panel import ActionsPanel
+from gcs.tui.widgets.field_map import FieldMap
+from gcs.tui.widgets.inputs_form import InputsForm
+from gcs.tui.widgets.params_form import ParamsForm
+from gcs.tui.widgets.plan_summary import PlanSummary, totals_text
+from planner.errors import PlanningError
+
+log = logging.getLogger(__name__)
+OPERATOR_ERRORS = (PlanningError, GcsError, OSError)
+
+
+class SprayGcsApp(App[int]):
+    """`gcs tui`. With no DEM/targets given it starts with the demo vineyard loaded."""
+
+    CSS_PATH = "app.tcss"
+    TITLE = "spray-gcs"
+    AUTO_FOCUS = None
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("p", "plan", "plan"),
+        Binding("s", "save", "save"),
+        Binding("v", "validate", "validate"),
+        Binding("u", "upload", "upload"),
+        Binding("d", "demo", "demo"),
+        Binding("c", "cancel", "cancel transfer"),
+        Binding("escape", "leave_field", "leave field", show=False),
+        Binding("q", "quit", "quit"),
+    ]
+
+    def __init__(
+        self,
+        *,
+        dem: Path | None = None,
+        targets: Path | None = None,
+        obstacles: Path | None = None,
+        home: str = "",
+        mission_path: str = "mission.plan",
+        connect: str = "udpin:0.0.0.0:14550",
+    ) -> None:
+        super().__init__()
+        self._initial = {
+            "dem": str(dem or ""), "targets": str(targets or ""),
+            "obstacles": str(obstacles or ""), "home": home,
+        }  # fmt: skip
+        self._mission_path = mission_path
+        self._connect = connect
+        self._demo_dir: tempfile.TemporaryDirectory[str] | None = None
+        self._cancel = threading.Event()
+        self.inputs_loaded: InputsLoaded | None = None
+        self.planned: jobs.Planned | None = None
+        self.busy: set[str] = set()
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        with Horizontal(id="body"):
+            with VerticalScroll(id="side"):
+                yield Label("Inputs", classes="section")
+                yield InputsForm(self._initial, id="inputs")
+                yield Label("Planning", classes="section")
+                yield ParamsForm(id="params")
+                yield Label("Mission", classes="section")
+                yield ActionsPanel(
+                    mission_path=self._mission_path, connect=self._connect, id="actions"
+                )
+            with Vertical(id="main"):
+                yield FieldMap(id="map")
+                yield PlanSummary(id="summary")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        if self._initial["dem"] and self._initial["targets"]:
+            self._load_from_form()
+        else:
+            self.action_demo()
+
+    def on_unmount(self) -> None:
+        self._cancel.set()
+        if self._demo_dir is not None:
+            self._demo_dir.cleanup()
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    def error(self, text: str) -> None:
+        """One line for the operator, as an error notification."""
+        log.info("error shown: %s", text)
+        self.notify(text, severity="error", timeout=8)
+
+    def _start(self, task: str) -> bool:
+        if task in self.busy:
+            self.notify(f"{task} is already running", severity="warning")
+            return False
+        self.busy.add(task)
+        if task in ("plan", "load"):
+            self.query_one(FieldMap).loading = True
+        return True
+
+    def _done(self, task: str) -> None:
+        self.busy.discard(task)
+        if not self.busy & {"plan", "load"}:
+            self.query_one(FieldMap).loading = False
+
+    def _request(self):  # type: ignore[no-untyped-def]
+        return plan_request(
+            self.query_one(InputsForm).values(), self.query_one(ParamsForm).values()
+        )
+
+    def _need_plan(self) -> jobs.Planned | None:
+        if self.planned is None:
+            self.error("no plan yet: press p to plan first")
+        return self.planned
+
+    # -- actions ---------------------------------------------------------------------------
+
+    def action_leave_field(self) -> None:
+        self.set_focus(None)
+
+    def action_demo(self) -> None:
+        if self._start("load"):
+            if self._demo_dir is None:
+                self._demo_dir = tempfile.TemporaryDirectory(prefix="spray-gcs-demo-")
+            self._demo_worker(Path(self._demo_dir.name))
+
+    def _load_from_form(self) -> None:
+        try:
+            request = self._request()
+        except OPERATOR_ERRORS as exc:
+            self.error(str(exc))
+            return
+        if self._start("load"):
+            self._load_worker(request)
+
+    def action_plan(self) -> None:
+        try:
+            request = self._request()
+        except OPERATOR_ERRORS as exc:
+            self.error(str(exc))
+            return
+        if self._start("plan"):
+            self.notify("planning ...", timeout=2)
+            self._plan_worker(request)
+
+    def action_save(self) -> None:
+        planned = self._need_plan()
+        if planned is None:
+            return
+        try:
+            paths = jobs.save_missions(planned, self.query_one(ActionsPanel).field("mission-path"))
+        except OPERATOR_ERRORS as exc:
+            self.error(str(exc))
+            return
+        self.notify("wrote " + ", ".join(str(p) for p in paths))
+
+    def action_validate(self) -> None:
+        planned = self._need_plan()
+        if planned is None:
+            return
+        if not validation_available():
+            self.error("validation is not available: this build has no simulator validation")
+            return
+        try:
+            drone, _ = jobs.pick_mission(planned, self.query_one(ActionsPanel).field("drone"))
+        except GcsError as exc:
+            self.error(str(exc))
+            return
+        if self._start("validate"):
+            self.query_one(ActionsPanel).result("validation", f"drone {drone}: flying ...")
+            self._validate_worker(planned, drone)
+
+    def action_upload(self) -> None:
+        planned = self._need_plan()
+        if planned is None:
+            return
+        panel = self.query_one(ActionsPanel)
+        try:
+            drone, mission = jobs.pick_mission(planned, panel.field("drone"))
+            url = panel.field("connect")
+            if not url:
+                raise GcsError("vehicle connection: give one, e.g. udpin:0.0.0.0:14550")
+        except GcsError as exc:
+            self.error(str(exc))
+            return
+        if self._start("upload"):
+            self._cancel.clear()
+            panel.result("upload", f"drone {drone}: connecting to {url} ...")
+            self._upload_worker(url, mission)
+
+    def action_cancel(self) -> None:
+        if "upload" in self.busy:
+            self._cancel.set()
+            self.notify("cancelling the transfer ...")
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        key = (event.button.id or "").removeprefix("b-")
+        action = getattr(self, f"action_{key}", None)
+        if action is not None:
+            action()
+
+    # -- workers (threads; they only post messages) -------------------------------------------
+
+    def _fail(self, task: str, exc: Exception) -> None:
+        if not isinstance(exc, OPERATOR_ERRORS):
+            log.exception("%s failed", task)
+            text = f"{task} failed unexpectedly: {type(exc).__name__}: {exc}"
+        else:
+            text = str(exc)
+        self.post_message(TaskFailed(task, text))
+
+    @work(thread=True, group="load")
+    def _demo_worker(self, out_dir: Path) -> None:
+        try:
+            paths = jobs.write_demo(out_dir)
+            request = plan_request(paths, {})
+            self.post_message(InputsLoaded(jobs.read_inputs(request), paths=paths))
+        except Exception as exc:
+            self._fail("load", exc)
+
+    @work(thread=True, group="load")
+    def _load_worker(self, request) -> None:  # type: ignore[no-untyped-def]
+        try:
+            self.post_message(InputsLoaded(jobs.read_inputs(request)))
+        except Exception as exc:
+            self._fail("load", exc)
+
+    @work(thread=True, group="plan")
+    def _plan_worker(self, request) -> None:  # type: ignore[no-untyped-def]
+        try:
+            self.post_message(PlanFinished(jobs.make_plan(request)))
+        except Exception as exc:
+            self._fail("plan", exc)
+
+    @work(thread=True, group="validate")
+    def _validate_worker(self, planned: jobs.Planned, drone: int) -> None:
+        def progress(stage: str, done: float, total: float) -> None:
+            self.post_message(TaskProgress("validate", stage, done, total))
+
+        try:
+            text, data = validate_text(planned, drone, progress)
+            self.post_message(TaskFinished("validate", text, data))
+        except Exception as exc:
+            self._fail("validate", exc)
+
+    @work(thread=True, group="upload")
+    def _upload_worker(self, url: str, mission) -> None:  # type: ignore[no-untyped-def]
+        def progress(stage: str, done: int, total: int) -> None:
+            self.post_message(TaskProgress("upload", stage, done, total))
+
+        try:
+            self.post_message(
+                TaskFinished("upload", jobs.upload_text(url, mission, progress, self._cancel))
+            )
+        except Exception as exc:
+            self._fail("upload", exc)
+
+    # -- messages up -> attributes down -------------------------------------------------------
+
+    def on_inputs_loaded(self, message: InputsLoaded) -> None:
+        self._done("load")
+        if message.paths:
+            self.query_one(InputsForm).set_values(message.paths)
+        self.inputs_loaded = message
+        self.planned = None
+        self.query_one(PlanSummary).clear()
+        self.query_one(FieldMap).layers = jobs.inputs_layers(message.inputs)
+        n = len(message.inputs.targets)
+        self.sub_title = f"{n} targets, {len(message.inputs.obstacles)} obstacles loaded"
+
+    def on_plan_finished(self, message: PlanFinished) -> None:
+        self._done("plan")
+        planned = message.planned
+        self.planned = planned
+        self.query_one(PlanSummary).show(planned.report)
+        self.query_one(FieldMap).layers = jobs.plan_layers(planned)
+        self.sub_title = totals_text(planned.report).split(" | ")[0]
+        self.notify("plan ready: s saves it, v validates it, u uploads it", timeout=4)
+
+    def on_task_failed(self, message: TaskFailed) -> None:
+        self._done(message.task)
+        if message.task in ("validate", "upload"):
+            label = "validation" if message.task == "validate" else "upload"
+            self.query_one(ActionsPanel).result(label, f"FAILED: {message.text}")
+        self.error(message.text)
+
+    def on_task_progress(self, message: TaskProgress) -> None:
+        label = f"{message.task}: {message.stage}"
+        self.query_one(ActionsPanel).progress(label, message.done, message.total)
+
+    def on_task_finished(self, message: TaskFinished) -> None:
+        self._done(message.task)
+        label = "validation" if message.task == "validate" else "upload"
+        self.query_one(ActionsPanel).result(label, message.text)
+        self.notify(f"{label}: {message.text}", timeout=6)

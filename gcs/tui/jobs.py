@@ -1,0 +1,121 @@
+"""The blocking jobs behind the TUI's actions, as plain functions (no Textual).
+
+The app runs each in a thread worker and turns its return value or typed error into a message.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs.errors import GcsError
+from gcs.mission import Mission
+from gcs.mission_io import write_mission
+from gcs.planning import (
+    PlanInputs,
+    PlanRequest,
+    PlanResult,
+    load_inputs,
+    mission_paths,
+    plan,
+    plan_report,
+)
+from gcs.tui.map_raster import MapLayers
+
+DEMO_TARGETS = 30
+DEMO_SEED = 0
+
+#: progress(stage, done, total), called from the worker thread
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Planned:
+    """A plan and its report (gcs.planning.plan_report, without mission paths)."""
+
+    request: PlanRequest
+    result: PlanResult
+    report: dict[str, Any]
+
+
+def write_demo(out_dir: Path) -> dict[str, str]:
+    """Write the demo vineyard into out_dir; the texts of the input fields that load it."""
+    from planner.vineyard import write_vineyard
+
+    scenario = write_vineyard(out_dir, n_targets=DEMO_TARGETS, seed=DEMO_SEED)
+    return {
+        "dem": str(scenario.dem),
+        "targets": str(scenario.targets),
+        "obstacles": str(scenario.obstacles),
+        "home": f"{scenario.home_lat_deg:.7f},{scenario.home_lon_deg:.7f}",
+    }
+
+
+def read_inputs(request: PlanRequest) -> PlanInputs:
+    return load_inputs(request)
+
+
+def make_plan(request: PlanRequest) -> Planned:
+    result = plan(request)
+    report = plan_report(result.route, result.missions, result.inputs, ())
+    return Planned(request=request, result=result, report=report)
+
+
+def inputs_layers(inputs: PlanInputs) -> MapLayers:
+    """The map before planning: terrain, targets, obstacles and home (ENU origin)."""
+    return MapLayers(
+        terrain=inputs.terrain, targets_xy=inputs.targets.points_enu[:, :2],
+        obstacles=inputs.obstacles, depots_xy=np.zeros((1, 2)),
+    )  # fmt: skip
+
+
+def plan_layers(planned: Planned) -> MapLayers:
+    """The map of a plan: the above plus depots and every sortie's track, by drone."""
+    route, inputs = planned.result.route, planned.result.inputs
+    return MapLayers(
+        terrain=inputs.terrain, targets_xy=route.spray_points_enu[:, :2],
+        obstacles=inputs.obstacles, depots_xy=route.depots_enu[:, :2],
+        tracks=tuple((s.drone, s.track_enu()[:, :2]) for s in route.sorties),
+    )  # fmt: skip
+
+
+def save_missions(planned: Planned, path_text: str) -> tuple[Path, ...]:
+    """Write one mission file per drone (mission-K.plan when there are several)."""
+    if not path_text:
+        raise GcsError("mission file: give a path ending in .plan, .waypoints or .txt")
+    output = Path(path_text).expanduser()
+    if output.suffix.lower() not in (".plan", ".waypoints", ".txt"):
+        raise GcsError(f"{output}: mission file must end in .plan, .waypoints or .txt")
+    paths = mission_paths(output, len(planned.result.missions))
+    return tuple(write_mission(m, p) for m, p in zip(planned.result.missions, paths, strict=True))
+
+
+def pick_mission(planned: Planned, drone_text: str) -> tuple[int, Mission]:
+    """The drone number typed by the operator and its mission."""
+    missions = planned.result.missions
+    try:
+        drone = int(drone_text)
+    except ValueError:
+        raise GcsError(f"drone: {drone_text!r} is not a drone number") from None
+    if not 1 <= drone <= len(missions):
+        raise GcsError(f"drone: choose 1..{len(missions)}, got {drone}")
+    return drone, missions[drone - 1]
+
+
+def upload_text(
+    url: str, mission: Mission, progress: Progress, cancel: threading.Event, timeout_s: float = 10.0
+) -> str:
+    """Upload and verify; the operator's result line."""
+    from gcs.link import upload
+
+    result = upload(url, mission, timeout_s=timeout_s, progress=progress, cancel=cancel)
+    return (
+        f"OK: {len(mission.items)} items ({result.wire_items} on the wire) to "
+        f"{result.vehicle.firmware} vehicle {result.vehicle.system_id} in "
+        f"{result.upload_s:.2f} s, verified by download in {result.verify_s:.2f} s"
+    )

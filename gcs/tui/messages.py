@@ -1,0 +1,59 @@
+"""Messages the TUI's workers post up to the app (Textual: attributes down, messages up)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from textual.message import Message
+
+from gcs.planning import PlanInputs
+
+if TYPE_CHECKING:
+    from gcs.tui.jobs import Planned
+
+
+class InputsLoaded(Message):
+    """The DEM, targets and obstacles were read (before planning)."""
+
+    def __init__(self, inputs: PlanInputs, paths: dict[str, str] | None = None) -> None:
+        super().__init__()
+        self.inputs = inputs
+        self.paths = paths
+
+
+class PlanFinished(Message):
+    """A plan is ready."""
+
+    def __init__(self, planned: Planned) -> None:
+        super().__init__()
+        self.planned = planned
+
+
+class TaskFailed(Message):
+    """A worker ended with a typed error: `task` ("plan", "upload" ...), one-line `text`."""
+
+    def __init__(self, task: str, text: str) -> None:
+        super().__init__()
+        self.task = task
+        self.text = text
+
+
+class TaskProgress(Message):
+    """Progress of a long task: `stage` ("upload", "verify", "flight" ...), done of total."""
+
+    def __init__(self, task: str, stage: str, done: float, total: float) -> None:
+        super().__init__()
+        self.task = task
+        self.stage = stage
+        self.done = done
+        self.total = total
+
+
+class TaskFinished(Message):
+    """A validation or upload ended: a one-line `text` for the operator and its `data`."""
+
+    def __init__(self, task: str, text: str, data: Any = None) -> None:
+        super().__init__()
+        self.task = task
+        self.text = text
+        self.data = data

@@ -1,0 +1,1 @@
+"""Widgets of the spray-gcs terminal UI, one idea per module."""

@@ -1,0 +1,56 @@
+"""ActionsPanel: buttons, the mission path, the drone to fly/upload, the connection string,
+one progress bar and the result lines of validation and upload."""
+
+from __future__ import annotations
+
+from textual.app import ComposeResult
+from textual.containers import Horizontal, Vertical
+from textual.widgets import Button, Input, Label, ProgressBar, Static
+
+BUTTONS = (
+    ("plan", "Plan (p)", "primary"),
+    ("demo", "Demo (d)", "default"),
+    ("save", "Save (s)", "default"),
+    ("validate", "Validate (v)", "default"),
+    ("upload", "Upload (u)", "warning"),
+)
+
+
+class ActionsPanel(Vertical):
+    """Posts Button.Pressed up (the app handles it); the app sets progress and result lines."""
+
+    def __init__(self, *, mission_path: str, connect: str, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self._mission_path = mission_path
+        self._connect = connect
+
+    def compose(self) -> ComposeResult:
+        with Horizontal(id="buttons"):
+            for key, label, variant in BUTTONS:
+                yield Button(label, id=f"b-{key}", variant=variant)  # type: ignore[arg-type]
+        yield Label("mission file (.plan, .waypoints)", classes="field-label")
+        yield Input(value=self._mission_path, id="mission-path", classes="field")
+        with Horizontal(id="link-row"):
+            with Vertical(id="drone-box"):
+                yield Label("drone", classes="field-label")
+                yield Input(value="1", id="drone", classes="field")
+            with Vertical(id="connect-box"):
+                yield Label("vehicle connection", classes="field-label")
+                yield Input(value=self._connect, id="connect", classes="field")
+        yield Label("", id="progress-label")
+        yield ProgressBar(total=100, show_eta=False, id="progress")
+        yield Static("validation: not run", id="validation-result")
+        yield Static("upload: not run", id="upload-result")
+
+    def field(self, key: str) -> str:
+        return self.query_one(f"#{key}", Input).value.strip()
+
+    def set_field(self, key: str, text: str) -> None:
+        self.query_one(f"#{key}", Input).value = text
+
+    def progress(self, label: str, done: float, total: float) -> None:
+        self.query_one("#progress-label", Label).update(label)
+        self.query_one("#progress", ProgressBar).update(total=max(total, 1), progress=done)
+
+    def result(self, task: str, text: str) -> None:
+        self.query_one(f"#{task}-result", Static).update(f"{task}: {text}")

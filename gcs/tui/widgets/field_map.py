@@ -1,0 +1,79 @@
+"""FieldMap: the top-down map of the field (terrain shading, obstacles, routes, targets, home).
+
+Attributes down: the app sets `layers` (a MapLayers, or None for an empty map); the widget
+rasterises it for its current size and redraws on every resize.
+"""
+
+from __future__ import annotations
+
+from rich.segment import Segment
+from rich.style import Style
+from textual.events import Resize
+from textual.reactive import reactive
+from textual.strip import Strip
+from textual.widget import Widget
+
+from gcs.tui.map_raster import (
+    DRONE_BASE,
+    FG_HOME,
+    FG_OBSTACLE,
+    FG_TARGET,
+    MapLayers,
+    MapRaster,
+    rasterize,
+)
+
+DRONE_COLOURS = ("#00e5ff", "#ff4dff", "#ffe600", "#4d7cff", "#ff9a1f", "#ffffff")
+_FG = {FG_TARGET: ("#ff2d2d", True), FG_HOME: ("#ffffff", True), FG_OBSTACLE: ("#0c2e0c", False)}
+_FG.update({DRONE_BASE + k: (c, True) for k, c in enumerate(DRONE_COLOURS)})
+
+
+class FieldMap(Widget):
+    """The field from above, north up; empty until the app gives it layers."""
+
+    layers: reactive[MapLayers | None] = reactive(None, layout=False)
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
+        super().__init__(id=id, classes=classes)
+        self.raster: MapRaster | None = None
+        self._strips: list[Strip] = []
+        self._styles: dict[tuple[int, int, int, int], Style] = {}
+
+    def watch_layers(self) -> None:
+        self._rebuild()
+
+    def on_resize(self, event: Resize) -> None:
+        self._rebuild()
+
+    def _style(self, fg: int, r: int, g: int, b: int) -> Style:
+        key = (fg, r, g, b)
+        style = self._styles.get(key)
+        if style is None:
+            colour, bold = _FG.get(fg, (None, False))
+            style = Style(color=colour, bgcolor=f"#{r:02x}{g:02x}{b:02x}", bold=bold)
+            self._styles[key] = style
+        return style
+
+    def _rebuild(self) -> None:
+        width, height = self.size.width, self.size.height
+        if self.layers is None or width < 1 or height < 1:
+            self.raster, self._strips = None, []
+            self.refresh()
+            return
+        raster = rasterize(self.layers, width, height)
+        # quantise the shading a little so runs of equal style merge into one segment
+        rgb = (raster.bg_rgb // 4 * 4).tolist()
+        glyphs, fgs = raster.glyph.tolist(), raster.fg.tolist()
+        strips = []
+        for j in range(height):
+            segments = [
+                Segment(glyphs[j][i], self._style(fgs[j][i], *rgb[j][i])) for i in range(width)
+            ]
+            strips.append(Strip(Segment.simplify(segments), width))
+        self.raster, self._strips = raster, strips
+        self.refresh()
+
+    def render_line(self, y: int) -> Strip:
+        if y < len(self._strips):
+            return self._strips[y]
+        return Strip.blank(self.size.width, self.rich_style)
