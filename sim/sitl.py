@@ -13,6 +13,7 @@ flight model (sim.vehicle's 6-DoF Vehicle when available, else the kinematic sta
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -23,6 +24,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from planner.geo import GeoOrigin
+from planner.terrain import Terrain
 from sim.sitl_autopilot import Autopilot, AutopilotConfig
 from sim.sitl_model import FlightModel, KinematicModel
 
@@ -32,22 +34,18 @@ log = logging.getLogger(__name__)
 
 
 def _six_dof_model(
-    ground: Callable[[float, float], float], terrain: object, wind: object, start: np.ndarray
+    terrain: Terrain | None, solid: object, wind: object, start: np.ndarray
 ) -> FlightModel | None:
     try:
-        from sim import vehicle as vehicle_module  # the simulator engineer's 6-DoF model
+        from sim.vehicle import make_vehicle  # the simulator engineer's 6-DoF model
     except ImportError:
         return None
     kwargs: dict[str, Any] = {"terrain": terrain, "start_enu": start}
     if wind is not None:
         kwargs["wind"] = wind
-    factory = getattr(vehicle_module, "make_vehicle", None)
-    if factory is not None:
-        model: FlightModel = factory(**kwargs)
-        return model
-    from sim.params import default_airframe  # type: ignore[attr-defined]
-
-    model = vehicle_module.Vehicle(default_airframe(), **kwargs)
+    if solid is not None:
+        kwargs["solid"] = solid
+    model: FlightModel = make_vehicle(**kwargs)
     return model
 
 
@@ -55,30 +53,40 @@ def build_autopilot(
     *,
     home_lat_lon: tuple[float, float],
     dem_path: str | None = None,
+    terrain: Terrain | None = None,
+    solid: object | None = None,
     wind: object | None = None,
     model: str = "auto",
     config: AutopilotConfig | None = None,
 ) -> Autopilot:
-    """The SITL vehicle at home, on the DEM's terrain; `model` is "auto", "6dof" or "kinematic"."""
-    terrain = None
-    ground: Callable[[float, float], float] | None = None
-    home = GeoOrigin(lat_deg=home_lat_lon[0], lon_deg=home_lat_lon[1], alt_m=0.0)
-    if dem_path is not None:
+    """The SITL vehicle at home on the DEM's terrain (`dem_path`, or a Terrain anchored at home).
+
+    `model` is "auto" (the 6-DoF model when sim/vehicle.py is there), "6dof" or "kinematic";
+    `solid` (a planner VoxelGrid) lets the 6-DoF model detect collisions with obstacles.
+    """
+    if terrain is None and dem_path is not None:
         from planner.terrain import load_dem
 
         terrain = load_dem(dem_path, home_lat_lon=home_lat_lon)
+    ground: Callable[[float, float], float] | None = None
+    if terrain is not None:
         home = terrain.origin
         t = terrain
 
         def ground(x_m: float, y_m: float) -> float:
             return float(t.height_at(np.array([x_m, y_m])))
+    else:
+        home = GeoOrigin(lat_deg=home_lat_lon[0], lon_deg=home_lat_lon[1], alt_m=0.0)
 
-    start = np.array([0.0, 0.0, ground(0.0, 0.0) if ground else 0.0])
+    h0 = ground(0.0, 0.0) if ground is not None else 0.0
+    start = np.array([0.0, 0.0, h0 if math.isfinite(h0) else 0.0])
     flight: FlightModel | None = None
     if model in ("auto", "6dof"):
-        flight = _six_dof_model(ground or (lambda x, y: 0.0), terrain, wind, start)
+        flight = _six_dof_model(terrain, solid, wind, start)
         if flight is None and model == "6dof":
             raise RuntimeError("the 6-DoF vehicle model (sim/vehicle.py) is not available")
+    elif model != "kinematic":
+        raise ValueError(f"unknown flight model {model!r}: use auto, 6dof or kinematic")
     if flight is None:
         flight = KinematicModel(start_enu=start, ground_m=ground)
     log.info("SITL flight model: %s", type(flight).__name__)
@@ -95,7 +103,7 @@ class Sitl:
         *,
         speedup: float = 1.0,
         signing_key: bytes | None = None,
-        tick_s: float = 0.02,
+        tick_s: float = 0.05,
         max_step_s: float = 0.05,
     ) -> None:
         if not speedup > 0.0:

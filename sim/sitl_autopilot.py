@@ -112,6 +112,7 @@ class Autopilot:
         self._hold_until_s = 0.0
         self._target_enu: np.ndarray | None = None
         self._rtl_phase = ""
+        self.failure: str | None = None  # why the flight model stopped (crash, flyaway, nan)
 
     # -- time and frames ---------------------------------------------------------------------
     @property
@@ -177,11 +178,21 @@ class Autopilot:
     def step(self, dt_s: float, wall_s: float) -> list[Any]:
         """Fly `dt_s` seconds of simulated time; return the telemetry due and pending events."""
         self.model.advance(dt_s)
+        self._check_model()
         self._run_mode()
         out = self.server.tick(wall_s)
         out += self.telemetry.due(self.t_s)
         out, self._outbox = self._outbox + out, []
         return out
+
+    def _check_model(self) -> None:
+        status = getattr(self.model, "exit_status", None)
+        value = getattr(status, "value", status)
+        if value is None or value == "complete" or self.failure is not None:
+            return
+        self.failure = str(value)
+        self.statustext(f"Vehicle lost: {self.failure}", R.MAV_SEVERITY_EMERGENCY)
+        self.telemetry.mission_current_now()
 
     # -- commands -----------------------------------------------------------------------------
     def _ack(self, command: int, result: int) -> Any:
@@ -343,6 +354,9 @@ class Autopilot:
 
     def _run_mode(self) -> None:
         if not self.model.armed:
+            # a flight model that disarms itself on touchdown ends the landing here
+            if self.mode == Mode.AUTO and self._item_phase == "landing" and self.model.landed:
+                self._run_mission()
             return
         if self.mode in (Mode.LAND, Mode.RTL) and self.model.landed and self._rtl_phase != "climb":
             self._disarm("landed")
@@ -485,7 +499,10 @@ class Autopilot:
                 self._reached(self.current_seq)
                 self.current_seq += 1
                 self._item_phase = "idle"
-                self._disarm("landed")
+                if self.model.armed:
+                    self._disarm("landed")
+                else:
+                    self.statustext("Disarming motors (landed)")
                 self._finish_after_landing()
         elif phase == "rtl_climb":
             if abs(pos[2] - target[2]) <= 0.5:

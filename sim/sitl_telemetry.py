@@ -115,6 +115,8 @@ class Telemetry:
         if ap.mode == 4:
             base |= R.MAV_MODE_FLAG_GUIDED_ENABLED
         state = R.MAV_STATE_ACTIVE if ap.model.armed else R.MAV_STATE_STANDBY
+        if ap.failure is not None:
+            state = R.MAV_STATE_EMERGENCY
         return ap.mav.heartbeat_encode(
             R.MAV_TYPE_QUADROTOR, R.MAV_AUTOPILOT_ARDUPILOTMEGA, base, ap.mode, state
         )
