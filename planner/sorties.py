@@ -265,24 +265,44 @@ def _feasible(problem: SortieProblem, trips: list[Trip]) -> bool:
 
 
 def _polish(problem: SortieProblem, trip: Trip, seed: int, memo: dict[object, Trip]) -> Trip:
-    """Re-optimise the order inside a round trip (same start and end depot); ``memo`` keeps
-    the sorties already polished in this solve. The whole giant tour is left as it is."""
+    """Re-optimise the order of the targets inside a sortie; ``memo`` keeps the sorties
+    already polished in this solve. The whole giant tour is left as it is."""
     start, end, nodes = trip
-    if start != end or nodes.shape[0] < 3 or nodes.shape[0] == problem.n_targets:
+    if nodes.shape[0] < 2 or (start == end and nodes.shape[0] < 3):
         return trip
-    key = (start, frozenset(nodes.tolist()))
-    if key in memo:
-        return memo[key]
-    memo[key] = _polished(problem, start, end, nodes, seed)
+    if start == end and nodes.shape[0] == problem.n_targets:
+        return trip
+    key = (start, end, frozenset(nodes.tolist()))
+    if key not in memo:
+        memo[key] = _polished(problem, start, end, nodes, seed)
     return memo[key]
 
 
 def _polished(problem: SortieProblem, start: int, end: int, nodes: IntArray, seed: int) -> Trip:
-    sub = np.concatenate(([start], nodes))
+    """The best order found by planner.tsp. A depot-to-other-depot sortie is a path: solved
+    as a tour with the closing edge end -> start free and every other edge dearer by M, so
+    that the best tour always uses it (M = k * the largest cost, k cities)."""
     method = problem.tsp_method
-    tour = tsp.solve(problem.cost_m[np.ix_(sub, sub)], method=method, seed=seed, is_cost=True)
-    if tour.length < _trip_length(problem, start, end, nodes) - 1e-9:
-        nodes = sub[tour.order[1:]]
+    if start == end:
+        sub = np.concatenate(([start], nodes))
+        tour = tsp.solve(problem.cost_m[np.ix_(sub, sub)], method=method, seed=seed, is_cost=True)
+        best = sub[tour.order[1:]]
+    else:
+        sub = np.concatenate(([start], nodes, [end]))
+        cost = problem.cost_m[np.ix_(sub, sub)]
+        k = sub.shape[0]
+        cost = cost + k * max(float(cost.max()), 1.0)
+        np.fill_diagonal(cost, 0.0)
+        cost[0, k - 1] = cost[k - 1, 0] = 0.0
+        order = tsp.solve(cost, method=method, seed=seed, is_cost=True).order
+        if order[-1] == k - 1:
+            best = sub[order[1:-1]]
+        elif order[1] == k - 1:
+            best = sub[order[2:][::-1]]
+        else:
+            return start, end, nodes
+    if _trip_length(problem, start, end, best) < _trip_length(problem, start, end, nodes) - 1e-9:
+        return start, end, best
     return start, end, nodes
 
 

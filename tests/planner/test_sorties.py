@@ -186,6 +186,24 @@ def test_pyvrp_candidate_is_feasible_and_never_worse(
     assert best.solver in ("ils+split", "ils+pyvrp")
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_depot_to_depot_sortie_order_is_the_shortest_path(seed: int) -> None:
+    from planner.sorties import _polished  # the path re-optimisation behind every sortie
+
+    cost, _ = field(7, TWO_DEPOTS, seed)
+    problem = SortieProblem(cost_m=cost, demand_l=np.ones(7), n_depots=2)
+    nodes = np.arange(2, 9)
+    _, _, best = _polished(problem, 0, 1, nodes, 0)
+    assert sorted(best.tolist()) == nodes.tolist()
+
+    def path(order: tuple[int, ...]) -> float:
+        stops = (0, *order, 1)
+        return sum(cost[a, b] for a, b in itertools.pairwise(stops))
+
+    optimum = min(path(p) for p in itertools.permutations(nodes.tolist()))
+    assert path(tuple(best.tolist())) == pytest.approx(optimum)
+
+
 def test_tsp_method_is_passed_through() -> None:
     cost, _ = field(25, HOME, 9)
     nn = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.ones(25), tsp_method="nn"))
