@@ -10,6 +10,7 @@ transits short.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -29,11 +30,19 @@ def polygon_area(polygon_enu: npt.ArrayLike) -> float:
 
 
 def boustrophedon_lanes(
-    polygon_enu: npt.ArrayLike, *, spacing_m: float, angle_deg: float, margin_m: float = 0.0
+    polygon_enu: npt.ArrayLike,
+    *,
+    spacing_m: float,
+    angle_deg: float,
+    margin_m: float = 0.0,
+    holes_enu: Sequence[npt.ArrayLike] = (),
 ) -> FloatArray:
-    """(m, 2, 2) lanes [lane, start/end, x/y] inside ``polygon_enu`` (k, 2), in sweep order,
-    each running along ``angle_deg``. A closing vertex equal to the first is allowed."""
+    """(m, 2, 2) lanes [lane, start/end, x/y] inside ``polygon_enu`` (k, 2) and outside every
+    hole (h, 2) of ``holes_enu`` (buildings, ponds: areas not to spray), in sweep order, each
+    running along ``angle_deg``. A closing vertex equal to the first is allowed. The margin
+    keeps lanes ``margin_m`` from the outer boundary and from the holes' boundaries."""
     poly = _check_polygon(polygon_enu)
+    holes = [_check_polygon(h) for h in holes_enu]
     if not spacing_m > 0.0 or not math.isfinite(spacing_m):
         raise PlanningError(f"lane spacing must be > 0 m, got {spacing_m}")
     if not margin_m >= 0.0 or not math.isfinite(margin_m):
@@ -49,7 +58,8 @@ def boustrophedon_lanes(
         return np.empty((0, 2, 2))
     count = max(1, math.ceil(span / spacing_m - 1e-9))
     first = v_min + 0.5 * (span - (count - 1) * spacing_m)
-    edges = np.stack((local, np.roll(local, -1, axis=0)), axis=1)  # (k, 2, 2)
+    rings = [local] + [h @ rot for h in holes]
+    edges = np.concatenate([np.stack((r, np.roll(r, -1, axis=0)), axis=1) for r in rings])
     lanes: list[tuple[float, float, float]] = []
     for i in range(count):
         v = first + i * spacing_m

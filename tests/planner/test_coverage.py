@@ -92,6 +92,18 @@ def test_non_convex_field_gives_split_lanes() -> None:
     assert MplPath(u_shape).contains_points(samples(lanes)).all()
 
 
+def test_holes_are_not_sprayed() -> None:
+    square = np.array([[0.0, 0.0], [40.0, 0.0], [40.0, 40.0], [0.0, 40.0]])
+    shed = np.array([[10.0, 10.0], [25.0, 10.0], [25.0, 20.0], [10.0, 20.0]])
+    lanes = boustrophedon_lanes(square, spacing_m=1.0, angle_deg=0.0, holes_enu=[shed])
+    assert lane_lengths(lanes).sum() == pytest.approx(1600.0 - 150.0)
+    pts = samples(lanes)
+    assert not MplPath(shed).contains_points(pts).any()
+    kept = boustrophedon_lanes(square, spacing_m=1.0, angle_deg=0.0, holes_enu=[shed], margin_m=2.0)
+    assert boundary_distance(samples(kept), shed).min() >= 2.0 - 1e-6
+    assert boundary_distance(samples(kept), square).min() >= 2.0 - 1e-6
+
+
 @settings(max_examples=40, deadline=None)
 @given(
     radii=st.lists(st.floats(20.0, 100.0), min_size=5, max_size=14),
