@@ -6,7 +6,8 @@ Loops, outermost first (all run at the simulation rate):
    velocity) are rotated about z by the yaw psi into the yaw-aligned body frame, where two PIDs
    give the wanted horizontal acceleration; it becomes a pitch/roll command
    (theta = -atan(a_x/g), phi = atan(a_y cos(theta)/g)) saturated at the tilt limit (25 deg in
-   the paper). The integrators stop while the command is saturated (anti-windup).
+   the paper). The integrators run only within 2 m and 1 m/s of the reference and stop while the
+   command is saturated (anti-windup).
 2. **Altitude**: a PID on the down error gives a vertical acceleration; gravity is fed forward and
    the total is divided by cos(phi) cos(theta) so that the vertical thrust component holds the
    weight at any tilt (the paper divides the error only; dividing the whole demand is what keeps
@@ -67,9 +68,9 @@ N_MEM = 13
 class Gains:
     """PID gains, per unit mass or inertia. Units: position kp 1/s^2, ki 1/s^3, kd 1/s, ..."""
 
-    pos_kp: float = 2.0
-    pos_ki: float = 0.15
-    pos_kd: float = 2.4
+    pos_kp: float = 2.5
+    pos_ki: float = 0.6
+    pos_kd: float = 3.0
     pos_i_max_m_s2: float = 2.0  # integrator contribution limit
     alt_kp: float = 4.0
     alt_ki: float = 0.6
@@ -240,7 +241,10 @@ def control(
     theta_cmd = _clamp(theta_raw, -tilt, tilt)
     phi_raw = math.atan2(ay * math.cos(theta_cmd), g)
     phi_cmd = _clamp(phi_raw, -tilt, tilt)
-    if theta_cmd == theta_raw and phi_cmd == phi_raw:
+    # integrate only unsaturated and near the reference (an integrator zone: large steps would
+    # charge it and leave a slow tail after the overshoot)
+    near = en * en + ee * ee < 4.0 and evn * evn + eve * eve < 1.0
+    if near and theta_cmd == theta_raw and phi_cmd == phi_raw:
         mem[M_IN] += en * dt_s
         mem[M_IE] += ee * dt_s
         if ki > 0.0:  # keep the integrator inside what it may contribute

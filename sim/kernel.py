@@ -6,6 +6,9 @@ on with its velocity in between, and the power is held); `sim.vehicle.Vehicle` o
 calls it from `advance`. Terrain is a regular ENU grid (the planner's Terrain arrays); obstacles
 are the VoxelGrid's `solid` array. Array layouts are documented at the index constants below and
 in sim.state, sim.control and sim.guidance.
+
+Numba's on-disk cache keys `fly` on this file only: after editing sim/control.py, guidance.py,
+dynamics.py or energy.py, delete sim/__pycache__/*.nb[ic] (a fresh install has no cache).
 """
 
 from __future__ import annotations

@@ -384,6 +384,16 @@ class Vehicle:
             self._vs[VS_YAW_MODE] = 0.0
             self._vs[VS_YAW_REF] = self._x[8]
 
+    def hold_at(self, pos_enu: npt.ArrayLike) -> None:
+        """Jump the position setpoint to `pos_enu` with no reference trajectory: the position
+        loop sees the whole step (the paper's raw setpoint; the tilt limit bounds the motion)."""
+        target = np.asarray(pos_enu, dtype=np.float64)
+        if target.shape != (3,) or not np.all(np.isfinite(target)):
+            raise SimulationError(f"hold position must be 3 finite ENU numbers, got {pos_enu}")
+        self._path = None
+        self._vs[VS_MODE] = MODE_HOLD
+        self._vs[VS_HOLD_N : VS_HOLD_D + 1] = _enu_to_ned(target)
+
     def land(self) -> None:
         """Descend vertically at the guidance landing speed; disarm on touchdown."""
         here = self.pos_enu
