@@ -1,0 +1,62 @@
+"""`gcs validate MISSION.plan --dem DEM [--obstacles GEOJSON] [--wind SPEED,FROM_DEG]
+[--speedup X] [--report REPORT.json] [--plots DIR]`.
+
+Flies the mission in the SITL over loopback MAVLink; exit 0 only when it completed within the
+safety limits (1 when it flew but broke a limit or did not complete).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from gcs.commands._args import parse_wind
+from gcs.mission_io import read_mission
+from gcs.validate import ValidationLimits, validate_mission, write_report
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "validate", help="fly a mission in the simulator over MAVLink and judge it"
+    )
+    parser.add_argument("mission", help="mission file (.plan or QGC WPL 110)")
+    parser.add_argument("--dem", required=True, help="terrain GeoTIFF (AMSL heights)")
+    parser.add_argument("--obstacles", help="obstacles GeoJSON (clearance and collisions)")
+    parser.add_argument("--wind", help="constant wind as SPEED_M_S,FROM_DEG")
+    parser.add_argument("--speedup", type=float, default=200.0, help="simulated s per s (200)")
+    parser.add_argument("--report", help="write the validation report (JSON) here")
+    parser.add_argument("--plots", help="write flight figures into this folder")
+    parser.add_argument(
+        "--model", choices=("auto", "6dof", "kinematic"), default="auto",
+        help="flight model (default: the 6-DoF model)",
+    )  # fmt: skip
+    parser.add_argument("--max-cross-track", type=float, default=3.0, help="limit in m (3)")
+    parser.add_argument("--min-clearance", type=float, default=1.0, help="terrain limit, m (1)")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    mission = read_mission(args.mission)
+    limits = ValidationLimits(
+        max_cross_track_m=args.max_cross_track, min_terrain_clearance_m=args.min_clearance
+    )
+    result = validate_mission(
+        mission, dem_path=args.dem, obstacles_path=args.obstacles,
+        wind=parse_wind(args.wind) if args.wind else None, speedup=args.speedup,
+        model=args.model, limits=limits, plots_dir=args.plots,
+    )  # fmt: skip
+    if args.report:
+        write_report(result.report, args.report)
+    r = result.report
+    print(
+        f"{'PASSED' if result.passed else 'FAILED'}: {r['exit_status']}, "
+        f"{r['waypoints_reached']}/{r['waypoints_total']} waypoints, "
+        f"{r['flight_time_s']:.0f} s flight, {r['distance_m']:.0f} m, "
+        f"max cross-track {r['max_cross_track_m']} m, min clearance "
+        f"{r['min_terrain_clearance_m']} m, battery {r['battery_left_pct']}%, "
+        f"x{r['real_time_factor']} real time"
+    )
+    for problem in result.problems:
+        print(f"  - {problem}", file=sys.stderr)
+    return 0 if result.passed else 1

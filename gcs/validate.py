@@ -1,0 +1,458 @@
+"""Validate a mission by flying it in the SITL over a real MAVLink loopback link.
+
+`validate_mission(mission, dem_path=...)` starts the SITL (sim.sitl, 6-DoF model) on a free
+127.0.0.1 UDP port in a thread, uploads the mission through the same client as `gcs upload`
+(verified by download), switches to AUTO, arms, follows the telemetry to the end (mission
+complete and landed, a crash, or a time limit) and judges the flight against the plan and the
+terrain: cross-track error to the planned polyline, clearance above the terrain and obstacles,
+battery left. Everything it judges comes from telemetry (GLOBAL_POSITION_INT, ATTITUDE,
+BATTERY_STATUS, MISSION_ITEM_REACHED, HEARTBEAT), as it would from a real vehicle.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.errors import GcsError, LinkError
+from gcs.link import Link, upload_mission
+from gcs.mission import Mission
+from planner.atomic import atomic_path
+from planner.geo import geodetic_to_enu
+from planner.terrain import Terrain, load_dem
+
+__all__ = [
+    "FlightLog",
+    "ValidationLimits",
+    "ValidationResult",
+    "validate_demo",
+    "validate_mission",
+    "write_report",
+]
+
+log = logging.getLogger(__name__)
+
+FloatArray = npt.NDArray[np.float64]
+_NAV_POSITIONED = (16, 19, 21)  # items whose position the vehicle flies to
+_TELEMETRY_IDS = {33: "GLOBAL_POSITION_INT", 30: "ATTITUDE", 147: "BATTERY_STATUS", 0: "HEARTBEAT"}
+_QUIET_IDS = (1, 24, 32, 74, 242, 245)  # streams validation does not need, slowed to 0.2 Hz
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ValidationLimits:
+    """The safety limits a validated flight must stay within (metres, percent)."""
+
+    max_cross_track_m: float = 3.0
+    min_terrain_clearance_m: float = 1.0
+    min_obstacle_clearance_m: float = 0.5
+    min_battery_left_pct: float = 15.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_cross_track_m", "min_terrain_clearance_m", "min_obstacle_clearance_m"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
+                raise GcsError(f"validation limit {name} must be a number >= 0")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FlightLog:
+    """Telemetry of the flight: k position rows, m attitude rows (simulated seconds, ENU)."""
+
+    t_s: FloatArray  # (k,)
+    pos_enu: FloatArray  # (k, 3)
+    agl_m: FloatArray  # (k,) height above the DEM
+    att_t_s: FloatArray  # (m,)
+    euler_rad: FloatArray  # (m, 3)
+    reached: tuple[tuple[int, float], ...]  # (seq, t_s) of MISSION_ITEM_REACHED
+    planned_enu: FloatArray  # (n, 3) the mission's positioned nav items, ENU
+    statustext: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ValidationResult:
+    """The report (DESIGN.md keys and a few more), whether it passed, and the flight log."""
+
+    report: dict[str, Any]
+    passed: bool
+    problems: tuple[str, ...]
+    flight: FlightLog
+    plots: dict[str, Path] = field(default_factory=dict)
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def planned_enu(mission: Mission, terrain: Terrain) -> FloatArray:
+    """ENU (n, 3) of the positioned navigation items, altitudes resolved per frame."""
+    rows = []
+    origin = terrain.origin
+    for item in mission.items:
+        if item.command not in _NAV_POSITIONED or not item.has_position:
+            continue
+        if item.lat_deg == 0.0 and item.lon_deg == 0.0:
+            continue
+        enu = geodetic_to_enu(origin, item.lat_deg, item.lon_deg, origin.alt_m)
+        x, y = float(enu[0]), float(enu[1])
+        if item.frame in (0, 5):
+            up = item.alt_m - origin.alt_m
+        elif item.frame in (10, 11):
+            up = float(terrain.height_at(np.array([x, y]))) + item.alt_m
+        else:
+            up = item.alt_m
+        if item.command == 21:
+            up = float(terrain.height_at(np.array([x, y])))
+        rows.append((x, y, up))
+    return np.array(rows, dtype=np.float64).reshape(-1, 3)
+
+
+def _nav_seqs(mission: Mission) -> list[int]:
+    """Wire seqs (ArduPilot: home at 0) of the positioned navigation items."""
+    return [
+        seq
+        for seq, item in enumerate(mission.items, start=1)
+        if item.command in _NAV_POSITIONED and item.has_position
+        and not (item.lat_deg == 0.0 and item.lon_deg == 0.0)
+    ]  # fmt: skip
+
+
+def _command(link: Link, command: int, *params: float, timeout_s: float = 3.0) -> int:
+    """Send COMMAND_LONG until its COMMAND_ACK arrives; returns MAV_RESULT."""
+    vehicle = link.vehicle
+    assert vehicle is not None
+    p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+    end = time.monotonic() + timeout_s
+    confirmation = 0
+    while time.monotonic() < end:
+        link.send(
+            link.mav.command_long_encode(
+                vehicle.system_id, vehicle.component_id, command, confirmation, *p
+            )
+        )
+        confirmation = min(confirmation + 1, 255)
+        resend = time.monotonic() + 0.3
+        while (now := time.monotonic()) < resend:
+            msg = link.recv(resend - now)
+            if msg is not None and msg.get_type() == "COMMAND_ACK" and msg.command == command:
+                return int(msg.result)
+    raise LinkError(f"the vehicle did not acknowledge command {command}")
+
+
+class _Recorder:
+    """Collects telemetry rows from messages."""
+
+    def __init__(self, terrain: Terrain) -> None:
+        self.terrain = terrain
+        self.pos: list[tuple[float, float, float, float]] = []  # t, lat, lon, alt AMSL
+        self.att: list[tuple[float, float, float, float]] = []
+        self.reached: list[tuple[int, float]] = []
+        self.texts: list[str] = []
+        self.t_s = 0.0
+        self.armed = False
+        self.was_armed = False
+        self.emergency = False
+        self.battery_pct: float | None = None
+        self.energy_wh: float | None = None
+        self.mission_state = 0
+
+    def feed(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "GLOBAL_POSITION_INT":
+            self.t_s = msg.time_boot_ms * 1e-3
+            self.pos.append((self.t_s, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3))
+        elif kind == "ATTITUDE":
+            self.att.append((msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw))
+        elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != 6:
+            self.armed = bool(msg.base_mode & 128)
+            self.was_armed |= self.armed
+            self.emergency = msg.system_status == 6  # MAV_STATE_EMERGENCY
+        elif kind == "MISSION_ITEM_REACHED":
+            if not any(seq == msg.seq for seq, _ in self.reached):
+                self.reached.append((int(msg.seq), self.t_s))
+        elif kind == "MISSION_CURRENT":
+            self.mission_state = int(msg.mission_state)
+        elif kind == "BATTERY_STATUS":
+            self.battery_pct = float(msg.battery_remaining)
+            self.energy_wh = msg.energy_consumed / 36.0 if msg.energy_consumed >= 0 else None
+        elif kind == "STATUSTEXT":
+            self.texts.append(str(msg.text))
+
+    def flight(self, planned: FloatArray) -> FlightLog:
+        rows = np.array(self.pos, dtype=np.float64).reshape(-1, 4)
+        origin = self.terrain.origin
+        enu = geodetic_to_enu(origin, rows[:, 1], rows[:, 2], rows[:, 3]).reshape(-1, 3)
+        ground = self.terrain.height_at(enu[:, :2]) if len(enu) else np.zeros(0)
+        att = np.array(self.att, dtype=np.float64).reshape(-1, 4)
+        return FlightLog(
+            t_s=rows[:, 0], pos_enu=enu, agl_m=enu[:, 2] - ground, att_t_s=att[:, 0],
+            euler_rad=att[:, 1:], reached=tuple(self.reached), planned_enu=planned,
+            statustext=tuple(self.texts),
+        )  # fmt: skip
+
+
+def _distance_to_polyline(points: FloatArray, line: FloatArray) -> FloatArray:
+    from sim.metrics import distance_to_polyline
+
+    return distance_to_polyline(points, line)
+
+
+def _judge(
+    flight: FlightLog,
+    mission: Mission,
+    *,
+    solid: Any,
+    terrain: Terrain,
+    limits: ValidationLimits,
+) -> tuple[dict[str, Any], list[str]]:
+    nav = _nav_seqs(mission)
+    reached_t = dict(flight.reached)
+    t = flight.t_s
+    mission_rows = np.zeros(len(t), dtype=bool)
+    if nav and nav[0] in reached_t:
+        end = reached_t.get(nav[-1], math.inf)
+        mission_rows = (t >= reached_t[nav[0]]) & (t <= end)
+    pos = flight.pos_enu
+    xt = (
+        _distance_to_polyline(pos[mission_rows], flight.planned_enu)
+        if np.any(mission_rows) and len(flight.planned_enu)
+        else np.zeros(0)
+    )
+    agl = flight.agl_m[mission_rows]
+    airborne = flight.agl_m > 0.3
+    obstacle = None
+    if solid is not None and np.any(airborne):
+        from sim.metrics import min_obstacle_clearance_m
+
+        obstacle = min_obstacle_clearance_m(pos[airborne], solid, terrain)
+    steps = np.linalg.norm(np.diff(pos, axis=0), axis=1) if len(pos) > 1 else np.zeros(0)
+    flying_t = t[airborne]
+    report: dict[str, Any] = {
+        "waypoints_reached": sum(1 for seq in nav if seq in reached_t),
+        "waypoints_total": len(nav),
+        "flight_time_s": round(float(flying_t[-1] - flying_t[0]), 3) if len(flying_t) else 0.0,
+        "distance_m": round(float(np.sum(steps)), 3),
+        "max_cross_track_m": round(float(np.max(xt)), 3) if len(xt) else None,
+        "rms_cross_track_m": round(float(np.sqrt(np.mean(xt**2))), 3) if len(xt) else None,
+        "min_terrain_clearance_m": round(float(np.nanmin(agl)), 3) if len(agl) else None,
+        "min_obstacle_clearance_m": None if obstacle is None else round(obstacle, 3),
+    }
+    problems = []
+    if report["waypoints_reached"] < report["waypoints_total"]:
+        problems.append(
+            f"only {report['waypoints_reached']} of {report['waypoints_total']} waypoints reached"
+        )
+    xt_max = report["max_cross_track_m"]
+    if xt_max is not None and xt_max > limits.max_cross_track_m:
+        problems.append(f"cross-track error {xt_max:.2f} m > {limits.max_cross_track_m:g} m")
+    clear = report["min_terrain_clearance_m"]
+    if clear is not None and clear < limits.min_terrain_clearance_m:
+        problems.append(f"terrain clearance {clear:.2f} m < {limits.min_terrain_clearance_m:g} m")
+    if obstacle is not None and obstacle < limits.min_obstacle_clearance_m:
+        problems.append(
+            f"obstacle clearance {obstacle:.2f} m < {limits.min_obstacle_clearance_m:g} m"
+        )
+    return report, problems
+
+
+def _solid_for(terrain: Terrain, obstacles_path: str | Path | None, obstacles: Any) -> Any:
+    from planner.obstacles import read_obstacles
+    from planner.voxels import voxelize
+
+    if obstacles is None and obstacles_path is not None:
+        obstacles = read_obstacles(obstacles_path, terrain.origin)
+    if obstacles is None or not len(obstacles):
+        return None
+    return voxelize(terrain, obstacles, voxel_m=0.5, clearance_h_m=0.0, clearance_v_m=0.0)
+
+
+def validate_mission(
+    mission: Mission,
+    *,
+    dem_path: str | Path | None = None,
+    terrain: Terrain | None = None,
+    obstacles_path: str | Path | None = None,
+    obstacles: Any = None,
+    wind: object | None = None,
+    speedup: float = 200.0,
+    model: str = "auto",
+    limits: ValidationLimits | None = None,
+    telemetry_hz: float = 4.0,
+    max_sim_time_s: float | None = None,
+    plots_dir: str | Path | None = None,
+    progress: Callable[[str, float], None] | None = None,
+) -> ValidationResult:
+    """Fly `mission` in the SITL over loopback MAVLink and judge it (see the module docstring).
+
+    `obstacles` (planner Obstacles, or `obstacles_path` GeoJSON) are voxelised to measure the
+    clearance and to let the 6-DoF model detect collisions. `progress(stage, value)` reports "upload" (fraction) and "flight" (simulated seconds).
+    """
+    from sim.sitl import Sitl, build_autopilot
+
+    limits = limits or ValidationLimits()
+    home = (mission.home_lat_deg, mission.home_lon_deg)
+    if terrain is None:
+        if dem_path is None:
+            raise GcsError("validation needs the terrain: give the DEM")
+        terrain = load_dem(dem_path, home_lat_lon=home)
+    solid = _solid_for(terrain, obstacles_path, obstacles)
+    planned = planned_enu(mission, terrain)
+    if max_sim_time_s is None:
+        length = (
+            float(np.sum(np.linalg.norm(np.diff(planned, axis=0), axis=1)))
+            if len(planned) > 1
+            else 0.0
+        )
+        holds = sum(
+            max(i.param1, 0.0)
+            for i in mission.items
+            if i.command in (16, 19) and math.isfinite(i.param1)
+        )
+        max_sim_time_s = (
+            3.0 * (length / max(min(mission.cruise_speed_m_s, 5.0), 1.0) + holds) + 300.0
+        )
+    autopilot = build_autopilot(
+        home_lat_lon=home, terrain=terrain, solid=solid, wind=wind, model=model
+    )
+    port = _free_udp_port()
+    sitl = Sitl(autopilot, f"udpin:127.0.0.1:{port}", speedup=speedup)
+    recorder = _Recorder(terrain)
+    wall0 = time.perf_counter()
+    exit_status = "timeout"
+    with sitl, Link(f"udpout:127.0.0.1:{port}") as link:
+        link.wait_vehicle(60.0)  # the first flight of a session may compile the model
+        upload_mission(
+            link, mission,
+            progress=(lambda _s, d, n: progress("upload", d / max(n, 1))) if progress else None,
+        )  # fmt: skip
+        period_us = 1e6 / telemetry_hz
+        for msg_id in (33, 30):
+            _command(link, 511, float(msg_id), period_us)
+        for msg_id in _QUIET_IDS:
+            _command(link, 511, float(msg_id), 5e6)
+        if _command(link, 176, 1.0, 3.0) != 0:
+            raise GcsError("the SITL refused AUTO mode")
+        result = _command(link, 400, 1.0)
+        if result != 0:
+            raise GcsError(f"the SITL refused to arm (MAV_RESULT {result})")
+        sim0 = autopilot.t_s
+        last_report = 0.0
+        while True:
+            msg = link.recv(0.5)
+            if msg is not None:
+                recorder.feed(msg)
+            link.heartbeat()
+            if recorder.emergency:
+                exit_status = autopilot.failure or "crash"
+                break
+            if recorder.was_armed and not recorder.armed:
+                exit_status = "complete" if recorder.mission_state == 5 else "landed_early"
+                break
+            if recorder.mission_state == 5 and recorder.armed and _hovering_at_end(mission):
+                exit_status = "complete"
+                break
+            if recorder.t_s - sim0 > max_sim_time_s:
+                break
+            if time.perf_counter() - wall0 > 60.0 + max_sim_time_s / max(speedup, 1.0) * 4.0:
+                exit_status = "wall_timeout"
+                break
+            if progress is not None and recorder.t_s - last_report > 5.0:
+                last_report = recorder.t_s
+                progress("flight", recorder.t_s - sim0)
+        # drain what is in flight (the last position rows and the final battery report)
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end and (msg := link.recv(0.05)) is not None:
+            recorder.feed(msg)
+        sim_time_s = autopilot.t_s - sim0
+    wall_s = time.perf_counter() - wall0
+    flight = recorder.flight(planned)
+    report, problems = _judge(flight, mission, solid=solid, terrain=terrain, limits=limits)
+    completed = exit_status == "complete" and (
+        report["waypoints_reached"] == report["waypoints_total"]
+    )
+    battery = recorder.battery_pct
+    if battery is not None and battery < limits.min_battery_left_pct:
+        problems.append(f"battery left {battery:.0f}% < {limits.min_battery_left_pct:g}%")
+    if exit_status != "complete":
+        problems.insert(0, f"flight ended: {exit_status}")
+    wind_desc = (
+        wind.describe()
+        if wind is not None and hasattr(wind, "describe")
+        else {"model": "none", "speed_m_s": 0.0}
+    )
+    full = {
+        "completed": bool(completed),
+        "exit_status": exit_status,
+        **report,
+        "energy_wh": None if recorder.energy_wh is None else round(recorder.energy_wh, 3),
+        "battery_left_pct": battery,
+        "sim_time_s": round(sim_time_s, 3),
+        "wall_time_s": round(wall_s, 3),
+        "real_time_factor": round(sim_time_s / wall_s, 1) if wall_s > 0 else None,
+        "wind": wind_desc,
+        "passed": not problems,
+        "problems": problems,
+        "limits": {k: getattr(limits, k) for k in ValidationLimits.__dataclass_fields__},
+        "flight_model": type(autopilot.model).__name__,
+        "telemetry_rows": len(flight.t_s),
+        "link": {
+            "url": f"udp 127.0.0.1:{port}",
+            "sitl_received": sitl.received,
+            "sitl_sent": sitl.sent,
+        },
+    }
+    plots: dict[str, Path] = {}
+    if plots_dir is not None:
+        from gcs.validate_plots import write_validation_plots
+
+        plots = write_validation_plots(flight, terrain, plots_dir)
+    return ValidationResult(
+        report=full, passed=not problems, problems=tuple(problems), flight=flight, plots=plots
+    )
+
+
+def _hovering_at_end(mission: Mission) -> bool:
+    """True when the mission ends without landing (the vehicle hovers when it completes)."""
+    last_nav = [i for i in mission.items if i.command in (16, 19, 20, 21, 22)]
+    return bool(last_nav) and last_nav[-1].command not in (20, 21)
+
+
+def write_report(report: dict[str, Any], path: str | Path) -> Path:
+    """Write the report as JSON, atomically."""
+    out = Path(path)
+    with atomic_path(out) as tmp:
+        tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+    return out
+
+
+def validate_demo(result: Any, out_dir: str | Path, out: Any) -> int:
+    """`gcs demo`'s validation step: fly the first mission of a PlanResult, write
+    validation.json and flight.png into `out_dir`, print one line; 0 when it passed."""
+    folder = Path(out_dir)
+    check = validate_mission(
+        result.missions[0],
+        terrain=result.inputs.terrain,
+        obstacles=result.inputs.obstacles,
+        plots_dir=folder,
+    )
+    path = write_report(check.report, folder / "validation.json")
+    r = check.report
+    print(
+        f"  validation: {'passed' if check.passed else 'FAILED'} ({r['exit_status']}, "
+        f"{r['waypoints_reached']}/{r['waypoints_total']} waypoints, max cross-track "
+        f"{r['max_cross_track_m']} m, x{r['real_time_factor']} real time); wrote {path}",
+        file=out,
+    )
+    for problem in check.problems:
+        print(f"    - {problem}", file=out)
+    return 0 if check.passed else 1
