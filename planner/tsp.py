@@ -183,8 +183,10 @@ def _genetic(cost: FloatArray, seed: int, deadline: float | None, *, nn_seed: bo
 
 
 def ils_iterations(n: int) -> int:
-    """Default kick budget of the ILS for n cities (sized to the targets on a 2-core laptop)."""
-    return int(min(max(100 * n, 1_000), 150_000))
+    """Default kick budget of the ILS for n cities: 100 n up to 500 cities, then 50 n (the
+    gap to the best known hardly moves past that), at most 150 000 (measured, 2-core box:
+    n = 1000 about 0.35 % in 1 s unloaded)."""
+    return int(min(max(100 * n, 1_000), max(50_000, 50 * n), 150_000))
 
 
 def _iterated_local_search(cost: FloatArray, seed: int, deadline: float | None) -> IntArray:
