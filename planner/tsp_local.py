@@ -154,6 +154,8 @@ def _try_oropt(
         for seg_len in range(1, 4):
             if n < seg_len + 4:
                 break
+            if seg_len == 1 and direction == 1:
+                continue  # the same single-city moves as direction 0
             se = a
             for _ in range(seg_len - 1):
                 se = _succ(tour, pos, se) if direction == 0 else _pred(tour, pos, se)
@@ -172,7 +174,7 @@ def _try_oropt(
             g1 = cost[p, a] + cost[se, nx] - cost[p, nx]
             if g1 <= EPS_M:
                 continue
-            for end_i in range(2):
+            for end_i in range(1 if seg_len == 1 else 2):
                 end = a if end_i == 0 else se
                 other = se if end_i == 0 else a
                 for k in range(neigh.shape[1]):
