@@ -187,6 +187,24 @@ def test_asymmetric_costs_are_evaluated_as_given() -> None:
     assert tour.length <= float(cost[reverse[:-1], reverse[1:]].sum()) + 1e-9
 
 
+def test_climb_aware_costs_make_the_tour_go_up_gently() -> None:
+    from planner.tsp_costs import climb_aware_costs, euclidean_costs
+
+    # a ridge: start low, targets at rising heights; climbing costs more than descending
+    points = np.array([[0, 0, 0], [10, 0, 5], [20, 0, 10], [20, 10, 10], [10, 10, 5]], float)
+    cost = climb_aware_costs(euclidean_costs(points), points[:, 2], climb_m_per_m=4.0)
+    assert cost[0, 2] == pytest.approx(np.linalg.norm(points[2]) + 40.0)
+    assert cost[2, 0] == pytest.approx(np.linalg.norm(points[2]))
+    tour = tsp.solve(cost, method="exact")
+    path = np.concatenate((tour.order, [0]))
+    rises = np.diff(points[path, 2])
+    assert rises[rises > 0].sum() == pytest.approx(10.0)  # never climbs more than needed
+    with pytest.raises(TourError, match="node 1 has no height"):
+        climb_aware_costs(np.zeros((2, 2)), [0.0, np.nan])
+    with pytest.raises(TourError, match="climb penalty"):
+        climb_aware_costs(np.zeros((2, 2)), [0.0, 1.0], climb_m_per_m=-1.0)
+
+
 def test_tiny_instances() -> None:
     assert tsp.solve([[0.0, 0.0], [3.0, 4.0]]).length == pytest.approx(10.0)
     corners = [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 4.0, 0.0]]
