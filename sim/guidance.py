@@ -134,7 +134,9 @@ def enrich(points: npt.ArrayLike, spacing_m: float) -> tuple[FloatArray, npt.NDA
     for a, b in itertools.pairwise(pts):
         steps = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing_m))
         frac = np.arange(1, steps + 1, dtype=np.float64)[:, None] / steps
-        out.append(a + frac * (b - a))
+        seg = a + frac * (b - a)
+        seg[-1] = b  # exactly the original point
+        out.append(seg)
         index.append(index[-1] + steps)
     return np.concatenate(out), np.asarray(index, dtype=np.int64)
 
@@ -319,7 +321,7 @@ def reference_update(
             acc_ref_out[c] = 0.0
         gs[GS_HOLD] -= dt_s
         rate = wp_spray_l_s[k]
-        if gs[GS_HOLD] <= 0.0:
+        if gs[GS_HOLD] <= 1e-9:
             if k >= n - 1:
                 gs[GS_PHASE] = PHASE_DONE
             else:
