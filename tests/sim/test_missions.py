@@ -74,8 +74,8 @@ def test_vineyard_in_wind_completes_and_costs_more(vineyard_route) -> None:
     windy = run(
         SPRAYER_25KG, wps, terrain=terrain, wind=ConstantWind(speed_m_s=5.0, from_deg=250.0)
     )
-    gusty = run(SPRAYER_25KG, wps, terrain=terrain,
-                wind=DrydenGusts(mean=ConstantWind(speed_m_s=5.0, from_deg=250.0), seed=3))  # fmt: skip
+    gusts = DrydenGusts(mean=ConstantWind(speed_m_s=5.0, from_deg=250.0), seed=3)
+    gusty = run(SPRAYER_25KG, wps, terrain=terrain, wind=gusts)
     for flight in (windy, gusty):
         m = validation_metrics(flight, terrain=terrain)
         assert m["completed"] and m["waypoints_reached"] == m["waypoints_total"], m
