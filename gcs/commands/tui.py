@@ -36,10 +36,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 def run(args: argparse.Namespace) -> int:
     from gcs.tui.app import SprayGcsApp
+    from gcs.tui.log_bridge import log_to_app
 
     app = SprayGcsApp(
         dem=args.dem, targets=args.targets, obstacles=args.obstacles, home=args.home,
         mission_path=args.output, connect=args.connect,
     )  # fmt: skip
-    app.run()
+    with log_to_app(app):  # log lines would scribble over the screen on stderr
+        app.run()
     return int(app.return_code or 0)

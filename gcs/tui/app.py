@@ -12,7 +12,7 @@ import logging
 import tempfile
 import threading
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from textual import work
 from textual.app import App, ComposeResult
@@ -22,7 +22,14 @@ from textual.widgets import Button, Footer, Header, Label
 
 from gcs.errors import GcsError
 from gcs.tui import jobs
-from gcs.tui.messages import InputsLoaded, PlanFinished, TaskFailed, TaskFinished, TaskProgress
+from gcs.tui.messages import (
+    InputsLoaded,
+    LogLine,
+    PlanFinished,
+    TaskFailed,
+    TaskFinished,
+    TaskProgress,
+)
 from gcs.tui.params import plan_request
 from gcs.tui.validation import validate_text, validation_available
 from gcs.tui.widgets.actions_panel import ActionsPanel
@@ -75,6 +82,9 @@ class SprayGcsApp(App[int]):
         self.inputs_loaded: InputsLoaded | None = None
         self.planned: jobs.Planned | None = None
         self.busy: set[str] = set()
+        self.upload_timeout_s = 10.0
+        self.validation: dict[str, Any] | None = None
+        self.errors: list[str] = []  # every error line shown, oldest first
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -109,6 +119,7 @@ class SprayGcsApp(App[int]):
     def error(self, text: str) -> None:
         """One line for the operator, as an error notification."""
         log.info("error shown: %s", text)
+        self.errors.append(text)
         self.notify(text, severity="error", timeout=8)
 
     def _start(self, task: str) -> bool:
@@ -181,7 +192,7 @@ class SprayGcsApp(App[int]):
         if planned is None:
             return
         if not validation_available():
-            self.error("validation is not available: this build has no simulator validation")
+            self.error("validation is not available: this build has no simulator (gcs.validate)")
             return
         try:
             drone, _ = jobs.pick_mission(planned, self.query_one(ActionsPanel).field("drone"))
@@ -225,7 +236,7 @@ class SprayGcsApp(App[int]):
 
     def _fail(self, task: str, exc: Exception) -> None:
         if not isinstance(exc, OPERATOR_ERRORS):
-            log.exception("%s failed", task)
+            log.info("%s failed", task, exc_info=exc)  # the traceback stays in the log
             text = f"{task} failed unexpectedly: {type(exc).__name__}: {exc}"
         else:
             text = str(exc)
@@ -272,7 +283,10 @@ class SprayGcsApp(App[int]):
 
         try:
             self.post_message(
-                TaskFinished("upload", jobs.upload_text(url, mission, progress, self._cancel))
+                TaskFinished(
+                    "upload",
+                    jobs.upload_text(url, mission, progress, self._cancel, self.upload_timeout_s),
+                )
             )
         except Exception as exc:
             self._fail("upload", exc)
@@ -295,6 +309,10 @@ class SprayGcsApp(App[int]):
         planned = message.planned
         self.planned = planned
         self.query_one(PlanSummary).show(planned.report)
+        self.validation = None
+        panel = self.query_one(ActionsPanel)
+        panel.result("validation", "not run on this plan")
+        panel.result("upload", "not run on this plan")
         self.query_one(FieldMap).layers = jobs.plan_layers(planned)
         self.sub_title = totals_text(planned.report).split(" | ")[0]
         self.notify("plan ready: s saves it, v validates it, u uploads it", timeout=4)
@@ -314,4 +332,13 @@ class SprayGcsApp(App[int]):
         self._done(message.task)
         label = "validation" if message.task == "validate" else "upload"
         self.query_one(ActionsPanel).result(label, message.text)
-        self.notify(f"{label}: {message.text}", timeout=6)
+        if message.task == "validate":
+            self.validation = message.data
+        failed = message.text.startswith("FAILED")
+        self.notify(
+            f"{label}: {message.text}", severity="warning" if failed else "information", timeout=8
+        )
+
+    def on_log_line(self, message: LogLine) -> None:
+        severity = "error" if message.level >= logging.ERROR else "warning"
+        self.notify(message.text, severity=severity, timeout=6)

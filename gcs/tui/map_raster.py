@@ -157,6 +157,20 @@ def _densify(track: FloatArray, step_m: float) -> FloatArray:
     return np.vstack(out)
 
 
+def obstacle_cells(obstacles: Obstacles, proj: Projection) -> npt.NDArray[np.bool_]:
+    """(rows, cols) True where an obstacle touches the cell (up to a third of a column width
+    more): footprints are sampled on a square sub-grid of half a column, padded so that no
+    footprint (a thin wall, a pole) falls between the samples."""
+    sub_c, sub_r = 2, int(round(2 * CELL_ASPECT))
+    step_m = proj.col_m / sub_c
+    xs = proj.x0_m + (np.arange(proj.cols * sub_c) + 0.5) * step_m
+    ys = proj.y_top_m - (np.arange(proj.rows * sub_r) + 0.5) * (proj.row_m / sub_r)
+    fine = np.zeros((ys.size, xs.size), dtype=bool)
+    for item in obstacles.items:
+        fine |= item.footprint_mask(xs, ys, pad_m=step_m / np.sqrt(2.0))
+    return fine.reshape(proj.rows, sub_r, proj.cols, sub_c).any(axis=(1, 3))
+
+
 def rasterize(layers: MapLayers, cols: int, rows: int) -> MapRaster:
     """The map of `layers` on cols x rows terminal cells (both >= 1)."""
     cols, rows = max(int(cols), 1), max(int(rows), 1)
@@ -169,11 +183,9 @@ def rasterize(layers: MapLayers, cols: int, rows: int) -> MapRaster:
         fg=np.full((rows, cols), FG_NONE, dtype=np.int8),
         bg_rgb=shade_rgb(heights, proj.col_m, proj.row_m), projection=proj,
     )  # fmt: skip
-    pad_m = proj.col_m / 2.0
-    for item in layers.obstacles.items:
-        mask = item.footprint_mask(xs, ys, pad_m=pad_m)
-        raster.glyph[mask] = OBSTACLE_GLYPH
-        raster.fg[mask] = FG_OBSTACLE
+    mask = obstacle_cells(layers.obstacles, proj)
+    raster.glyph[mask] = OBSTACLE_GLYPH
+    raster.fg[mask] = FG_OBSTACLE
     step_m = proj.col_m / 3.0
     for drone, track in layers.tracks:
         _put(raster, _densify(track, step_m), ROUTE_GLYPH, DRONE_BASE + (drone - 1) % DRONES)

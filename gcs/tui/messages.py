@@ -57,3 +57,12 @@ class TaskFinished(Message):
         self.task = task
         self.text = text
         self.data = data
+
+
+class LogLine(Message):
+    """A log record for the screen (see gcs.tui.log_bridge)."""
+
+    def __init__(self, level: int, text: str) -> None:
+        super().__init__()
+        self.level = level
+        self.text = text

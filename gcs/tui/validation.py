@@ -1,11 +1,10 @@
-"""The TUI's bridge to the simulator validation (gcs/validate.py), kept apart so the app runs
-(with Validate reporting itself unavailable) in a build without the simulator."""
+"""The TUI's bridge to the simulator validation (gcs.validate.validate_mission): runs it for
+one drone's mission over the planned terrain and obstacles, with progress, and sums it up in
+one line. Kept apart so the app still runs (Validate says it is unavailable) without sim/."""
 
 from __future__ import annotations
 
-import importlib
 import importlib.util
-import inspect
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -16,50 +15,53 @@ if TYPE_CHECKING:
 
 #: progress(stage, done, total) from the worker thread
 Progress = Callable[[str, float, float], None]
-_ENTRY = "validate_mission"
+SPEEDUP = 200.0
 
 
 def validation_available() -> bool:
-    if importlib.util.find_spec("gcs.validate") is None:
-        return False
-    return hasattr(importlib.import_module("gcs.validate"), _ENTRY)
+    return importlib.util.find_spec("gcs.validate") is not None
 
 
-def report_text(report: dict[str, Any]) -> str:
-    """One line from a validation report (DESIGN.md's keys)."""
+def report_text(report: dict[str, Any], problems: tuple[str, ...] = ()) -> str:
+    """One line from a validation report (DESIGN.md's keys) and its problems."""
 
     def metres(key: str) -> str:
         value = report.get(key)
         return "n/a" if value is None else f"{float(value):.2f} m"
 
     flight_s = float(report.get("flight_time_s") or 0.0)
-    verdict = "completed" if report.get("completed") else "NOT completed"
-    return (
-        f"{verdict} ({report.get('exit_status', '?')}), waypoints "
+    verdict = "PASSED" if report.get("passed", not problems) else "FAILED"
+    done = "completed" if report.get("completed") else "not completed"
+    text = (
+        f"{verdict}: {done} ({report.get('exit_status', '?')}), waypoints "
         f"{report.get('waypoints_reached', '?')}/{report.get('waypoints_total', '?')}, "
         f"cross-track max {metres('max_cross_track_m')} rms {metres('rms_cross_track_m')}, "
         f"clearance terrain {metres('min_terrain_clearance_m')} obstacles "
         f"{metres('min_obstacle_clearance_m')}, flight {flight_s:.0f} s"
     )
+    return text + ("; " + "; ".join(problems) if problems else "")
 
 
-def validate_text(planned: Planned, drone: int, progress: Progress) -> tuple[str, dict[str, Any]]:
+def validate_text(
+    planned: Planned, drone: int, progress: Progress, *, speedup: float = SPEEDUP
+) -> tuple[str, dict[str, Any]]:
     """Fly drone `drone`'s mission in the simulator; (one-line summary, report dict)."""
     if not validation_available():
         raise GcsError("validation is not available: this build has no simulator validation")
-    entry = getattr(importlib.import_module("gcs.validate"), _ENTRY)
+    from gcs.validate import validate_mission
+
     result = planned.result
-    kwargs: dict[str, Any] = {}
-    params = inspect.signature(entry).parameters
-    if "progress" in params:
-        kwargs["progress"] = progress
-    for name, value in (
-        ("terrain", result.inputs.terrain),
-        ("obstacles", result.inputs.obstacles),
-        ("route", result.route),
-    ):
-        if name in params:
-            kwargs[name] = value
-    report = entry(result.missions[drone - 1], **kwargs)
-    data = report if isinstance(report, dict) else dict(getattr(report, "report", lambda: {})())
-    return report_text(data), data
+    expected_s = sum(s.flight_time_s for s in result.route.sorties_of(drone)) or 1.0
+
+    def report(stage: str, value: float) -> None:
+        if stage == "upload":
+            progress("upload", value * 100.0, 100.0)
+        else:  # "flight": simulated seconds; the plan's estimate sets the bar's length
+            progress(stage, min(value, expected_s), expected_s)
+
+    check = validate_mission(
+        result.missions[drone - 1], terrain=result.inputs.terrain,
+        obstacles=result.inputs.obstacles, speedup=speedup, progress=report,
+    )  # fmt: skip
+    progress("flight", expected_s, expected_s)
+    return report_text(check.report, check.problems), check.report

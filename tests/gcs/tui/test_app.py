@@ -1,0 +1,181 @@
+"""The TUI through Textual's Pilot: demo loaded at start, plan, table, totals, map, save, errors,
+and an upload to the SITL over real UDP sockets on 127.0.0.1."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tui_helpers import errors, settle
+
+from gcs.mission_io import read_mission
+from gcs.planning import plan
+from gcs.tui.app import SprayGcsApp
+from gcs.tui.map_raster import HOME_GLYPH, TARGET_GLYPH
+from gcs.tui.widgets.actions_panel import ActionsPanel
+from gcs.tui.widgets.field_map import FieldMap
+from gcs.tui.widgets.inputs_form import InputsForm
+from gcs.tui.widgets.params_form import ParamsForm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/gcs: sitl_helpers
+SIZE = (160, 50)
+
+
+def _distinct_cells(field_map: FieldMap, xy: np.ndarray) -> int:
+    assert field_map.raster is not None
+    row, col = field_map.raster.projection.cell_of(xy)
+    return len(set(zip(row.tolist(), col.tolist(), strict=True)))
+
+
+async def test_demo_plan_table_totals_map_and_save(tmp_path: Path) -> None:
+    app = SprayGcsApp()
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(app, pilot)
+        # the demo vineyard is written and loaded before any key is pressed
+        assert app.inputs_loaded is not None
+        paths = app.query_one(InputsForm).values()
+        assert Path(paths["dem"]).name == "dem.tif" and Path(paths["dem"]).is_file()
+        field_map = app.query_one(FieldMap)
+        targets_xy = app.inputs_loaded.inputs.targets.points_enu[:, :2]
+        assert len(targets_xy) == 30
+        assert field_map.raster is not None
+        assert field_map.raster.count(TARGET_GLYPH) == _distinct_cells(field_map, targets_xy)
+        assert field_map.raster.count(HOME_GLYPH) == 1
+
+        loading: list[bool] = []
+        app.watch(field_map, "loading", lambda value: loading.append(value), init=False)
+        await pilot.press("p")
+        await settle(app, pilot)
+        assert loading == [True, False]  # the loading indicator while planning
+        assert errors(app) == []
+        planned = app.planned
+        assert planned is not None and not field_map.loading
+
+        direct = plan(planned.request)
+        table = app.query_one("#sorties")
+        assert table.row_count == len(direct.route.sorties) >= 1
+        cells = [table.get_row_at(k) for k in range(table.row_count)]
+        assert [int(c[2]) for c in cells] == [len(s.target_ids) for s in direct.route.sorties]
+        assert sum(float(c[3]) for c in cells) == pytest.approx(direct.route.dose_l.sum(), abs=0.02)
+        rep = planned.report
+        assert rep["tour_length_m"] == pytest.approx(direct.route.tour_length_m, abs=0.01)
+        assert rep["path_length_m"] == pytest.approx(direct.route.path_length_m, abs=0.01)
+        assert rep["items"] == sum(len(m.items) for m in direct.missions)
+        assert rep["detoured_legs"] == direct.route.detoured_legs
+        totals = str(app.query_one("#totals").render())
+        assert f"tour {direct.route.tour_length_m:.1f} m" in totals
+        assert f"{rep['items']} mission items" in totals
+
+        # the map now shows the route, still one glyph per distinct target cell, redrawn on resize
+        spray_xy = planned.result.route.spray_points_enu[:, :2]
+        assert field_map.raster.count(TARGET_GLYPH) == _distinct_cells(field_map, spray_xy)
+        assert field_map.raster.count("•") > 50
+        before = field_map.raster.glyph.shape
+        await pilot.resize_terminal(120, 40)
+        await pilot.pause()
+        assert field_map.raster.glyph.shape != before
+        assert field_map.raster.glyph.shape == (field_map.size.height, field_map.size.width)
+        assert field_map.raster.count(TARGET_GLYPH) == _distinct_cells(field_map, spray_xy)
+
+        out = tmp_path / "field" / "mission.plan"
+        out.parent.mkdir()
+        app.query_one(ActionsPanel).set_field("mission-path", str(out))
+        await pilot.press("s")
+        await pilot.pause()
+        assert errors(app) == []
+        back = read_mission(out)
+        assert back.matches(planned.result.missions[0])
+        assert back.matches(direct.missions[0])
+        assert len(back.items) == rep["items"]
+
+
+async def test_bad_parameter_is_one_error_line_and_the_app_lives_on() -> None:
+    app = SprayGcsApp()
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(app, pilot)
+        app.query_one(ParamsForm).set_value("clearance_m", "-1")
+        await pilot.press("p")
+        await settle(app, pilot)
+        assert app.is_running and app.planned is None and not app.busy
+        assert any("clearance" in e and ">= 0" in e for e in errors(app))
+        # actions that need a plan say so instead of failing
+        await pilot.press("s")
+        await pilot.press("u")
+        await pilot.pause()
+        assert sum("no plan yet" in e for e in errors(app)) == 2
+        # a clearance the form accepts but the planner refuses is reported too (from the worker)
+        app.query_one(ParamsForm).set_value("clearance_m", "9")
+        await pilot.press("p")
+        await settle(app, pilot)
+        assert any("below the spray height" in e for e in errors(app))
+        assert app.is_running and app.planned is None
+
+
+async def test_missing_file_from_flags_is_reported(tmp_path: Path) -> None:
+    app = SprayGcsApp(dem=tmp_path / "nope.tif", targets=tmp_path / "nope.csv")
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(app, pilot)
+        assert app.is_running and app.inputs_loaded is None
+        assert len(errors(app)) == 1 and "nope" in errors(app)[0]
+        assert "\n" not in errors(app)[0]
+
+
+async def test_upload_to_the_sitl_and_validate_in_the_simulator(tmp_path: Path) -> None:
+    from sitl_helpers import free_udp_port, running_sitl
+
+    from planner.vineyard import write_vineyard
+
+    scenario = write_vineyard(tmp_path, n_targets=6, seed=4)
+    app = SprayGcsApp(
+        dem=scenario.dem,
+        targets=scenario.targets,
+        obstacles=scenario.obstacles,
+        home=scenario.home_arg,
+    )
+    port = free_udp_port()
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(app, pilot)
+        assert app.inputs_loaded is not None and len(app.inputs_loaded.inputs.targets) == 6
+        await pilot.click("#b-plan")
+        await settle(app, pilot)
+        assert app.planned is not None
+        mission = app.planned.result.missions[0]
+        panel = app.query_one(ActionsPanel)
+        panel.set_field("connect", f"udpout:127.0.0.1:{port}")
+        with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+            await pilot.press("u")
+            await settle(app, pilot, timeout_s=30.0)
+            stored = sitl.ap.server.lists[0]
+        assert errors(app) == []
+        line = str(app.query_one("#upload-result").render())
+        assert line.startswith("upload: OK") and f"{len(mission.items)} items" in line
+        assert len(stored) == len(mission.items) + 1  # home at seq 0
+        bar = app.query_one("#progress")
+        assert bar.total == len(mission.items) + 1 and bar.progress == bar.total
+        assert "verify" in str(app.query_one("#progress-label").render())
+
+        # nobody listening: the upload times out with one line, and the app lives on
+        panel.set_field("connect", f"udpout:127.0.0.1:{free_udp_port()}")
+        app.upload_timeout_s = 1.0
+        await pilot.press("u")
+        await settle(app, pilot, timeout_s=20.0)
+        assert app.is_running
+        assert len(errors(app)) == 1 and "no vehicle heartbeat" in errors(app)[0]
+        assert str(app.query_one("#upload-result").render()).startswith("upload: FAILED")
+
+        # validation flies the mission in the 6-DoF SITL over loopback MAVLink, with progress
+        await pilot.press("v")
+        await settle(app, pilot, timeout_s=120.0)
+        assert len(errors(app)) == 1
+        report = app.validation
+        assert report is not None and report["completed"] is True
+        assert report["waypoints_reached"] == report["waypoints_total"] > 6
+        line = str(app.query_one("#validation-result").render())
+        assert line.startswith("validation: PASSED: completed (complete)")
+        assert f"cross-track max {report['max_cross_track_m']:.2f} m" in line
+        assert f"terrain {report['min_terrain_clearance_m']:.2f} m" in line
+        assert bar.progress == bar.total and "flight" in str(
+            app.query_one("#progress-label").render()
+        )
