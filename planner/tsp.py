@@ -10,8 +10,9 @@ Methods:
   "auto"   the default: "exact" up to 13 cities, "ils" above.
 
 Asymmetric costs (climb-aware energy) are used as they are by "nn", "ga", "nn+ga" and "exact".
-"ils" searches the symmetrised matrix (C + C^T) / 2, then flies the tour in whichever direction
-is cheaper under the real costs (so the result is exact for the symmetric part only).
+"ils" searches the symmetrised matrix (C + C^T) / 2, then improves that tour (both directions)
+and the NN tour under the real costs with directed 2-opt and Or-opt (planner.tsp_atsp) and
+keeps the cheapest.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ import numpy.typing as npt
 from scipy.spatial.distance import cdist
 
 from planner.errors import TourError
+from planner.tsp_atsp import MAX_CITIES as MAX_DIRECTED_CITIES
+from planner.tsp_atsp import directed_local_search
 from planner.tsp_exact import MAX_EXACT_CITIES, held_karp
 from planner.tsp_ga import evolve, random_population, seed_rng
 from planner.tsp_local import ils, neighbour_lists, optimise, tour_length
@@ -190,11 +193,22 @@ def ils_iterations(n: int) -> int:
 
 
 def _iterated_local_search(cost: FloatArray, seed: int, deadline: float | None) -> IntArray:
-    sym = cost if np.array_equal(cost, cost.T) else 0.5 * (cost + cost.T)
+    if np.array_equal(cost, cost.T):
+        return _ils(cost, seed, deadline)
+    # asymmetric: the symmetric search finds the shape, directed moves fix the direction
+    tour = _ils(0.5 * (cost + cost.T), seed, deadline)
+    candidates = [tour, np.concatenate((tour[:1], tour[:0:-1])), nearest_neighbour(cost, 0)]
+    if cost.shape[0] <= MAX_DIRECTED_CITIES:
+        for cand in candidates:
+            directed_local_search(cost, cand, 20 * cost.shape[0])
+    return min(candidates, key=lambda t: float(tour_length(cost, t)))
+
+
+def _ils(sym: FloatArray, seed: int, deadline: float | None) -> IntArray:
     neigh = neighbour_lists(sym, NEIGHBOURS)
     tour = nearest_neighbour(sym, 0)
     optimise(sym, neigh, tour)
-    budget = ils_iterations(cost.shape[0])
+    budget = ils_iterations(sym.shape[0])
     chunk_no = 0
     while budget > 0:
         chunk = min(CHUNK_ITERATIONS, budget)
@@ -203,8 +217,4 @@ def _iterated_local_search(cost: FloatArray, seed: int, deadline: float | None) 
         chunk_no += 1
         if deadline is not None and time.perf_counter() > deadline:
             break
-    if sym is not cost:
-        rev = np.concatenate((tour[:1], tour[:0:-1]))
-        if tour_length(cost, rev) < tour_length(cost, tour):
-            tour = rev
     return tour

@@ -2,8 +2,10 @@
 
 Climb-aware: a multirotor spends extra energy lifting its mass and hardly recovers it going
 down, so a leg costs its length plus ``climb_m_per_m`` equivalent metres per metre climbed and
-``descent_m_per_m`` per metre descended (both >= 0). The result is asymmetric; planner.tsp
-uses it as it is for "nn", "ga", "exact" and flies the ILS tour in its cheaper direction.
+``descent_m_per_m`` per metre descended (both >= 0). The matrix is asymmetric, but on a
+closed tour the total climb equals the total descent, so every closed tour costs the same in
+both directions and the symmetrised matrix planner.tsp's ILS searches gives exact tour costs.
+(Open legs, e.g. a sortie ending at another depot, do depend on the direction.)
 """
 
 from __future__ import annotations

@@ -98,6 +98,24 @@ def test_tour_is_a_permutation_from_the_depot(n: int, seed: int, dim: int, metho
 
 
 @settings(max_examples=30, deadline=None)
+@given(
+    n=st.integers(2, 30),
+    seed=st.integers(0, 10_000),
+    method=st.sampled_from(["auto", "nn", "ga", "nn+ga", "ils"]),
+)
+def test_any_cost_matrix_gives_a_valid_tour(n: int, seed: int, method: str) -> None:
+    rng = np.random.default_rng(seed)
+    cost = np.round(rng.random((n, n)) * 100.0, 1)  # asymmetric, with ties
+    tour = tsp.solve(cost, method=method, seed=seed, is_cost=True)
+    assert tour.order[0] == 0 and sorted(tour.order.tolist()) == list(range(n))
+    path = np.concatenate((tour.order, [0]))
+    np.fill_diagonal(cost, 0.0)
+    assert tour.length == pytest.approx(float(cost[path[:-1], path[1:]].sum()))
+    if method in ("auto", "nn+ga") and n > 3:
+        assert tour.length <= tsp.solve(cost, method="nn", is_cost=True).length + 1e-9
+
+
+@settings(max_examples=30, deadline=None)
 @given(n=st.integers(5, 300), seed=st.integers(0, 10_000))
 def test_local_search_never_lengthens_a_tour(n: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
@@ -109,6 +127,21 @@ def test_local_search_never_lengthens_a_tour(n: int, seed: int) -> None:
     assert sorted(tour.tolist()) == list(range(n))
     assert after <= before + 1e-9
     assert after == pytest.approx(tour_length(cost, tour))
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(2, 60), seed=st.integers(0, 10_000))
+def test_directed_local_search_never_lengthens_and_keeps_the_depot(n: int, seed: int) -> None:
+    from planner.tsp_atsp import directed_local_search
+
+    rng = np.random.default_rng(seed)
+    cost = rng.random((n, n)) * 100.0
+    np.fill_diagonal(cost, 0.0)
+    start = np.concatenate(([0], 1 + rng.permutation(n - 1))).astype(np.int64)
+    tour = start.copy()
+    directed_local_search(cost, tour, 50 * n)
+    assert tour[0] == 0 and sorted(tour.tolist()) == list(range(n))
+    assert tour_length(cost, tour) <= tour_length(cost, start) + 1e-9
 
 
 @pytest.mark.parametrize("n", [20, 100, 500])
