@@ -57,6 +57,7 @@ class SortieProblem:
     objective: str = "distance"
     tsp_method: str = "auto"  # planner.tsp method for the giant tour and each sortie's order
     service_arr: FloatArray = field(init=False, repr=False)
+    search_cost: FloatArray = field(init=False, repr=False)  # inf -> a finite penalty
 
     def __post_init__(self) -> None:
         cost, demand, service = check_problem(
@@ -78,6 +79,7 @@ class SortieProblem:
         object.__setattr__(self, "cost_m", cost)
         object.__setattr__(self, "demand_l", demand)
         object.__setattr__(self, "service_arr", service)
+        object.__setattr__(self, "search_cost", _finite(cost))
 
     @property
     def n_targets(self) -> int:
@@ -140,7 +142,7 @@ def solve_sorties(
     ``SortiePlan.solver`` names the TSP method and the split, e.g. "ils", "ils+split+deal".
     """
     d, n = problem.n_depots, problem.n_targets
-    cost = problem.cost_m
+    cost = problem.search_cost
     nodes = np.concatenate(([0], np.arange(d, d + n)))
     tour = tsp.solve(
         cost[np.ix_(nodes, nodes)],
@@ -151,7 +153,8 @@ def solve_sorties(
     )
     seq0 = nodes[tour.order[1:]]
     unlimited = problem.tank_l is None and problem.max_sortie_s is None
-    if unlimited and problem.n_drones == 1:
+    direct = math.isfinite(_trip_length(problem, 0, 0, seq0))  # no leg without a path
+    if unlimited and problem.n_drones == 1 and direct:
         sortie = _make_sortie(problem, 0, 0, 0, seq0, tour.length)
         return SortiePlan(
             sorties=(sortie,),
@@ -179,6 +182,15 @@ def solve_sorties(
             if _key(problem, plan) < _key(problem, best):
                 best = plan
     return replace(best, solver=f"{tour.method}+{best.solver}")
+
+
+def _finite(cost: FloatArray) -> FloatArray:
+    """``cost`` with inf (no path) replaced by a penalty dearer than any tour of finite legs."""
+    if np.isfinite(cost).all():
+        return cost
+    finite = cost[np.isfinite(cost)]
+    penalty = (float(finite.max(initial=0.0)) + 1.0) * cost.shape[0] * 10.0
+    return np.where(np.isfinite(cost), cost, penalty)
 
 
 def _key(problem: SortieProblem, plan: SortiePlan) -> tuple[float, float]:
@@ -258,7 +270,7 @@ def _feasible(problem: SortieProblem, trips: list[Trip]) -> bool:
     where = 0
     for start, end, nodes in trips:
         s = _make_sortie(problem, 0, start, end, nodes)
-        if start != where or s.litres > tank + 1e-9 or s.flight_time_s > battery + 1e-9:
+        if start != where or s.litres > tank + 1e-9 or not s.flight_time_s <= battery + 1e-9:
             return False
         where = end
     return where == 0
@@ -285,11 +297,12 @@ def _polished(problem: SortieProblem, start: int, end: int, nodes: IntArray, see
     method = problem.tsp_method
     if start == end:
         sub = np.concatenate(([start], nodes))
-        tour = tsp.solve(problem.cost_m[np.ix_(sub, sub)], method=method, seed=seed, is_cost=True)
+        sub_cost = problem.search_cost[np.ix_(sub, sub)]
+        tour = tsp.solve(sub_cost, method=method, seed=seed, is_cost=True)
         best = sub[tour.order[1:]]
     else:
         sub = np.concatenate(([start], nodes, [end]))
-        cost = problem.cost_m[np.ix_(sub, sub)]
+        cost = problem.search_cost[np.ix_(sub, sub)]
         k = sub.shape[0]
         cost = cost + k * max(float(cost.max()), 1.0)
         np.fill_diagonal(cost, 0.0)

@@ -25,15 +25,16 @@ def check_problem(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Validated (cost (d + n, d + n), demand (n,), service (n,)) float64 arrays.
 
+    ``inf`` costs mark pairs with no path; every target must be reachable from some depot.
     Raises TourError for a malformed cost matrix, CapacityError for impossible limits.
     """
     cost = np.array(cost_m, dtype=np.float64)
     if cost.ndim != 2 or cost.shape[0] != cost.shape[1]:
         raise TourError(f"cost matrix must be square, got shape {cost.shape}")
-    bad = np.argwhere(~np.isfinite(cost) | (cost < 0.0))
+    bad = np.argwhere(np.isnan(cost) | (cost < 0.0))
     if bad.size:
         i, j = bad[0]
-        raise TourError(f"cost from node {i} to node {j} is not a finite metres value >= 0")
+        raise TourError(f"cost from node {i} to node {j} is not a metres value >= 0 (or inf)")
     if n_drones < 1:
         raise CapacityError(f"at least one drone is needed, got {n_drones}")
     if n_depots < 1:
@@ -54,6 +55,12 @@ def check_problem(
     service = np.broadcast_to(np.array(service_s, dtype=np.float64), (n,)).copy()
     for i in np.flatnonzero(~np.isfinite(service) | (service < 0.0)):
         raise CapacityError(f"target {i} has an invalid service time {service[i]} s")
+    depots = np.arange(n_depots)
+    targets = np.arange(n_depots, n_depots + n)
+    out = cost[np.ix_(depots, targets)].min(axis=0)
+    back = cost[np.ix_(targets, depots)].min(axis=1)
+    for i in np.flatnonzero(~np.isfinite(out) | ~np.isfinite(back)):
+        raise CapacityError(f"target {i} cannot be reached from any depot and back (no path)")
     if tank_l is not None:
         if not tank_l > 0.0 or not math.isfinite(tank_l):
             raise CapacityError(f"tank must be > 0 l, got {tank_l}")
@@ -62,10 +69,6 @@ def check_problem(
     if max_sortie_s is not None:
         if not max_sortie_s > 0.0 or not math.isfinite(max_sortie_s):
             raise CapacityError(f"battery flight time must be > 0 s, got {max_sortie_s}")
-        depots = np.arange(n_depots)
-        targets = np.arange(n_depots, n_depots + n)
-        out = cost[np.ix_(depots, targets)].min(axis=0)
-        back = cost[np.ix_(targets, depots)].min(axis=1)
         need_s = (out + back) / speed_m_s + service
         for i in np.flatnonzero(need_s > max_sortie_s + 1e-9):
             raise CapacityError(

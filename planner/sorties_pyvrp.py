@@ -44,7 +44,7 @@ def pyvrp_trips(
         return None
     if not multi_trip and problem.tank_l is None and problem.max_sortie_s is None:
         return None
-    cost = problem.cost_m
+    cost = problem.search_cost  # inf (no path) is a finite penalty there
     distance = np.rint(cost * 1000.0).astype(np.int64)
     duration = np.ceil(cost / problem.speed_m_s * 1000.0).astype(np.int64)
     locations = [pyvrp.Location(x=0.0, y=0.0) for _ in range(d + n)]

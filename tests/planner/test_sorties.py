@@ -237,6 +237,31 @@ def test_bad_input_raises_capacity_error() -> None:
         SortieProblem(cost_m=cost, demand_l=np.ones(4))
 
 
+@pytest.mark.parametrize("tank", [None, 6.0])
+def test_pairs_without_a_path_are_never_flown(tank: float | None) -> None:
+    cost, _ = field(12, HOME, 13)
+    blocked = [(1, 2), (1, 3), (4, 7), (5, 6), (2, 9)]  # node pairs with no safe path
+    for a, b in blocked:
+        cost[a, b] = cost[b, a] = np.inf
+    problem = SortieProblem(cost_m=cost, demand_l=np.ones(12), tank_l=tank)
+    plan = solve_sorties(problem, time_limit_s=0.3)
+    check_plan(problem, plan)
+    assert np.isfinite(plan.length_m)
+    for s in plan.sorties:
+        stops = [s.start_depot, *(1 + t for t in s.targets), s.end_depot]
+        assert all(np.isfinite(cost[a, b]) for a, b in itertools.pairwise(stops))
+
+
+def test_target_unreachable_from_every_depot_is_named() -> None:
+    cost, _ = field(4, TWO_DEPOTS, 1)
+    cost[[0, 1], 4] = cost[4, [0, 1]] = np.inf  # target 2 (node 4) is walled in
+    with pytest.raises(CapacityError, match="target 2 cannot be reached from any depot"):
+        SortieProblem(cost_m=cost, demand_l=np.ones(4), n_depots=2)
+    cost[2, 3] = np.nan
+    with pytest.raises(TourError, match="from node 2 to node 3"):
+        SortieProblem(cost_m=cost, demand_l=np.ones(4), n_depots=2)
+
+
 def test_battery_message_names_the_unreachable_target() -> None:
     pts = np.array([[0.0, 0, 0], [10.0, 0, 0], [500.0, 0, 0], [20.0, 0, 0]])
     cost = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
