@@ -76,6 +76,38 @@ def boustrophedon_lanes(
     return np.asarray(ends_local @ rot.T, dtype=np.float64)
 
 
+def best_lane_angle(
+    polygon_enu: npt.ArrayLike,
+    *,
+    spacing_m: float,
+    margin_m: float = 0.0,
+    holes_enu: Sequence[npt.ArrayLike] = (),
+    step_deg: float = 1.0,
+) -> float:
+    """The lane heading in [0, 180) degrees with the fewest lanes (so the fewest turns, the
+    objective of Fields2Cover's swath generators), ties broken by the shorter transits."""
+    if not 0.0 < step_deg <= 90.0:
+        raise PlanningError(f"angle step must be in (0, 90] degrees, got {step_deg}")
+    best: tuple[int, float, float] | None = None
+    for angle in np.arange(0.0, 180.0, step_deg):
+        lanes = boustrophedon_lanes(
+            polygon_enu,
+            spacing_m=spacing_m,
+            angle_deg=float(angle),
+            margin_m=margin_m,
+            holes_enu=holes_enu,
+        )
+        if lanes.shape[0] == 0:
+            continue
+        hops = np.linalg.norm(lanes[1:, 0] - lanes[:-1, 1], axis=1).sum() if len(lanes) > 1 else 0
+        key = (int(lanes.shape[0]), float(hops), float(angle))
+        if best is None or key < best:
+            best = key
+    if best is None:
+        raise PlanningError("the field is too small for a single lane inside its margin")
+    return best[2]
+
+
 def coverage_route(lanes: npt.ArrayLike, start_xy: npt.ArrayLike) -> FloatArray:
     """(2m + 2, 2) waypoints: ``start_xy``, both ends of every lane in flying order and
     direction, and ``start_xy`` again. The lane order is a small TSP over the lanes (cost: the

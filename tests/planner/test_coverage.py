@@ -13,7 +13,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from matplotlib.path import Path as MplPath
 
-from planner.coverage import boustrophedon_lanes, coverage_route, polygon_area
+from planner.coverage import (
+    best_lane_angle,
+    boustrophedon_lanes,
+    coverage_route,
+    polygon_area,
+)
 from planner.errors import PlanningError
 from planner.geo import GeoOrigin, geodetic_to_enu
 
@@ -135,6 +140,23 @@ def test_route_flies_every_lane_once_end_to_end(field_enu: np.ndarray) -> None:
     sweep[1::2] = sweep[1::2, ::-1]
     plain = np.concatenate((start[None], sweep.reshape(-1, 2), start[None]))
     assert length <= np.linalg.norm(np.diff(plain, axis=0), axis=1).sum() + 1e-6
+
+
+def test_best_angle_runs_along_a_long_field() -> None:
+    theta = math.radians(30.0)
+    rot = np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
+    strip = np.array([[0.0, 0.0], [200.0, 0.0], [200.0, 20.0], [0.0, 20.0]]) @ rot.T
+    angle = best_lane_angle(strip, spacing_m=2.0)
+    assert abs(angle - 30.0) <= 1.0
+    lanes = boustrophedon_lanes(strip, spacing_m=2.0, angle_deg=angle)
+    assert lanes.shape[0] == 10
+
+
+def test_best_angle_on_the_real_field(field_enu: np.ndarray) -> None:
+    angle = best_lane_angle(field_enu, spacing_m=6.0, step_deg=5.0)
+    count = boustrophedon_lanes(field_enu, spacing_m=6.0, angle_deg=angle).shape[0]
+    for other in np.arange(0.0, 180.0, 15.0):
+        assert count <= boustrophedon_lanes(field_enu, spacing_m=6.0, angle_deg=other).shape[0]
 
 
 def test_route_of_no_lanes_and_one_lane() -> None:
