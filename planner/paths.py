@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from planner.errors import PathError, UnreachableTargetError
 from planner.geo import FloatArray, GeoOrigin, enu_to_geodetic
@@ -59,29 +60,44 @@ def polyline_length(points: npt.ArrayLike) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
 
+@njit(cache=True)
+def _keep_mask(p: np.ndarray, tol: float) -> np.ndarray:
+    n = p.shape[0]
+    keep = np.zeros(n, np.bool_)
+    keep[0] = True
+    keep[n - 1] = True
+    last = 0
+    for i in range(1, n - 1):
+        ax = p[i, 0] - p[last, 0]
+        ay = p[i, 1] - p[last, 1]
+        az = p[i, 2] - p[last, 2]
+        if ax * ax + ay * ay + az * az <= tol * tol:
+            continue  # a repeated point
+        cx = p[i + 1, 0] - p[last, 0]
+        cy = p[i + 1, 1] - p[last, 1]
+        cz = p[i + 1, 2] - p[last, 2]
+        cc = cx * cx + cy * cy + cz * cz
+        if cc > 0.0:
+            # Distance of point i from the line last -> i+1, and where it falls along it.
+            kx = ay * cz - az * cy
+            ky = az * cx - ax * cz
+            kz = ax * cy - ay * cx
+            off2 = (kx * kx + ky * ky + kz * kz) / cc
+            along = (ax * cx + ay * cy + az * cz) / cc
+            if off2 <= tol * tol and 0.0 <= along <= 1.0:
+                continue
+        keep[i] = True
+        last = i
+    return keep
+
+
 def drop_collinear(points: npt.ArrayLike, *, tol_m: float = 1e-6) -> FloatArray:
     """Remove interior points within tol_m of the line through their kept neighbours, and
     repeated points. (k, 3) -> (k', 3) with the same ends."""
-    p = np.asarray(points, dtype=np.float64)
+    p = np.ascontiguousarray(points, dtype=np.float64)
     if len(p) <= 2:
         return p.copy()
-    keep = [p[0]]
-    for i in range(1, len(p) - 1):
-        a = keep[-1]
-        b = p[i]
-        c = p[i + 1]
-        ac = c - a
-        n = float(np.linalg.norm(ac))
-        if float(np.linalg.norm(b - a)) <= tol_m:
-            continue
-        if n > 0.0:
-            off = float(np.linalg.norm(np.cross(b - a, ac))) / n
-            along = float(np.dot(b - a, ac)) / (n * n)
-            if off <= tol_m and 0.0 <= along <= 1.0:
-                continue
-        keep.append(b)
-    keep.append(p[-1])
-    return np.array(keep)
+    return p[_keep_mask(p, float(tol_m))]
 
 
 def split_long_segments(points: npt.ArrayLike, max_segment_m: float) -> FloatArray:
@@ -129,6 +145,59 @@ def _ring(clearance_h_m: float) -> tuple[FloatArray, FloatArray]:
     return o, np.hypot(o[:, 0], o[:, 1])
 
 
+class _Probe:
+    """Vertical margin of segments above the clearance the terrain and obstacles demand."""
+
+    def __init__(
+        self,
+        terrain: Terrain,
+        obstacles: Obstacles | None,
+        clearance_h_m: float,
+        clearance_v_m: float,
+        step_m: float | None,
+    ) -> None:
+        self.terrain = terrain
+        self.items = obstacles.items if obstacles is not None else ()
+        self.ch = clearance_h_m
+        self.cv = clearance_v_m
+        self.step = step_m if step_m is not None else min(0.25, terrain.cell_m / 2)
+        self.offs, radii = _ring(clearance_h_m)
+        self.need = (
+            clearance_v_m * np.sqrt(np.clip(1.0 - (radii / clearance_h_m) ** 2, 0.0, 1.0))
+            if clearance_h_m > 0
+            else np.full(radii.shape, clearance_v_m)
+        )
+        self.roofs: dict[int, float] = {}
+
+    def segment(self, a: FloatArray, b: FloatArray) -> tuple[float, FloatArray]:
+        """(smallest margin (m), the sample (3,) where it occurs) along the segment a-b."""
+        n = max(2, math.ceil(float(np.linalg.norm(b - a)) / self.step) + 1)
+        q = a + (b - a) * np.linspace(0.0, 1.0, n)[:, None]  # (n, 3)
+        ground = self.terrain.height_at(q[:, None, :2] + self.offs[None, :, :])  # (n, m)
+        if np.isnan(ground).any():
+            raise PathError(
+                f"the leg passes where the terrain has no data (near E {q[0, 0]:.1f} m, "
+                f"N {q[0, 1]:.1f} m)"
+            )
+        margin = (q[:, 2:3] - ground - self.need[None, :]).min(axis=1)
+        r = self.ch
+        lo = np.minimum(a[:2], b[:2]) - r
+        hi = np.maximum(a[:2], b[:2]) + r
+        for item in self.items:
+            x0, y0, x1, y1 = item.bbox()
+            if x0 > hi[0] or x1 < lo[0] or y0 > hi[1] or y1 < lo[1]:
+                continue
+            d = item.distance_to(q[:, :2])
+            near = d < r if r > 0 else d <= 0.0
+            if not near.any():
+                continue
+            frac = np.sqrt(np.clip(1.0 - (d / r) ** 2, 0.0, 1.0)) if r > 0 else np.ones_like(d)
+            top = _obstacle_top(item, self.terrain, q[:, :2], d, self.roofs)
+            margin = np.minimum(margin, np.where(near, q[:, 2] - top - self.cv * frac, np.inf))
+        k = int(np.argmin(margin))
+        return float(margin[k]), q[k]
+
+
 def check_clearance(
     points_enu: npt.ArrayLike,
     terrain: Terrain,
@@ -147,56 +216,54 @@ def check_clearance(
     sample (the clearance ellipsoid). An obstacle at horizontal distance d < clearance_h_m
     counts with its top at its nearest footprint point (ground there + height; flat roofs:
     highest ground under the footprint + height). Returns the smallest vertical margin above the
-    required clearance (m); raises PathError when a segment comes closer than tol_m too close.
+    required clearance (m); raises PathError when a segment is more than tol_m too close.
     """
     p = np.asarray(points_enu, dtype=np.float64)
-    step = step_m if step_m is not None else min(0.25, terrain.cell_m / 2)
-    offs, radii = _ring(clearance_h_m)
-    need = (
-        clearance_v_m * np.sqrt(np.clip(1.0 - (radii / clearance_h_m) ** 2, 0.0, 1.0))
-        if clearance_h_m > 0
-        else np.full(radii.shape, clearance_v_m)
-    )
-    items = obstacles.items if obstacles is not None else ()
-    roofs: dict[int, float] = {}
+    probe = _Probe(terrain, obstacles, clearance_h_m, clearance_v_m, step_m)
     worst = math.inf
     for s, (a, b) in enumerate(itertools.pairwise(p)):
-        n = max(2, math.ceil(float(np.linalg.norm(b - a)) / step) + 1)
-        t = np.linspace(0.0, 1.0, n)[:, None]
-        q = a + (b - a) * t  # (n, 3)
-        ground = terrain.height_at(q[:, None, :2] + offs[None, :, :])  # (n, m)
-        if np.isnan(ground).any():
-            raise PathError(
-                f"segment {s + 1} of the leg passes where the terrain has no data "
-                f"(near E {q[0, 0]:.1f} m, N {q[0, 1]:.1f} m)"
-            )
-        margin = q[:, 2:3] - ground - need[None, :]
-        low = float(margin.min())
-        lo_at = q[int(np.argmin(margin.min(axis=1)))]
-        xmin, xmax = min(a[0], b[0]), max(a[0], b[0])
-        ymin, ymax = min(a[1], b[1]), max(a[1], b[1])
-        for item in items:
-            x0, y0, x1, y1 = item.bbox()
-            r = clearance_h_m
-            if x0 > xmax + r or x1 < xmin - r or y0 > ymax + r or y1 < ymin - r:
-                continue
-            d = item.distance_to(q[:, :2])
-            near = d < r if r > 0 else d <= 0.0
-            if not near.any():
-                continue
-            frac = np.sqrt(np.clip(1.0 - (d / r) ** 2, 0.0, 1.0)) if r > 0 else np.ones_like(d)
-            top = _obstacle_top(item, terrain, q[:, :2], d, roofs)
-            m_obs = np.where(near, q[:, 2] - top - clearance_v_m * frac, np.inf)
-            if float(m_obs.min()) < low:
-                low = float(m_obs.min())
-                lo_at = q[int(np.argmin(m_obs))]
+        low, at = probe.segment(a, b)
         worst = min(worst, low)
         if low < -tol_m:
             raise PathError(
                 f"segment {s + 1} of the leg comes {-low:.2f} m too close to the terrain or an "
-                f"obstacle near E {lo_at[0]:.1f} m, N {lo_at[1]:.1f} m, up {lo_at[2]:.1f} m"
+                f"obstacle near E {at[0]:.1f} m, N {at[1]:.1f} m, up {at[2]:.1f} m"
             )
     return worst
+
+
+def lift_to_clearance(
+    points_enu: npt.ArrayLike,
+    terrain: Terrain,
+    obstacles: Obstacles | None = None,
+    *,
+    clearance_h_m: float,
+    clearance_v_m: float,
+    step_m: float | None = None,
+    spare_m: float = 0.05,
+    max_inserts: int = 64,
+) -> FloatArray:
+    """Insert lifted points where a segment dips into the clearance (k, 3) -> (k', 3).
+
+    The worst sample of a failing segment becomes a new waypoint raised by the deficit plus
+    spare_m. Everything solid is a height field, so lifting part of a path never brings it
+    closer to anything; the end points are never moved. Segments that pass are kept as they
+    are. Stops after max_inserts insertions (check_clearance then reports what is left).
+    """
+    p = [np.asarray(x, dtype=np.float64) for x in np.asarray(points_enu, dtype=np.float64)]
+    probe = _Probe(terrain, obstacles, clearance_h_m, clearance_v_m, step_m)
+    inserts = 0
+    i = 0
+    while i < len(p) - 1 and inserts < max_inserts:
+        low, at = probe.segment(p[i], p[i + 1])
+        if low >= 0.0:
+            i += 1
+            continue
+        lifted = at.copy()
+        lifted[2] += -low + spare_m
+        p.insert(i + 1, lifted)
+        inserts += 1
+    return np.array(p)
 
 
 def _obstacle_top(
@@ -294,15 +361,12 @@ def plan_leg(
         path: IntArray = res.path
         pts = string_pull(grid, attach_ends(grid, voxel_path_to_enu(grid, path), a, b))
         direct = False
-    pts = split_long_segments(drop_collinear(pts), max_segment_m)
     if terrain is not None:
-        check_clearance(
-            pts,
-            terrain,
-            obstacles,
-            clearance_h_m=grid.clearance_h_m,
-            clearance_v_m=grid.clearance_v_m,
+        pts = flyable_path(
+            pts, terrain=terrain, grid=grid, obstacles=obstacles, max_segment_m=max_segment_m
         )
+    else:
+        pts = split_long_segments(drop_collinear(pts), max_segment_m)
     return Leg(points_enu=pts, length_m=polyline_length(pts), direct=direct, expansions=expansions)
 
 
@@ -318,7 +382,9 @@ def flyable_path(
     max_segment_m: float = DEFAULT_MAX_SEGMENT_M,
 ) -> FloatArray:
     """A planned ENU polyline (k, 3) -> the waypoints to fly (k', 3): collinear points dropped,
-    segments split to max_segment_m, every segment checked against the terrain and obstacles.
+    points lifted where a segment dips into the clearance of the real terrain (the grid is
+    coarser than the DEM), segments split to max_segment_m, every segment checked against the
+    terrain and obstacles.
 
     Clearances default to clearance_m, else to the grid's; PathError when a segment is unsafe.
     """
@@ -331,6 +397,8 @@ def flyable_path(
     p = np.asarray(path_enu, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2:
         raise PathError(f"a path needs (k >= 2, 3) ENU points, got shape {p.shape}")
-    pts = split_long_segments(drop_collinear(p), max_segment_m)
+    pts = drop_collinear(p)
+    pts = lift_to_clearance(pts, terrain, obstacles, clearance_h_m=ch, clearance_v_m=cv)
+    pts = split_long_segments(drop_collinear(pts), max_segment_m)
     check_clearance(pts, terrain, obstacles, clearance_h_m=ch, clearance_v_m=cv)
     return pts

@@ -196,9 +196,7 @@ def search(
         float(alpha),
         bool(no_vertical),
         budget,
-        ws.mark,
-        ws.g,
-        ws.parent,
+        ws.node,
         ws.next_gen(),
     )
     if status == STATUS_FOUND:

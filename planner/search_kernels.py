@@ -139,34 +139,33 @@ def _move_checks(offs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class Workspace:
     """Search state reused across the searches of one batch (e.g. a cost matrix).
 
-    mark (ncell,) int32: 2 * gen = open, 2 * gen + 1 = closed in search number gen, anything
-    else unseen; g (ncell,) float64 and parent (ncell,) int64 are valid where marked.
+    node (3 * ncell,) float64, interleaved per cell so one cache line holds a cell's state:
+    [3c] mark (2 * gen = open, 2 * gen + 1 = closed in search number gen, else unseen),
+    [3c + 1] g, [3c + 2] parent index; g and parent are valid where marked.
     """
 
     def __init__(self, shape: tuple[int, int, int]) -> None:
         ncell = int(shape[0]) * int(shape[1]) * int(shape[2])
-        self.shape = shape
-        self.mark = np.zeros(ncell, np.int32)
-        self.g = np.empty(ncell, np.float64)
-        self.parent = np.empty(ncell, np.int64)
+        self.shape = tuple(int(v) for v in shape)
+        self.node = np.zeros(3 * ncell, np.float64)
         self.gen = 0
 
     def next_gen(self) -> int:
         self.gen += 1
-        if self.gen >= 2**30 - 1:
-            self.mark[:] = 0
+        if self.gen >= 2**40:
+            self.node[0::3] = 0.0
             self.gen = 1
         return self.gen
 
 
 @njit(cache=True)
 def search_kernel(  # type: ignore[no-untyped-def]
-    occ, sx, sy, sz, gx, gy, gz, mode, alpha, no_vertical, max_expansions, mark, g, parent, gen
+    occ, sx, sy, sz, gx, gy, gz, mode, alpha, no_vertical, max_expansions, node, gen
 ):
     """Run one search. Returns (path (k, 3) int64, status, expansions, los_checks).
 
     mode: 0 A*, 1 Theta*, 2 Lazy Theta*. status: 0 found, 1 no path, 2 expansion budget spent.
-    mark, g, parent: a Workspace's arrays; gen: its fresh generation number.
+    node: a Workspace's state array; gen: its fresh generation number.
     The caller guarantees that start and goal are free cells of the grid.
     """
     nx, ny, nz = occ.shape
@@ -174,8 +173,8 @@ def search_kernel(  # type: ignore[no-untyped-def]
     offs, ocost = _offsets(no_vertical)
     extra, nextra = _move_checks(offs)
     nnb = offs.shape[0]
-    m_open = np.int32(2 * gen)
-    m_closed = np.int32(2 * gen + 1)
+    m_open = float(2 * gen)
+    m_closed = float(2 * gen + 1)
     cap = 4096
     hf = np.empty(cap, np.float64)
     hg = np.empty(cap, np.float64)
@@ -183,23 +182,23 @@ def search_kernel(  # type: ignore[no-untyped-def]
     size = 0
     start = (sx * ny + sy) * nz + sz
     goal = (gx * ny + gy) * nz + gz
-    mark[start] = m_open
-    g[start] = 0.0
-    parent[start] = start
+    node[3 * start] = m_open
+    node[3 * start + 1] = 0.0
+    node[3 * start + 2] = start
     size = _heap_push(hf, hg, hn, size, alpha * _dist(sx, sy, sz, gx, gy, gz), 0.0, start)
     expansions = 0
     los_checks = 0
     status = STATUS_NO_PATH
     while size > 0:
         s, size = _heap_pop(hf, hg, hn, size)
-        if mark[s] == m_closed:
+        if node[3 * s] == m_closed:
             continue
         x = s // nyz
         y = (s // nz) % ny
         z = s % nz
-        if mode == MODE_LAZY_THETA and parent[s] != s:
+        if mode == MODE_LAZY_THETA and np.int64(node[3 * s + 2]) != s:
             # SetVertex: the parent was assumed visible; verify and repair if not.
-            p = parent[s]
+            p = np.int64(node[3 * s + 2])
             px = p // nyz
             py = (p // nz) % ny
             pz = p % nz
@@ -214,15 +213,15 @@ def search_kernel(  # type: ignore[no-untyped-def]
                     if qx < 0 or qy < 0 or qz < 0 or qx >= nx or qy >= ny or qz >= nz:
                         continue
                     q = (qx * ny + qy) * nz + qz
-                    if mark[q] != m_closed:
+                    if node[3 * q] != m_closed:
                         continue
-                    cand = g[q] + ocost[k]
+                    cand = node[3 * q + 1] + ocost[k]
                     if cand < best and _move_ok(occ, qx, qy, qz, x, y, z):
                         best = cand
                         bestp = q
-                g[s] = best
-                parent[s] = bestp
-        mark[s] = m_closed
+                node[3 * s + 1] = best
+                node[3 * s + 2] = bestp
+        node[3 * s] = m_closed
         if s == goal:
             status = STATUS_FOUND
             break
@@ -230,12 +229,12 @@ def search_kernel(  # type: ignore[no-untyped-def]
         if max_expansions > 0 and expansions >= max_expansions:
             status = STATUS_BUDGET
             break
-        ps = parent[s]
+        ps = np.int64(node[3 * s + 2])
         ppx = ps // nyz
         ppy = (ps // nz) % ny
         ppz = ps % nz
-        gs = g[s]
-        gps = g[ps]
+        gs = node[3 * s + 1]
+        gps = node[3 * ps + 1]
         for k in range(nnb):
             tx = x + offs[k, 0]
             ty = y + offs[k, 1]
@@ -243,7 +242,7 @@ def search_kernel(  # type: ignore[no-untyped-def]
             if tx < 0 or ty < 0 or tz < 0 or tx >= nx or ty >= ny or tz >= nz:
                 continue
             t = (tx * ny + ty) * nz + tz
-            mt = mark[t]
+            mt = node[3 * t]
             if mt == m_closed or occ[tx, ty, tz]:
                 continue
             ok = True
@@ -260,8 +259,8 @@ def search_kernel(  # type: ignore[no-untyped-def]
             if not ok:
                 continue
             if mt != m_open:
-                g[t] = np.inf
-                mark[t] = m_open
+                node[3 * t + 1] = np.inf
+                node[3 * t] = m_open
             newg = gs + ocost[k]
             newp = s
             shortcut = mode != MODE_A_STAR and ps != s
@@ -269,16 +268,16 @@ def search_kernel(  # type: ignore[no-untyped-def]
                 shortcut = False  # the climb restriction: no purely vertical segment
             if shortcut:
                 cand = gps + _dist(ppx, ppy, ppz, tx, ty, tz)
-                if cand < g[t]:
+                if cand < node[3 * t + 1]:
                     if mode == MODE_THETA:
                         los_checks += 1
                         shortcut = los_supercover(occ, ppx, ppy, ppz, tx, ty, tz)
                     if shortcut:  # Lazy Theta*: assumed visible, checked on expansion
                         newg = cand
                         newp = ps
-            if newg < g[t]:
-                g[t] = newg
-                parent[t] = newp
+            if newg < node[3 * t + 1]:
+                node[3 * t + 1] = newg
+                node[3 * t + 2] = newp
                 if size == cap:
                     cap *= 2
                     hf2 = np.empty(cap, np.float64)
@@ -297,7 +296,7 @@ def search_kernel(  # type: ignore[no-untyped-def]
     count = 1
     n = goal
     while n != start:
-        n = parent[n]
+        n = np.int64(node[3 * n + 2])
         count += 1
     path = np.empty((count, 3), np.int64)
     n = goal
@@ -305,7 +304,7 @@ def search_kernel(  # type: ignore[no-untyped-def]
         path[i, 0] = n // nyz
         path[i, 1] = (n // nz) % ny
         path[i, 2] = n % nz
-        n = parent[n]
+        n = np.int64(node[3 * n + 2])
     return path, status, expansions, los_checks
 
 
