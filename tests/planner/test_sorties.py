@@ -188,12 +188,12 @@ def test_pyvrp_candidate_is_feasible_and_never_worse(
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_depot_to_depot_sortie_order_is_the_shortest_path(seed: int) -> None:
-    from planner.sorties import _polished  # the path re-optimisation behind every sortie
+    from planner.sorties_polish import polished  # the path re-optimisation of every sortie
 
     cost, _ = field(7, TWO_DEPOTS, seed)
     problem = SortieProblem(cost_m=cost, demand_l=np.ones(7), n_depots=2)
     nodes = np.arange(2, 9)
-    _, _, best = _polished(problem, 0, 1, nodes, 0)
+    _, _, best = polished(problem, 0, 1, nodes, 0)
     assert sorted(best.tolist()) == nodes.tolist()
 
     def path(order: tuple[int, ...]) -> float:
