@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 import pyvrp
-from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria
+from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria, NoImprovement
 
 if TYPE_CHECKING:
     from planner.sorties import SortieProblem
@@ -28,8 +28,9 @@ Trip = tuple[int, int, IntArray]
 
 log = logging.getLogger(__name__)
 
-DEFAULT_ITERATIONS = 1_000  # PyVRP iterations without a time limit (capped by DEFAULT_CAP_S)
-DEFAULT_CAP_S = 3.0
+DEFAULT_ITERATIONS = 1_000  # PyVRP iterations at most
+NO_IMPROVEMENT = 300  # ... and at most this many without a better plan
+DEFAULT_CAP_S = 3.0  # wall-clock cap without a time limit
 
 
 def pyvrp_trips(
@@ -78,7 +79,9 @@ def pyvrp_trips(
     )
     start = _initial_solution(data, initial, d, multi_trip)
     limit = DEFAULT_CAP_S if time_limit_s is None else time_limit_s
-    stop = MultipleCriteria([MaxIterations(DEFAULT_ITERATIONS), MaxRuntime(limit)])
+    stop = MultipleCriteria(
+        [MaxIterations(DEFAULT_ITERATIONS), NoImprovement(NO_IMPROVEMENT), MaxRuntime(limit)]
+    )
     result = pyvrp.solve(
         data, stop, seed=seed, collect_stats=False, display=False, initial_solution=start
     )
