@@ -207,6 +207,13 @@ def test_time_limit_caps_the_search() -> None:
     assert tour.length <= 1.05 * BEST_KNOWN["n1000_seed0"]
 
 
+def test_time_limit_caps_the_ga() -> None:
+    points = cube(500, 1)
+    tour = tsp.solve(points, method="nn+ga", time_limit_s=0.2)
+    assert tour.time_s < 1.0
+    assert tour.length <= tsp.solve(points, method="nn").length
+
+
 def test_asymmetric_costs_are_evaluated_as_given() -> None:
     rng = np.random.default_rng(5)
     points = rng.random((40, 3)) * 100.0
