@@ -6,9 +6,9 @@ batch of conservative line-of-sight checks); only pairs that do not see each oth
 grid with the exact end points attached. Paths are symmetric: j -> i is i -> j reversed.
 
 Unreachable pairs get an infinite length; a point inside the clearance or outside the grid is
-a PathError naming it. Free-space components (scipy.ndimage.label, 26-connected) are computed
-first on grids up to LABEL_MAX_CELLS, so points in different components are known unreachable
-without searching.
+a PathError naming it. Free-space components (VoxelGrid.components: scipy.ndimage.label,
+26-connected, on grids up to voxels.LABEL_MAX_CELLS) are computed first, so points in
+different components are known unreachable without searching.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 from numba import njit
-from scipy import ndimage
 
 from planner.errors import PathError
 from planner.geo import FloatArray
@@ -36,7 +35,6 @@ from planner.voxels import VoxelGrid
 
 log = logging.getLogger(__name__)
 
-LABEL_MAX_CELLS = 40_000_000
 PLANE_TOLERANCE = 0.02
 
 
@@ -207,9 +205,9 @@ class LegCosts:
 
 
 def _components(grid: VoxelGrid, idx: npt.NDArray[np.int64]) -> npt.NDArray[np.int64] | None:
-    if grid.occupied.size > LABEL_MAX_CELLS:
+    labels = grid.components()
+    if labels is None:
         return None
-    labels, _ = ndimage.label(~grid.occupied, structure=np.ones((3, 3, 3), bool))
     return np.asarray(labels[idx[:, 0], idx[:, 1], idx[:, 2]], dtype=np.int64)
 
 

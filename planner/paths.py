@@ -350,7 +350,14 @@ def plan_leg(
         pts = np.array([a, b])
         direct = True
     else:
-        res = search(grid.occupied, grid.index_of(a), grid.index_of(b), method=method, **options)
+        ia, ib = grid.index_of(a), grid.index_of(b)
+        joined = grid.same_component(ia, ib)
+        if joined is False:
+            raise UnreachableTargetError(
+                f"leg{label}: no path exists between E {a[0]:.1f}, N {a[1]:.1f} and "
+                f"E {b[0]:.1f}, N {b[1]:.1f} keeping the safety clearance (sealed off)"
+            )
+        res = search(grid.occupied, ia, ib, method=method, precheck=joined is None, **options)
         if res.path is None:
             why = "the search budget ran out" if res.status == "budget" else "no path exists"
             raise UnreachableTargetError(

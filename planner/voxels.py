@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
 MAX_CELLS = 200_000_000  # 200 MB per bool grid; two grids are kept
+LABEL_MAX_CELLS = 40_000_000  # free-region labels (4 bytes a cell) up to this size
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -59,6 +60,7 @@ class VoxelGrid:
     clearance_h_m: float = 0.0
     clearance_v_m: float = 0.0
     ceiling_agl_m: float = math.inf
+    _cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         origin = np.asarray(self.origin_enu, dtype=np.float64)
@@ -107,6 +109,31 @@ class VoxelGrid:
         inside = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=-1)
         safe = np.where(inside[..., None], idx, 0)
         return inside & ~self.occupied[safe[..., 0], safe[..., 1], safe[..., 2]]
+
+    def components(self) -> npt.NDArray[np.int32] | None:
+        """(nx, ny, nz) labels of the 26-connected free regions (0 = occupied), computed once
+        and kept; None above LABEL_MAX_CELLS. Two voxels with different labels are certainly
+        not joined by any path (the planners' moves are a subset of 26-adjacency)."""
+        if self.occupied.size > LABEL_MAX_CELLS:
+            return None
+        if "labels" not in self._cache:
+            labels, _ = ndimage.label(~self.occupied, structure=np.ones((3, 3, 3), bool))
+            labels = labels.astype(np.int32, copy=False)
+            labels.setflags(write=False)
+            self._cache["labels"] = labels
+        out = self._cache["labels"]
+        assert isinstance(out, np.ndarray)
+        return out
+
+    def same_component(self, a_idx: npt.ArrayLike, b_idx: npt.ArrayLike) -> bool | None:
+        """False when voxels a and b are certainly disconnected, True when they share a free
+        region (a path may still be blocked by a corner squeeze), None when unknown."""
+        labels = self.components()
+        if labels is None:
+            return None
+        a = tuple(int(v) for v in np.asarray(a_idx).reshape(3))
+        b = tuple(int(v) for v in np.asarray(b_idx).reshape(3))
+        return bool(labels[a] == labels[b] and labels[a] != 0)
 
 
 @njit(cache=True)

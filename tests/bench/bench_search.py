@@ -133,7 +133,7 @@ def terrain_map(seed: int = 0):
         clearance_h_m=1.0,
         clearance_v_m=1.0,
         area_enu=(0.0, 0.0, 300.0, 300.0),
-        top_m=44.0,
+        top_m=51.0,
     )
     return grid
 

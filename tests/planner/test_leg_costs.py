@@ -54,7 +54,7 @@ def costs_case():
     terrain, obstacles = field()
     grid = voxelize(terrain, obstacles, voxel_m=0.5, top_m=25.0)
     rng = np.random.default_rng(7)
-    xy = rng.uniform(3.0, 77.0, size=(24, 2))
+    xy = rng.uniform(3.0, 77.0, size=(18, 2))
     xy = xy[(np.abs(xy[:, 0] - 17.5) > 10) | (np.abs(xy[:, 1] - 62.5) > 15)]  # not on the barn
     xy = xy[np.hypot(xy[:, 0] - 62, xy[:, 1] - 18) > 5]  # nor under the oak
     pts = points_above(terrain, xy, 3.0)

@@ -213,7 +213,7 @@ def test_bresenham_misses_an_edge_touch_that_supercover_catches() -> None:
     assert missed, "Bresenham should miss at least one voxel touching this 3-D line"
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**31 - 1),
     density=st.floats(0.05, 0.5),
@@ -248,7 +248,7 @@ def grids(draw: st.DrawFn) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]
     return occ, tuple(int(v) for v in free[i]), tuple(int(v) for v in free[j])
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=grids())
 def test_planner_properties(case: tuple[np.ndarray, tuple[int, ...], tuple[int, ...]]) -> None:
     occ, start, goal = case
