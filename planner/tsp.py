@@ -10,9 +10,9 @@ Methods:
   "auto"   the default: "exact" up to 13 cities, "ils" above.
 
 Asymmetric costs (climb-aware energy) are used as they are by "nn", "ga", "nn+ga" and "exact".
-"ils" searches the symmetrised matrix (C + C^T) / 2, then improves that tour (both directions)
-and the NN tour under the real costs with directed 2-opt and Or-opt (planner.tsp_atsp) and
-keeps the cheapest.
+"ils" searches the symmetrised matrix (C + C^T) / 2, flies that tour in its cheaper direction
+and improves it under the real costs with directed 2-opt and Or-opt (planner.tsp_atsp); up to
+200 cities the NN tour is improved the same way and the cheaper of the two is kept.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ GA_PATIENCE = 2_000  # generations without improvement before the GA stops
 NEIGHBOURS = 10  # candidate list size of the local search
 KICK_SEGMENT = 30  # longest segment moved by a double-bridge kick
 CHUNK_ITERATIONS = 2_000  # ILS iterations between two time-limit checks
+SMALL_ASYMMETRIC = 200  # up to this size the NN tour is also tried on asymmetric costs
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -196,11 +197,15 @@ def _iterated_local_search(cost: FloatArray, seed: int, deadline: float | None) 
     if np.array_equal(cost, cost.T):
         return _ils(cost, seed, deadline)
     # asymmetric: the symmetric search finds the shape, directed moves fix the direction
+    n = cost.shape[0]
     tour = _ils(0.5 * (cost + cost.T), seed, deadline)
-    candidates = [tour, np.concatenate((tour[:1], tour[:0:-1])), nearest_neighbour(cost, 0)]
-    if cost.shape[0] <= MAX_DIRECTED_CITIES:
+    rev = np.concatenate((tour[:1], tour[:0:-1]))
+    candidates = [min((tour, rev), key=lambda t: float(tour_length(cost, t)))]
+    if n <= SMALL_ASYMMETRIC:
+        candidates.append(nearest_neighbour(cost, 0))
+    if n <= MAX_DIRECTED_CITIES:
         for cand in candidates:
-            directed_local_search(cost, cand, 20 * cost.shape[0])
+            directed_local_search(cost, cand, 20 * n)
     return min(candidates, key=lambda t: float(tour_length(cost, t)))
 
 
