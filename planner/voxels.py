@@ -227,8 +227,9 @@ def voxelize(
     """Build the occupancy grid over area_enu (xmin, ymin, xmax, ymax; default the DEM bounds).
 
     top_m: the highest ENU altitude the plan needs; the grid reaches a few metres above it
-    (default: the highest ground plus the tallest obstacle, the clearance and 10 m, at most the
-    ceiling). Coarsens the voxels with a warning when the grid would exceed MAX_CELLS.
+    (default: the highest ground in the area plus the tallest obstacle, the clearance and 10 m,
+    at most the ceiling). The grid starts one voxel below the lowest ground in the area.
+    Coarsens the voxels with a warning when the grid would exceed MAX_CELLS.
     """
     for name, value in (("clearance_h_m", clearance_h_m), ("clearance_v_m", clearance_v_m)):
         if not (math.isfinite(value) and value >= 0):
@@ -241,20 +242,22 @@ def voxelize(
     xmin, ymin, xmax, ymax = area_enu if area_enu is not None else terrain.bounds
     if not (xmax > xmin and ymax > ymin):
         raise PathError(f"planning area {area_enu} is empty")
-    heights = terrain.heights_m
-    if not np.isfinite(heights).any():
+    if not np.isfinite(terrain.heights_m).any():
         raise TerrainError("the terrain has no height data")
-    ground_lo = float(np.nanmin(heights))
-    ground_hi = float(np.nanmax(heights))
     tallest = max((o.height_m for o in items), default=0.0)
-    if top_m is None:
-        top_m = ground_hi + min(ceiling_agl_m, tallest + clearance_v_m + 10.0)
-    top_m = max(top_m + 3.0, ground_hi + clearance_v_m + 2 * voxel_m)
     while True:
         nx = max(1, math.ceil((xmax - xmin) / voxel_m))
         ny = max(1, math.ceil((ymax - ymin) / voxel_m))
+        gmax, gmin = _column_ground_max(terrain, xmin, ymin, nx, ny, voxel_m)
+        if np.isnan(gmax).all():
+            raise TerrainError(f"the planning area {(xmin, ymin, xmax, ymax)} has no terrain data")
+        ground_lo = float(np.nanmin(gmin))
+        ground_hi = float(np.nanmax(gmax))
+        z_top = ground_hi + min(ceiling_agl_m, tallest + clearance_v_m + 10.0)
+        z_top = z_top if top_m is None else top_m
+        z_top = max(z_top + 3.0, ground_hi + clearance_v_m + 2 * voxel_m)
         z_bottom = math.floor(ground_lo / voxel_m) * voxel_m - voxel_m
-        nz = max(2, math.ceil((top_m - z_bottom) / voxel_m))
+        nz = max(2, math.ceil((z_top - z_bottom) / voxel_m))
         if nx * ny * nz <= MAX_CELLS:
             break
         coarser = voxel_m * (nx * ny * nz / MAX_CELLS) ** (1 / 3) * 1.01
@@ -270,7 +273,6 @@ def voxelize(
     origin = np.array([xmin + voxel_m / 2, ymin + voxel_m / 2, z_bottom + voxel_m / 2])
     xc = origin[0] + voxel_m * np.arange(nx)
     yc = origin[1] + voxel_m * np.arange(ny)
-    gmax, gmin = _column_ground_max(terrain, xmin, ymin, nx, ny, voxel_m)
     holes = np.isnan(gmax)
     if holes.any():
         log.warning(
@@ -288,7 +290,6 @@ def voxelize(
         base = gmax[mask]  # flat roofs: the highest ground under the footprint + height
         obstacle_top = (np.nanmax(base) if item.flat_roof else base) + item.height_m
         top[mask] = np.maximum(top[mask], obstacle_top)
-    # Solid voxel k when its bottom is below the top: k < (top - z_bottom) / voxel.
     # Solid voxel k when its bottom is below the top: k < (top - z_bottom) / voxel.
     top = np.where(np.isfinite(top), top, 1e9)
     solid_k = np.clip(np.ceil((top - z_bottom) / voxel_m - 1e-9), 0, nz).astype(np.int64)
