@@ -18,7 +18,7 @@ from textual import work
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.widgets import Button, Footer, Header, Label
+from textual.widgets import Button, DataTable, Footer, Header, Label, Static
 
 from gcs.errors import GcsError
 from gcs.tui import jobs
@@ -83,6 +83,7 @@ class SprayGcsApp(App[int]):
         self.planned: jobs.Planned | None = None
         self.busy: set[str] = set()
         self.upload_timeout_s = 10.0
+        self.sim_model = "auto"  # flight model of the validation SITL (tests use "kinematic")
         self.validation: dict[str, Any] | None = None
         self.errors: list[str] = []  # every error line shown, oldest first
 
@@ -100,6 +101,7 @@ class SprayGcsApp(App[int]):
                 )
             with Vertical(id="main"):
                 yield FieldMap(id="map")
+                yield Static("", id="legend")
                 yield PlanSummary(id="summary")
         yield Footer()
 
@@ -271,7 +273,7 @@ class SprayGcsApp(App[int]):
             self.post_message(TaskProgress("validate", stage, done, total))
 
         try:
-            text, data = validate_text(planned, drone, progress)
+            text, data = validate_text(planned, drone, progress, model=self.sim_model)
             self.post_message(TaskFinished("validate", text, data))
         except Exception as exc:
             self._fail("validate", exc)
@@ -342,3 +344,12 @@ class SprayGcsApp(App[int]):
     def on_log_line(self, message: LogLine) -> None:
         severity = "error" if message.level >= logging.ERROR else "warning"
         self.notify(message.text, severity=severity, timeout=6)
+
+    def on_field_map_redrawn(self, message: FieldMap.Redrawn) -> None:
+        self.query_one("#legend", Static).update(message.legend)
+
+    def on_data_table_row_highlighted(self, message: DataTable.RowHighlighted) -> None:
+        """Picking a sortie in the table picks its drone for Validate and Upload."""
+        row = message.data_table.get_row(message.row_key) if message.row_key else None
+        if row:
+            self.query_one(ActionsPanel).set_field("drone", str(row[0]))

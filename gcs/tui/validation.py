@@ -43,9 +43,15 @@ def report_text(report: dict[str, Any], problems: tuple[str, ...] = ()) -> str:
 
 
 def validate_text(
-    planned: Planned, drone: int, progress: Progress, *, speedup: float = SPEEDUP
+    planned: Planned,
+    drone: int,
+    progress: Progress,
+    *,
+    speedup: float = SPEEDUP,
+    model: str = "auto",
 ) -> tuple[str, dict[str, Any]]:
-    """Fly drone `drone`'s mission in the simulator; (one-line summary, report dict)."""
+    """Fly drone `drone`'s mission in the simulator (flight `model` "auto"/"6dof"/"kinematic"
+    of sim.sitl) at `speedup` times real time; (one-line summary, report dict)."""
     if not validation_available():
         raise GcsError("validation is not available: this build has no simulator validation")
     from gcs.validate import validate_mission
@@ -61,7 +67,7 @@ def validate_text(
 
     check = validate_mission(
         result.missions[drone - 1], terrain=result.inputs.terrain,
-        obstacles=result.inputs.obstacles, speedup=speedup, progress=report,
+        obstacles=result.inputs.obstacles, speedup=speedup, model=model, progress=report,
     )  # fmt: skip
     progress("flight", expected_s, expected_s)
     return report_text(check.report, check.problems), check.report

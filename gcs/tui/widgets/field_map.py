@@ -1,14 +1,17 @@
 """FieldMap: the top-down map of the field (terrain shading, obstacles, routes, targets, home).
 
 Attributes down: the app sets `layers` (a MapLayers, or None for an empty map); the widget
-rasterises it for its current size and redraws on every resize.
+rasterises it for its current size, redraws on every resize and posts `FieldMap.Redrawn` up
+(the app updates the legend from it).
 """
 
 from __future__ import annotations
 
 from rich.segment import Segment
 from rich.style import Style
+from rich.text import Text
 from textual.events import Resize
+from textual.message import Message
 from textual.reactive import reactive
 from textual.strip import Strip
 from textual.widget import Widget
@@ -18,6 +21,11 @@ from gcs.tui.map_raster import (
     FG_HOME,
     FG_OBSTACLE,
     FG_TARGET,
+    HOME_GLYPH,
+    OBSTACLE_GLYPH,
+    REFILL_GLYPH,
+    ROUTE_GLYPH,
+    TARGET_GLYPH,
     MapLayers,
     MapRaster,
     rasterize,
@@ -28,8 +36,35 @@ _FG = {FG_TARGET: ("#ff2d2d", True), FG_HOME: ("#ffffff", True), FG_OBSTACLE: ("
 _FG.update({DRONE_BASE + k: (c, True) for k, c in enumerate(DRONE_COLOURS)})
 
 
+def legend(raster: MapRaster, layers: MapLayers) -> Text:
+    """One line: what each glyph means, the drones' colours and the scale."""
+    text = Text()
+    items = [(TARGET_GLYPH, _FG[FG_TARGET][0], "target"), (HOME_GLYPH, _FG[FG_HOME][0], "home")]
+    if len(layers.depots_xy) > 1:
+        items.append((REFILL_GLYPH, _FG[FG_HOME][0], "refill"))
+    if layers.obstacles.items:
+        items.append((OBSTACLE_GLYPH, "#5a8f5a", "obstacle"))
+    for drone in sorted({d for d, _ in layers.tracks}):
+        colour = DRONE_COLOURS[(drone - 1) % len(DRONE_COLOURS)]
+        items.append((ROUTE_GLYPH, colour, f"drone {drone}"))
+    for glyph, colour, name in items:
+        text.append(f" {glyph} ", style=f"bold {colour}")
+        text.append(name)
+    proj = raster.projection
+    text.append(f"   north up, 1 column = {proj.col_m:.2f} m, 1 row = {proj.row_m:.2f} m")
+    return text
+
+
 class FieldMap(Widget):
     """The field from above, north up; empty until the app gives it layers."""
+
+    class Redrawn(Message):
+        """The map was rasterised again (new layers or a new size)."""
+
+        def __init__(self, field_map: FieldMap, legend: Text) -> None:
+            super().__init__()
+            self.field_map = field_map
+            self.legend = legend
 
     layers: reactive[MapLayers | None] = reactive(None, layout=False)
 
@@ -72,6 +107,7 @@ class FieldMap(Widget):
             strips.append(Strip(Segment.simplify(segments), width))
         self.raster, self._strips = raster, strips
         self.refresh()
+        self.post_message(self.Redrawn(self, legend(raster, self.layers)))
 
     def render_line(self, y: int) -> Strip:
         if y < len(self._strips):

@@ -13,7 +13,7 @@ from tui_helpers import errors, settle
 from gcs.mission_io import read_mission
 from gcs.planning import plan
 from gcs.tui.app import SprayGcsApp
-from gcs.tui.map_raster import HOME_GLYPH, TARGET_GLYPH
+from gcs.tui.map_raster import DRONE_BASE, HOME_GLYPH, TARGET_GLYPH
 from gcs.tui.widgets.actions_panel import ActionsPanel
 from gcs.tui.widgets.field_map import FieldMap
 from gcs.tui.widgets.inputs_form import InputsForm
@@ -122,7 +122,7 @@ async def test_missing_file_from_flags_is_reported(tmp_path: Path) -> None:
         assert "\n" not in errors(app)[0]
 
 
-async def test_upload_to_the_sitl_and_validate_in_the_simulator(tmp_path: Path) -> None:
+async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -> None:
     from sitl_helpers import free_udp_port, running_sitl
 
     from planner.vineyard import write_vineyard
@@ -138,11 +138,37 @@ async def test_upload_to_the_sitl_and_validate_in_the_simulator(tmp_path: Path) 
     async with app.run_test(size=SIZE) as pilot:
         await settle(app, pilot)
         assert app.inputs_loaded is not None and len(app.inputs_loaded.inputs.targets) == 6
+        app.query_one(ParamsForm).set_value("drones", "2")
         await pilot.click("#b-plan")
         await settle(app, pilot)
-        assert app.planned is not None
-        mission = app.planned.result.missions[0]
+        assert app.planned is not None and errors(app) == []
+        route = app.planned.result.route
+        table = app.query_one("#sorties")
+        assert table.row_count == len(route.sorties)
+        assert {table.get_row_at(k)[0] for k in range(table.row_count)} == {"1", "2"}
+        field_map = app.query_one(FieldMap)
+        assert field_map.raster is not None
+        assert {int(v) for v in np.unique(field_map.raster.fg)} >= {DRONE_BASE, DRONE_BASE + 1}
+        legend = str(app.query_one("#legend").render())
+        assert "drone 1" in legend and "drone 2" in legend and "1 column =" in legend
+
+        # one file per drone, each read back equal to that drone's mission
         panel = app.query_one(ActionsPanel)
+        panel.set_field("mission-path", str(tmp_path / "out.plan"))
+        await pilot.press("s")
+        await pilot.pause()
+        for k, planned_mission in enumerate(app.planned.result.missions, start=1):
+            assert read_mission(tmp_path / f"out-{k}.plan").matches(planned_mission)
+        assert not (tmp_path / "out.plan").exists()
+
+        # picking a sortie of drone 2 in the table picks drone 2 for upload and validation
+        last_row = table.row_count - 1
+        assert table.get_row_at(last_row)[0] == "2"
+        table.focus()
+        table.move_cursor(row=last_row)
+        await pilot.pause()
+        assert panel.field("drone") == "2"
+        mission = app.planned.result.missions[1]
         panel.set_field("connect", f"udpout:127.0.0.1:{port}")
         with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
             await pilot.press("u")
@@ -165,13 +191,15 @@ async def test_upload_to_the_sitl_and_validate_in_the_simulator(tmp_path: Path) 
         assert len(errors(app)) == 1 and "no vehicle heartbeat" in errors(app)[0]
         assert str(app.query_one("#upload-result").render()).startswith("upload: FAILED")
 
-        # validation flies the mission in the 6-DoF SITL over loopback MAVLink, with progress
+        # validation flies the mission in the SITL over loopback MAVLink, with progress; the
+        # kinematic flight model here (the 6-DoF one compiles for a minute on a cold cache)
+        app.sim_model = "kinematic"
         await pilot.press("v")
         await settle(app, pilot, timeout_s=120.0)
         assert len(errors(app)) == 1
         report = app.validation
         assert report is not None and report["completed"] is True
-        assert report["waypoints_reached"] == report["waypoints_total"] > 6
+        assert report["waypoints_reached"] == report["waypoints_total"] >= 3
         line = str(app.query_one("#validation-result").render())
         assert line.startswith("validation: PASSED: completed (complete)")
         assert f"cross-track max {report['max_cross_track_m']:.2f} m" in line
