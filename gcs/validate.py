@@ -45,7 +45,7 @@ log = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
 _NAV_POSITIONED = (16, 19, 21)  # items whose position the vehicle flies to
 _TELEMETRY_IDS = {33: "GLOBAL_POSITION_INT", 30: "ATTITUDE", 147: "BATTERY_STATUS", 0: "HEARTBEAT"}
-_QUIET_IDS = (1, 24, 32, 74, 242, 245)  # streams validation does not need, slowed to 0.2 Hz
+_QUIET_IDS = (1, 24, 32, 74, 242, 245)  # streams validation does not need: switched off
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -336,10 +336,10 @@ def validate_mission(
             progress=(lambda _s, d, n: progress("upload", d / max(n, 1))) if progress else None,
         )  # fmt: skip
         period_us = 1e6 / telemetry_hz
-        for msg_id in (33, 30):
-            _command(link, 511, float(msg_id), period_us)
+        _command(link, 511, 33.0, period_us)  # GLOBAL_POSITION_INT
+        _command(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
         for msg_id in _QUIET_IDS:
-            _command(link, 511, float(msg_id), 5e6)
+            _command(link, 511, float(msg_id), -1.0)
         if _command(link, 176, 1.0, 3.0) != 0:
             raise GcsError("the SITL refused AUTO mode")
         result = _command(link, 400, 1.0)
@@ -370,8 +370,8 @@ def validate_mission(
                 last_report = recorder.t_s
                 progress("flight", recorder.t_s - sim0)
         # drain what is in flight (the last position rows and the final battery report)
-        end = time.monotonic() + 0.2
-        while time.monotonic() < end and (msg := link.recv(0.05)) is not None:
+        end = time.monotonic() + 0.1
+        while time.monotonic() < end and (msg := link.recv(0.02)) is not None:
             recorder.feed(msg)
         sim_time_s = autopilot.t_s - sim0
     wall_s = time.perf_counter() - wall0

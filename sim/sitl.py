@@ -137,9 +137,16 @@ class Sitl:
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> Sitl:
+        """Run in a daemon thread (the flight model is compiled first, here, if it must be)."""
+        self.warm_up()
         self._thread = threading.Thread(target=self.run, name="sitl", daemon=True)
         self._thread.start()
         return self
+
+    def warm_up(self) -> None:
+        """Advance the flight model by one millisecond on the ground: a compiled model (numba)
+        compiles now rather than inside the loop, where the vehicle would fall silent."""
+        self.ap.model.advance(0.001)
 
     def stop(self, timeout_s: float = 5.0) -> None:
         self.stop_event.set()
@@ -204,7 +211,7 @@ class Sitl:
                 self._receive(min((self.tick_s - lag_s) / self.speedup, 0.02))
                 continue
             self._receive(0.0)
-            budget_end = now + 0.02  # answer the link at least every 20 ms of wall time
+            budget_end = now + 0.005  # answer the link at least every 5 ms of wall time
             while lag_s >= self.tick_s and time.monotonic() < budget_end:
                 dt = min(self.tick_s, self.max_step_s)
                 self._send(self.ap.step(dt, time.monotonic()))

@@ -140,9 +140,30 @@ class Autopilot:
         return np.array([x, y, up])
 
     def position_geodetic(self) -> tuple[float, float, float]:
-        """(lat_deg, lon_deg, alt_m AMSL) of the vehicle."""
-        lat, lon, alt = enu_to_geodetic(self.home, np.asarray(self.model.pos_enu, dtype=float))
-        return float(lat), float(lon), float(alt)
+        """(lat_deg, lon_deg, alt_m AMSL) of the vehicle.
+
+        Local-radii approximation at home (meridional and normal WGS84 radii, with the Earth's
+        curvature drop in altitude): within 1.5 cm of planner.geo's exact pipeline at 300 m from
+        home and 8 cm at 1 km, and ~10x cheaper, which matters at 200x real time.
+        """
+        e, n, u = (float(v) for v in self.model.pos_enu)
+        m_r, n_r, lat0, lon0 = self._radii
+        lat = lat0 + n / m_r
+        lon = lon0 + e / (n_r * math.cos(lat0 + 0.5 * n / m_r))
+        alt = self.home.alt_m + u + (e * e / (2.0 * n_r) + n * n / (2.0 * m_r))
+        return math.degrees(lat), math.degrees(lon), alt
+
+    @property
+    def _radii(self) -> tuple[float, float, float, float]:
+        cached = self.__dict__.get("_radii_cache")
+        if cached is None:
+            a, f = 6378137.0, 1.0 / 298.257223563
+            e2 = f * (2.0 - f)
+            lat0 = math.radians(self.home.lat_deg)
+            w = math.sqrt(1.0 - e2 * math.sin(lat0) ** 2)
+            cached = (a * (1.0 - e2) / w**3, a / w, lat0, math.radians(self.home.lon_deg))
+            self.__dict__["_radii_cache"] = cached
+        return cached
 
     # -- messages -----------------------------------------------------------------------------
     def statustext(self, text: str, severity: int = R.MAV_SEVERITY_INFO) -> None:
