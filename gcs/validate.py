@@ -295,7 +295,8 @@ def validate_mission(
     """Fly `mission` in the SITL over loopback MAVLink and judge it (see the module docstring).
 
     `obstacles` (planner Obstacles, or `obstacles_path` GeoJSON) are voxelised to measure the
-    clearance and to let the 6-DoF model detect collisions. `progress(stage, value)` reports "upload" (fraction) and "flight" (simulated seconds).
+    clearance and to let the 6-DoF model detect collisions. `progress(stage, value)` reports
+    "upload" (fraction) and "flight" (simulated seconds).
     """
     from sim.sitl import Sitl, build_autopilot
 

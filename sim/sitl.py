@@ -12,6 +12,7 @@ flight model (sim.vehicle's 6-DoF Vehicle when available, else the kinematic sta
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import threading
@@ -152,10 +153,8 @@ class Sitl:
         self.stop_event.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
-        try:
+        with contextlib.suppress(OSError):
             self.conn.close()
-        except OSError:
-            pass
 
     def __enter__(self) -> Sitl:
         return self.start()

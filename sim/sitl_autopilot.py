@@ -17,12 +17,12 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from planner.geo import GeoOrigin, enu_to_geodetic, geodetic_to_enu
+from planner.geo import GeoOrigin, geodetic_to_enu
 from sim.mission_server import MISSION, MissionServer, StoredItem
 from sim.sitl_model import FlightModel
 from sim.sitl_telemetry import Telemetry
@@ -39,7 +39,7 @@ class Mode:
     RTL = 6
     LAND = 9
     ALL = frozenset({0, 3, 4, 6, 9})
-    NAMES = {0: "STABILIZE", 3: "AUTO", 4: "GUIDED", 6: "RTL", 9: "LAND"}
+    NAMES: ClassVar[dict[int, str]] = {0: "STABILIZE", 3: "AUTO", 4: "GUIDED", 6: "RTL", 9: "LAND"}
 
 
 R = mavlink  # short alias for enum constants
@@ -222,10 +222,7 @@ class Autopilot:
     def _command(self, msg: Any) -> list[Any]:
         cmd = int(msg.command)
         p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
-        if msg.get_type() == "COMMAND_INT":
-            p7 = float(msg.z)
-        else:
-            p7 = float(msg.param7)
+        p7 = float(msg.z) if msg.get_type() == "COMMAND_INT" else float(msg.param7)
         handler = {
             R.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm,
             R.MAV_CMD_DO_SET_MODE: lambda p, _z: self._set_mode(int(p[1])),
@@ -525,10 +522,9 @@ class Autopilot:
                 else:
                     self.statustext("Disarming motors (landed)")
                 self._finish_after_landing()
-        elif phase == "rtl_climb":
-            if abs(pos[2] - target[2]) <= 0.5:
-                self._goto(np.array([0.0, 0.0, target[2]]))
-                self._item_phase = "goto_land"
+        elif phase == "rtl_climb" and abs(pos[2] - target[2]) <= 0.5:
+            self._goto(np.array([0.0, 0.0, target[2]]))
+            self._item_phase = "goto_land"
 
     def _finish_after_landing(self) -> None:
         if self.current_seq >= len(self._items()):

@@ -9,6 +9,7 @@ held back and sent after the next one. Randomness comes from one numpy Generator
 
 from __future__ import annotations
 
+import contextlib
 import select
 import socket
 import threading
@@ -80,10 +81,8 @@ class LossyProxy:
             copies.append(held)  # the held-back datagram goes after this one
             self._held[direction] = None
         for copy in copies:
-            try:
+            with contextlib.suppress(OSError):
                 sock.sendto(copy, dest)
-            except OSError:
-                pass
 
     def _run(self) -> None:
         while not self._stop.is_set():
