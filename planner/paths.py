@@ -3,9 +3,11 @@
 plan_leg(grid, start_enu, goal_enu, terrain=..., obstacles=...) does the whole job for one leg:
 no search when the exact end points see each other through the grid; otherwise Theta* (or the
 method asked for) between their voxels, the exact end points re-attached, string pulling through
-the grid, collinear points dropped, long segments split, and every final segment checked by
-dense sampling of terrain.height_at and the obstacle footprints (not the grid) before it is
-returned. A leg that fails the check raises PathError naming the segment and the clearance.
+the grid, collinear points dropped; then flyable_path: points lifted where a segment dips into
+the clearance of the real terrain (the grid measures clearance from voxel centres, so a segment
+can cut a corner by up to about half a voxel), long segments split, and every final segment
+checked by dense sampling of terrain.height_at and the obstacle footprints (not the grid). A leg
+that still fails the check raises PathError naming the segment and the shortfall.
 """
 
 from __future__ import annotations
