@@ -123,6 +123,10 @@ def test_random_star_fields(radii: list[float], angle: float, spacing: float) ->
     assert MplPath(poly).contains_points(samples(lanes, 9)).all()
     perimeter = np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1).sum()
     assert abs(lane_lengths(lanes).sum() * spacing - polygon_area(poly)) <= spacing * perimeter
+    route = coverage_route(lanes, np.zeros(2))
+    flown = route[1:-1].reshape(-1, 2, 2)
+    key = lambda seg: tuple(np.round(np.sort(seg, axis=0).ravel(), 9))  # noqa: E731
+    assert sorted(map(key, flown)) == sorted(map(key, lanes))
 
 
 def test_route_flies_every_lane_once_end_to_end(field_enu: np.ndarray) -> None:
