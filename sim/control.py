@@ -1,6 +1,7 @@
 """The paper's cascaded PID controller (Section IV), compiled.
 
-Loops, outermost first (all run at the simulation rate):
+Loops, outermost first (attitude, rates and allocation every step; position and altitude at
+the guidance rate, 200 Hz by default, as autopilots do):
 
 1. **Position** (north/east): the position error and its rate (reference velocity minus vehicle
    velocity) are rotated about z by the yaw psi into the yaw-aligned body frame, where two PIDs
@@ -61,7 +62,8 @@ M_HAS_PREV = 9
 M_PHI_CMD = 10  # last commands, for logging
 M_THETA_CMD = 11
 M_PSI_CMD = 12
-N_MEM = 13
+M_AD = 13  # vertical acceleration demand of the altitude loop (NED, m/s^2)
+N_MEM = 14
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -134,18 +136,20 @@ def gains_for(max_tilt_deg: float = 25.0) -> Gains:
     return Gains(max_tilt_deg=max_tilt_deg)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else (hi if v > hi else v)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wrap_pi(angle: float) -> float:
     """Angle wrapped into [-pi, pi)."""
+    if -math.pi <= angle < math.pi:
+        return angle
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def allocate(params: FloatArray, u: FloatArray, rotor_out: FloatArray) -> None:
     """Rotor speeds (4,) for wanted inputs `u` = (u1, u2, u3, u4), inside [w_min, w_max].
 
@@ -193,8 +197,8 @@ def allocate(params: FloatArray, u: FloatArray, rotor_out: FloatArray) -> None:
     u[3] = c * (f0 - f1 + f2 - f3)
 
 
-@njit(cache=True)
-def control(
+@njit(cache=True, inline="always")
+def _outer(
     params: FloatArray,
     gains: FloatArray,
     mem: FloatArray,
@@ -202,19 +206,13 @@ def control(
     pos_ref_ned: FloatArray,
     vel_ref_ned: FloatArray,
     acc_ref_ned: FloatArray,
-    yaw_ref_rad: float,
     dt_s: float,
-    rotor_out: FloatArray,
-    u_out: FloatArray,
 ) -> None:
-    """One controller update: rotor speed commands into `rotor_out` (4,), the produced inputs
-    (u1..u4) into `u_out` (4,). `mem` (N_MEM,) holds integrators and the previous rates.
-    The reference is a position, its velocity and its acceleration (feed-forward), NED."""
+    """Position and altitude loops: roll/pitch commands and the vertical acceleration demand
+    into mem (M_PHI_CMD, M_THETA_CMD, M_AD)."""
     g = params[P_G]
     m = params[P_MASS]
     tilt = gains[G_TILT]
-    phi = x[6]
-    theta = x[7]
     psi = x[8]
     # --- position loop in the yaw-rotated frame ---
     en = pos_ref_ned[0] - x[0]
@@ -251,22 +249,59 @@ def control(
             lim = imax / ki
             mem[M_IN] = _clamp(mem[M_IN], -lim, lim)
             mem[M_IE] = _clamp(mem[M_IE], -lim, lim)
-    # --- altitude loop: PID + gravity feed-forward, tilt correction ---
+    # --- altitude loop: PID + gravity feed-forward (applied by the caller with the tilt) ---
     ki_z = gains[G_ALT_KI]
     imax_z = gains[G_ALT_IMAX]
     ad = gains[G_ALT_KP] * ed + _clamp(ki_z * mem[M_ID], -imax_z, imax_z) + gains[G_ALT_KD] * evd
     ad += acc_ref_ned[2]
-    cos_tilt = max(math.cos(phi) * math.cos(theta), gains[G_MIN_COS])
+    cos_tilt = max(math.cos(x[6]) * math.cos(x[7]), gains[G_MIN_COS])
     u1 = m * (g - ad) / cos_tilt
     kt = params[P_KT]
-    u1_min = 4.0 * kt * params[P_WMIN] ** 2
-    u1_max = 4.0 * kt * params[P_WMAX] ** 2
-    if u1_min < u1 < u1_max:
+    if 4.0 * kt * params[P_WMIN] ** 2 < u1 < 4.0 * kt * params[P_WMAX] ** 2:
         mem[M_ID] += ed * dt_s
         if ki_z > 0.0:
             lim_z = imax_z / ki_z
             mem[M_ID] = _clamp(mem[M_ID], -lim_z, lim_z)
-    u1 = _clamp(u1, u1_min, u1_max)
+    mem[M_PHI_CMD] = phi_cmd
+    mem[M_THETA_CMD] = theta_cmd
+    mem[M_AD] = ad
+
+
+@njit(cache=True, inline="always")
+def control(
+    params: FloatArray,
+    gains: FloatArray,
+    mem: FloatArray,
+    x: FloatArray,
+    pos_ref_ned: FloatArray,
+    vel_ref_ned: FloatArray,
+    acc_ref_ned: FloatArray,
+    yaw_ref_rad: float,
+    dt_s: float,
+    rotor_out: FloatArray,
+    u_out: FloatArray,
+    outer: bool,
+    outer_dt_s: float,
+) -> None:
+    """One controller update: rotor speed commands into `rotor_out` (4,), the produced inputs
+    (u1..u4) into `u_out` (4,). `mem` (N_MEM,) holds integrators and the previous rates.
+    The reference is a position, its velocity and its acceleration (feed-forward), NED.
+    The position and altitude loops run when `outer` is true (with time step outer_dt_s);
+    in between their last roll/pitch commands and vertical demand are held."""
+    g = params[P_G]
+    m = params[P_MASS]
+    phi = x[6]
+    theta = x[7]
+    psi = x[8]
+    if outer:
+        _outer(params, gains, mem, x, pos_ref_ned, vel_ref_ned, acc_ref_ned, outer_dt_s)
+    phi_cmd = mem[M_PHI_CMD]
+    theta_cmd = mem[M_THETA_CMD]
+    # thrust: gravity feed-forward plus the altitude PID, tilt-corrected at the inner rate
+    cos_tilt = max(math.cos(phi) * math.cos(theta), gains[G_MIN_COS])
+    kt = params[P_KT]
+    u1 = _clamp(m * (g - mem[M_AD]) / cos_tilt, 4.0 * kt * params[P_WMIN] ** 2,
+                4.0 * kt * params[P_WMAX] ** 2)  # fmt: skip
     # --- attitude loop ---
     e_phi = phi_cmd - phi
     e_theta = theta_cmd - theta
@@ -304,8 +339,6 @@ def control(
     u_out[1] = params[P_JXX] * (gains[G_RATE_KP] * (p_cmd - p) - kd * dp)
     u_out[2] = params[P_JYY] * (gains[G_RATE_KP] * (q_cmd - q) - kd * dq)
     u_out[3] = params[P_JZZ] * (gains[G_YAW_RATE_KP] * (r_cmd - r) - kd * dr)
-    mem[M_PHI_CMD] = phi_cmd
-    mem[M_THETA_CMD] = theta_cmd
     mem[M_PSI_CMD] = yaw_ref_rad
     allocate(params, u_out, rotor_out)
 

@@ -47,7 +47,7 @@ from sim.state import (
 )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _derivatives_trig(
     params: FloatArray,
     x: FloatArray,
@@ -105,7 +105,7 @@ def _derivatives_trig(
     out[11] = (u4 - p * q * (jy - jx)) * inv[3]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _inverses(params: FloatArray, inv: FloatArray) -> None:
     inv[0] = 1.0 / params[P_MASS]
     inv[1] = 1.0 / params[P_JXX]
@@ -134,7 +134,7 @@ def derivatives(params: FloatArray, x: FloatArray, wind_ned: FloatArray, out: Fl
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _shifted(s0: float, c0: float, d: float) -> tuple[float, float]:
     """(sin, cos) of a + d from sin a, cos a for a small d (|d| < 0.01: exact to ~1e-16)."""
     d2 = d * d
@@ -143,7 +143,7 @@ def _shifted(s0: float, c0: float, d: float) -> tuple[float, float]:
     return s0 * cd + c0 * sd, c0 * cd - s0 * sd
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _stage(
     params: FloatArray, x: FloatArray, base: FloatArray, trig: FloatArray, wind: FloatArray,
     out: FloatArray,
@@ -164,7 +164,7 @@ def _stage(
         )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rk4_inplace(
     params: FloatArray,
     x: FloatArray,

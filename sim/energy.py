@@ -48,7 +48,7 @@ def energy_params(airframe: Airframe) -> FloatArray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rotor_power_w(thrust_n: float, climb_m_s: float, rho_a2: float) -> float:
     """Ideal (momentum theory) power of one rotor at thrust T and axial climb speed v_c."""
     if thrust_n <= 0.0:
@@ -60,7 +60,7 @@ def rotor_power_w(thrust_n: float, climb_m_s: float, rho_a2: float) -> float:
     return thrust_n * (half + math.sqrt(half * half + vh * vh))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def electrical_power_w(
     eparams: FloatArray, params: FloatArray, x: FloatArray, wind_ned: FloatArray, pumping: bool
 ) -> float:

@@ -272,7 +272,7 @@ def build_path(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reference_update(
     points: FloatArray,
     s_m: FloatArray,

@@ -94,7 +94,7 @@ L_POWER_W = 33
 N_LOG = 34
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ground_up_m(
     heights: FloatArray, x0: float, y0: float, cell: float, e: float, n: float
 ) -> float:
@@ -117,7 +117,7 @@ def ground_up_m(
     return (h00 * (1 - tx) + h10 * tx) * (1 - ty) + (h01 * (1 - tx) + h11 * tx) * ty
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _in_obstacle(
     solid: npt.NDArray[np.bool_],
     s_origin: FloatArray,
@@ -211,10 +211,17 @@ def fly(
     done = 0
     guided_pump = 0.0
     power = 0.0
+    was_flying = False
+    inv_wind_dt = 1.0 / wind_dt_s
+    nav_count = 0
+    log_count = 0
     for it in range(n_steps):
-        nav_tick = it % nav_every == 0
+        nav_tick = nav_count == 0
+        nav_count += 1
+        if nav_count == nav_every:
+            nav_count = 0
         # wind at this instant
-        fw = (vs[VS_T] - t_start) / wind_dt_s
+        fw = (vs[VS_T] - t_start) * inv_wind_dt
         iw = int(fw)
         if iw >= n_wind - 1:
             for c in range(3):
@@ -255,14 +262,18 @@ def fly(
                     rotor[i] = 1e-9  # clipped to w_min: armed idle on the ground
                 mem[:6] = 0.0
                 u[:] = 0.0
+                was_flying = False
             else:
                 control(
-                    params, gains, mem, x, pos_ref, vel_ref, acc_ref, vs[VS_YAW_REF], dt_s, rotor, u
-                )
+                    params, gains, mem, x, pos_ref, vel_ref, acc_ref, vs[VS_YAW_REF], dt_s, rotor,
+                    u, nav_tick or not was_flying, nav_dt if was_flying else dt_s,
+                )  # fmt: skip
+                was_flying = True
         else:
             rotor[:] = 0.0
             u[:] = 0.0
             guided_pump = 0.0
+            was_flying = False
             for c in range(3):
                 pos_ref[c] = x[c]
         # spraying drains the tank: mass and inertia follow
@@ -344,7 +355,9 @@ def fly(
             if dref > cf[CF_FLYAWAY_M]:
                 vs[VS_STATUS] = STATUS_FLYAWAY
                 break
-        if log_every > 0 and rows < log.shape[0] and (it + 1) % log_every == 0:
+        log_count += 1
+        if log_every > 0 and log_count >= log_every and rows < log.shape[0]:
+            log_count = 0
             row = log[rows]
             row[L_T] = vs[VS_T]
             for c in range(16):

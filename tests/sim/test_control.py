@@ -55,7 +55,7 @@ def test_controller_output_stays_within_saturation(
     tilt = math.radians(af.max_tilt_deg)
     for _ in range(steps):  # repeated calls exercise the integrators and the rate derivative
         control(params, gains, mem, x, np.array(ref), np.array(vel_ref), np.array(acc_ref),
-                yaw_ref, 0.001, rotor, u)  # fmt: skip
+                yaw_ref, 0.001, rotor, u, True, 0.001)  # fmt: skip
         assert np.all(rotor >= af.rotor_min_rad_s - 1e-9)
         assert np.all(rotor <= af.rotor_max_rad_s + 1e-9)
         assert u1_min - 1e-6 <= u[0] <= u1_max + 1e-6
