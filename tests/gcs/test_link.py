@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import socket
+import subprocess
+import sys
 import time
 
+import numpy as np
 import pytest
 from sitl_helpers import free_tcp_port, free_udp_port, running_sitl, survey
 
@@ -130,3 +133,43 @@ def test_cli_upload_download_and_nobody_answering(tmp_path, capsys) -> None:  # 
     assert code == 2 and time.monotonic() - started < 5.0
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("gcs upload: no vehicle heartbeat")
+
+
+def test_speedup_keeps_timestamps_consistent() -> None:
+    port = free_udp_port()
+    with (
+        running_sitl(f"udpin:127.0.0.1:{port}", speedup=20.0) as sitl,
+        Link(f"udpout:127.0.0.1:{port}") as link,
+    ):
+        link.wait_vehicle(5.0)
+        stamps: list[tuple[float, int]] = []
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            msg = link.recv(0.1)
+            if msg is not None and msg.get_type() == "GLOBAL_POSITION_INT":
+                stamps.append((time.monotonic(), msg.time_boot_ms))
+        (w0, s0), (w1, s1) = stamps[0], stamps[-1]
+        assert (s1 - s0) * 1e-3 / (w1 - w0) == pytest.approx(20.0, rel=0.25)
+        assert [s for _, s in stamps] == sorted(s for _, s in stamps)
+        gaps = np.diff([s for _, s in stamps])
+        assert np.all(np.abs(gaps[1:] - 100) <= 5)  # 10 Hz in simulated time at any speed-up
+        assert sitl.ap.t_s * 1e3 >= s1
+
+
+def test_gcs_sim_command_is_a_standalone_vehicle(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "sim", "--home", "45.0,7.6", "--connect",
+         f"udpin:127.0.0.1:{port}", "--model", "kinematic", "--duration", "20"],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        plan = tmp_path / "m.plan"
+        write_plan(survey(15), plan)
+        assert main(["upload", str(plan), "--connect", f"udpout:127.0.0.1:{port}",
+                     "--timeout", "15", "--no-progress"]) == 0  # fmt: skip
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0
+    assert "SITL vehicle 1/1 at 45.0000000,7.6000000" in err

@@ -255,3 +255,31 @@ def test_out_of_range_and_unexpected_messages_are_survived(msg: object) -> None:
     h.fly(1.0)
     assert not h.ap.model.armed or h.ap.model.landed
     assert h.of_type("HEARTBEAT")  # still alive and talking
+
+
+@pytest.mark.parametrize(
+    ("on", "off"),
+    [
+        ((183, 2, 9.0, 1900.0), (183, 2, 9.0, 1100.0)),  # DO_SET_SERVO on the spray output
+        ((181, 2, 0.0, 1.0), (181, 2, 0.0, 0.0)),  # DO_SET_RELAY on the pump relay
+    ],
+)
+def test_servo_and_relay_switch_the_pump(on: tuple[int, ...], off: tuple[int, ...]) -> None:
+    h = Harness()
+    h.upload([
+        (22, 3, 0, 0, NAN, NAN, 5.0),
+        (on[0], on[1], on[2], on[3], NAN, NAN, NAN),
+        (16, 3, 5.0, 0.0, 10.0, 0.0, 5.0),
+        (off[0], off[1], off[2], off[3], NAN, NAN, NAN),
+        (21, 3, 0.0, 0.0, NAN, NAN, 0.0),
+    ])  # fmt: skip
+    h.command(176, 1.0, 3.0)
+    h.command(400, 1.0)
+    tank0 = h.ap.model.tank_l
+    sprayed: list[bool] = []
+    h.fly(120.0, until=lambda ap: sprayed.append(ap.model.spraying) or not ap.model.armed)
+    assert any(sprayed) and not sprayed[-1]
+    assert tank0 - h.ap.model.tank_l == pytest.approx(
+        h.ap.config.spray_rate_l_s * 0.02 * sum(sprayed), rel=0.1
+    )
+    assert h.ap.reached == [1, 2, 3, 4, 5]  # NAV_LAND reached on touchdown
