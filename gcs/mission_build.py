@@ -37,7 +37,7 @@ from gcs.errors import MissionError
 from gcs.mission import FIRMWARES, MavFrame, Mission, MissionItem, SprayAction, spray_items
 from planner.geo import GeoOrigin, enu_to_geodetic
 
-__all__ = ["AltFrame", "MissionLeg", "build_mission"]
+__all__ = ["AltFrame", "MissionLeg", "build_coverage_mission", "build_mission"]
 
 FloatArray = npt.NDArray[np.float64]
 AltFrame = Literal["relative", "amsl", "terrain"]
@@ -171,6 +171,98 @@ class _Writer:
         return float(lat[0]), float(lon[0]), float(alt[0])
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class _Build:
+    """A validated start of a mission: the writer, spray items and the take-off helper."""
+
+    writer: _Writer
+    frame: int
+    spray_on: tuple[MissionItem, ...]
+    spray_off: tuple[MissionItem, ...]
+    home: FloatArray
+    home_air: FloatArray
+    speed_m_s: float
+
+    def takeoff(self, over: FloatArray) -> None:
+        lat, lon, alt = self.writer.point(over)
+        self.writer.items.append(
+            MissionItem.takeoff(alt, lat_deg=lat, lon_deg=lon, frame=self.frame)
+        )
+        self.writer.items.append(MissionItem.change_speed(self.speed_m_s))
+
+
+def _start(
+    *,
+    origin: GeoOrigin,
+    home_ground_amsl_m: float,
+    takeoff_alt_m: float,
+    speed_m_s: float,
+    spray_action: SprayAction,
+    alt_frame: AltFrame,
+    terrain_height_at: TerrainHeightAt | None,
+    firmware: str,
+    home_enu: npt.ArrayLike,
+    acceptance_m: float,
+    servo: int,
+    pwm_on: int,
+    pwm_off: int,
+    relay: int,
+) -> _Build:
+    if alt_frame not in _FRAMES:
+        raise MissionError(f"unknown altitude frame {alt_frame!r}: use relative, amsl or terrain")
+    if alt_frame == "terrain" and terrain_height_at is None:
+        raise MissionError("terrain-frame altitudes need the terrain (terrain_height_at)")
+    if firmware not in FIRMWARES:
+        raise MissionError(f"unknown firmware {firmware!r}: use one of {FIRMWARES}")
+    if firmware == "px4" and spray_action == "sprayer":
+        raise MissionError(
+            "PX4 does not run DO_SPRAYER (MAV_CMD 216) in missions: "
+            "use the 'servo' or 'relay' spray action"
+        )
+    if not math.isfinite(takeoff_alt_m) or takeoff_alt_m <= 0.0:
+        raise MissionError(f"take-off altitude {takeoff_alt_m} m must be positive")
+    if not math.isfinite(speed_m_s) or speed_m_s <= 0.0:
+        raise MissionError(f"speed {speed_m_s} m/s must be positive")
+    if not math.isfinite(home_ground_amsl_m):
+        raise MissionError(f"home ground altitude {home_ground_amsl_m} m is not a number")
+    home = np.array(home_enu, dtype=np.float64)
+    if home.shape != (3,) or not np.isfinite(home).all():
+        raise MissionError("home_enu must be 3 finite ENU metres")
+    frame = _FRAMES[alt_frame]
+    writer = _Writer(
+        origin=origin,
+        frame=frame,
+        home=home,
+        home_ground_amsl_m=float(home_ground_amsl_m),
+        terrain_height_at=terrain_height_at,
+        acceptance_m=acceptance_m,
+    )
+    kw = {"servo": servo, "pwm_on": pwm_on, "pwm_off": pwm_off, "relay": relay}
+    return _Build(
+        writer=writer,
+        frame=frame,
+        spray_on=spray_items(spray_action, True, **kw),
+        spray_off=spray_items(spray_action, False, **kw),
+        home=home,
+        home_air=home + np.array([0.0, 0.0, takeoff_alt_m]),
+        speed_m_s=speed_m_s,
+    )
+
+
+def _finish(b: _Build, *, home_ground_amsl_m: float, firmware: str, vehicle_type: int) -> Mission:
+    home_lat, home_lon, _ = enu_to_geodetic(b.writer.origin, b.home)
+    return Mission(
+        items=tuple(b.writer.items),
+        home_lat_deg=float(home_lat),
+        home_lon_deg=float(home_lon),
+        home_alt_m=float(home_ground_amsl_m),
+        firmware=firmware,
+        vehicle_type=vehicle_type,
+        cruise_speed_m_s=b.speed_m_s,
+        hover_speed_m_s=b.speed_m_s,
+    )
+
+
 def build_mission(
     *,
     origin: GeoOrigin,
@@ -202,61 +294,35 @@ def build_mission(
     refill: "land" (NAV_LAND then a new NAV_TAKEOFF) or "loiter" (NAV_LOITER_TIME).
     terrain_height_at: xy (k, 2) -> (k,) ENU up of the ground; needed for alt_frame="terrain".
     """
-    if alt_frame not in _FRAMES:
-        raise MissionError(f"unknown altitude frame {alt_frame!r}: use relative, amsl or terrain")
-    if alt_frame == "terrain" and terrain_height_at is None:
-        raise MissionError("terrain-frame altitudes need the terrain (terrain_height_at)")
-    if firmware not in FIRMWARES:
-        raise MissionError(f"unknown firmware {firmware!r}: use one of {FIRMWARES}")
-    if firmware == "px4" and spray_action == "sprayer":
-        raise MissionError(
-            "PX4 does not run DO_SPRAYER (MAV_CMD 216) in missions: "
-            "use the 'servo' or 'relay' spray action"
-        )
     if refill not in ("land", "loiter"):
         raise MissionError(f"unknown refill mode {refill!r}: use 'land' or 'loiter'")
-    if not math.isfinite(takeoff_alt_m) or takeoff_alt_m <= 0.0:
-        raise MissionError(f"take-off altitude {takeoff_alt_m} m must be positive")
-    if not math.isfinite(speed_m_s) or speed_m_s <= 0.0:
-        raise MissionError(f"speed {speed_m_s} m/s must be positive")
-    if not math.isfinite(home_ground_amsl_m):
-        raise MissionError(f"home ground altitude {home_ground_amsl_m} m is not a number")
+    b = _start(
+        origin=origin,
+        home_ground_amsl_m=home_ground_amsl_m,
+        takeoff_alt_m=takeoff_alt_m,
+        speed_m_s=speed_m_s,
+        spray_action=spray_action,
+        alt_frame=alt_frame,
+        terrain_height_at=terrain_height_at,
+        firmware=firmware,
+        home_enu=home_enu,
+        acceptance_m=acceptance_m,
+        servo=servo,
+        pwm_on=pwm_on,
+        pwm_off=pwm_off,
+        relay=relay,
+    )
     if not legs:
         raise MissionError("the route visits no target: nothing to spray")
-    home = np.array(home_enu, dtype=np.float64)
-    if home.shape != (3,) or not np.isfinite(home).all():
-        raise MissionError("home_enu must be 3 finite ENU metres")
-    spray_on = spray_items(
-        spray_action, True, servo=servo, pwm_on=pwm_on, pwm_off=pwm_off, relay=relay
-    )
-    spray_off = spray_items(
-        spray_action, False, servo=servo, pwm_on=pwm_on, pwm_off=pwm_off, relay=relay
-    )
-    frame = _FRAMES[alt_frame]
-    w = _Writer(
-        origin=origin,
-        frame=frame,
-        home=home,
-        home_ground_amsl_m=float(home_ground_amsl_m),
-        terrain_height_at=terrain_height_at,
-        acceptance_m=acceptance_m,
-    )
-    home_lat, home_lon, _ = enu_to_geodetic(origin, home)
-    home_air = home + np.array([0.0, 0.0, takeoff_alt_m])
-    refill_point = home_air if refill_enu is None else _points([refill_enu], "refill point")[0]
-
-    def takeoff(over: FloatArray) -> None:
-        lat, lon, alt = w.point(over)
-        w.items.append(MissionItem.takeoff(alt, lat_deg=lat, lon_deg=lon, frame=frame))
-        w.items.append(MissionItem.change_speed(speed_m_s))
-
-    takeoff(home_air)
+    w, frame = b.writer, b.frame
+    refill_point = b.home_air if refill_enu is None else _points([refill_enu], "refill point")[0]
+    b.takeoff(b.home_air)
     for leg in legs:
         w.waypoints(leg.path_enu)
         w.waypoints(leg.target_enu.reshape(1, 3))
-        w.items.extend(spray_on)
+        w.items.extend(b.spray_on)
         w.waypoints(leg.target_enu.reshape(1, 3), hold_s=leg.hover_s)
-        w.items.extend(spray_off)
+        w.items.extend(b.spray_off)
         if leg.refill_after:
             w.waypoints(leg.refill_path_enu)
             w.waypoints(refill_point.reshape(1, 3))
@@ -265,20 +331,66 @@ def build_mission(
                 # Autopilots descend to the ground whatever the altitude; QGC writes 0 relative.
                 land_frame = frame if frame == MavFrame.GLOBAL_TERRAIN_ALT else _FRAMES["relative"]
                 w.items.append(MissionItem.land(lat, lon, 0.0, frame=land_frame))
-                takeoff(refill_point)
+                b.takeoff(refill_point)
             else:
                 w.items.append(MissionItem.loiter_time(refill_time_s, lat, lon, alt, frame=frame))
     if return_path_enu is not None:
         w.waypoints(_points(return_path_enu, "return path"))
     w.items.append(MissionItem.return_to_launch())
-    home_amsl = float(home_ground_amsl_m)
-    return Mission(
-        items=tuple(w.items),
-        home_lat_deg=float(home_lat),
-        home_lon_deg=float(home_lon),
-        home_alt_m=home_amsl,
+    return _finish(
+        b, home_ground_amsl_m=home_ground_amsl_m, firmware=firmware, vehicle_type=vehicle_type
+    )
+
+
+def build_coverage_mission(
+    *,
+    origin: GeoOrigin,
+    home_ground_amsl_m: float,
+    passes: Sequence[tuple[npt.ArrayLike, bool]],
+    takeoff_alt_m: float,
+    speed_m_s: float,
+    spray_action: SprayAction = "sprayer",
+    alt_frame: AltFrame = "relative",
+    terrain_height_at: TerrainHeightAt | None = None,
+    firmware: str = "ardupilot",
+    home_enu: npt.ArrayLike = (0.0, 0.0, 0.0),
+    acceptance_m: float = 0.5,
+    servo: int = 9,
+    pwm_on: int = 1900,
+    pwm_off: int = 1100,
+    relay: int = 0,
+    vehicle_type: int = 2,
+) -> Mission:
+    """A coverage Mission: `passes` is the flown polyline in pieces, (path_enu (k, 3) from the
+    end of the previous piece, spraying?). Spray on at the start of a spraying piece, off at
+    its end; takeoff first, return to launch last."""
+    b = _start(
+        origin=origin,
+        home_ground_amsl_m=home_ground_amsl_m,
+        takeoff_alt_m=takeoff_alt_m,
+        speed_m_s=speed_m_s,
+        spray_action=spray_action,
+        alt_frame=alt_frame,
+        terrain_height_at=terrain_height_at,
         firmware=firmware,
-        vehicle_type=vehicle_type,
-        cruise_speed_m_s=speed_m_s,
-        hover_speed_m_s=speed_m_s,
+        home_enu=home_enu,
+        acceptance_m=acceptance_m,
+        servo=servo,
+        pwm_on=pwm_on,
+        pwm_off=pwm_off,
+        relay=relay,
+    )
+    if not any(spray for _, spray in passes):
+        raise MissionError("the coverage route has no lane: nothing to spray")
+    b.takeoff(b.home_air)
+    for k, (path, spray) in enumerate(passes):
+        pts = _points(path, f"pass {k + 1}")
+        if spray:
+            b.writer.items.extend(b.spray_on)
+        b.writer.waypoints(pts[1:])
+        if spray:
+            b.writer.items.extend(b.spray_off)
+    b.writer.items.append(MissionItem.return_to_launch())
+    return _finish(
+        b, home_ground_amsl_m=home_ground_amsl_m, firmware=firmware, vehicle_type=vehicle_type
     )

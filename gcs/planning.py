@@ -14,7 +14,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from gcs.mission import Mission
-from gcs.mission_build import MissionLeg, build_mission
+from gcs.mission_build import MissionLeg, build_coverage_mission, build_mission
 from gcs.mission_io import write_mission
 from planner.atomic import write_text_atomic
 from planner.errors import PlanningError
@@ -33,8 +33,12 @@ class PlanRequest:
     """Everything `gcs plan` takes (see its --help for meanings and units)."""
 
     dem: Path
-    targets: Path
+    targets: Path | None = None
     obstacles: Path | None = None
+    field: Path | None = None
+    spacing_m: float = 3.0
+    angle_deg: float | None = None
+    margin_m: float = 1.0
     home: tuple[float, float] | None = None
     clearance_m: float = 1.0
     voxel_m: float = 0.5
@@ -57,8 +61,9 @@ class PlanRequest:
 @dataclass(frozen=True, slots=True, kw_only=True)
 class PlanInputs:
     terrain: Terrain
-    targets: Targets
+    targets: Targets | None
     obstacles: Obstacles
+    field_enu: np.ndarray | None = None
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -79,9 +84,32 @@ def default_home(target_set: TargetSet) -> tuple[float, float]:
     return south - _HOME_OFFSET_M / 111_132.0, lon_c
 
 
+def _field_lat_lon(path: Path) -> TargetSet:
+    """The field boundary's vertices as a TargetSet (only for choosing home and the area)."""
+    from planner.coverage_plan import read_field_lon_lat
+
+    lonlat = read_field_lon_lat(path)
+    n = len(lonlat)
+    return TargetSet(
+        ids=tuple(f"v{k}" for k in range(n)),
+        lat_deg=lonlat[:, 1].copy(),
+        lon_deg=lonlat[:, 0].copy(),
+        dose_l=np.full(n, np.nan),
+        source=str(path),
+    )
+
+
 def load_inputs(request: PlanRequest) -> PlanInputs:
-    """Read the three input files into the ENU frame at home."""
-    target_set = read_targets(request.targets)
+    """Read the input files into the ENU frame at home."""
+    if (request.targets is None) == (request.field is None):
+        raise PlanningError(
+            "give either --targets (plants to spray) or --field (a polygon to cover lane by lane)"
+        )
+    target_set = (
+        read_targets(request.targets)
+        if request.targets is not None
+        else _field_lat_lon(request.field)
+    )  # type: ignore[arg-type]
     home = request.home or default_home(target_set)
     probe = load_dem(request.dem, home_lat_lon=home, area_enu=(-1.0, -1.0, 1.0, 1.0), cell_m=1.0)
     enu = geodetic_to_enu(probe.origin, target_set.lat_deg, target_set.lon_deg)
@@ -90,12 +118,21 @@ def load_inputs(request: PlanRequest) -> PlanInputs:
     lo = pts.min(axis=0) - _AREA_MARGIN_M
     hi = pts.max(axis=0) + _AREA_MARGIN_M
     terrain = load_dem(request.dem, home_lat_lon=home, area_enu=(lo[0], lo[1], hi[0], hi[1]))
-    targets = locate_targets(target_set, terrain, default_dose_l=request.dose_l)
     obstacles = (
         read_obstacles(request.obstacles, terrain.origin)
         if request.obstacles is not None
         else Obstacles()
     )
+    if request.field is not None:
+        from planner.coverage_plan import read_field
+
+        return PlanInputs(
+            terrain=terrain,
+            targets=None,
+            obstacles=obstacles,
+            field_enu=read_field(request.field, terrain.origin),
+        )
+    targets = locate_targets(target_set, terrain, default_dose_l=request.dose_l)
     return PlanInputs(terrain=terrain, targets=targets, obstacles=obstacles)
 
 
@@ -210,12 +247,44 @@ def plan_report(
     }
 
 
+def coverage_mission(route: Route, request: PlanRequest, terrain: Terrain) -> Mission:
+    """The mission of a coverage route: its legs in order, spraying along the lanes."""
+    sortie = route.sorties[0]
+    return build_coverage_mission(
+        origin=route.origin,
+        home_ground_amsl_m=terrain.origin.alt_m,
+        passes=[(leg.path_enu, leg.spray) for leg in sortie.legs],
+        takeoff_alt_m=route.takeoff_alt_m,
+        speed_m_s=route.speed_m_s,
+        spray_action=request.spray_action,  # type: ignore[arg-type]
+        alt_frame=request.alt_frame,  # type: ignore[arg-type]
+        terrain_height_at=terrain.height_at,
+        firmware=request.firmware,
+        home_enu=route.home_enu,
+    )
+
+
 def plan(request: PlanRequest) -> PlanResult:
     """Plan without writing anything."""
     inputs = load_inputs(request)
-    route = plan_route(
-        inputs.terrain, inputs.targets, inputs.obstacles, route_options(request, inputs.terrain)
-    )
+    options = route_options(request, inputs.terrain)
+    if inputs.field_enu is not None:
+        from planner.coverage_plan import plan_coverage
+
+        route = plan_coverage(
+            inputs.terrain,
+            inputs.field_enu,
+            inputs.obstacles,
+            options,
+            spacing_m=request.spacing_m,
+            angle_deg=request.angle_deg,
+            margin_m=request.margin_m,
+        )
+        return PlanResult(
+            inputs=inputs, route=route, missions=(coverage_mission(route, request, inputs.terrain),)
+        )
+    assert inputs.targets is not None
+    route = plan_route(inputs.terrain, inputs.targets, inputs.obstacles, options)
     missions = tuple(
         mission_for_drone(route, route.sorties_of(k), request, inputs.terrain)
         for k in range(1, route.drones + 1)
@@ -248,8 +317,8 @@ def print_summary(result: PlanResult, out: TextIO) -> None:
     rep = result.report
     route = result.route
     out.write(
-        f"planned {rep['targets']} targets, {rep['litres']:.2f} L, with {rep['drones']} drone(s) "
-        f"in {len(route.sorties)} sortie(s), solver {rep['solver']}\n"
+        f"planned {rep['targets']} {route.kind}, {rep['litres']:.2f} L, with {rep['drones']} "
+        f"drone(s) in {len(route.sorties)} sortie(s), solver {rep['solver']}\n"
         f"  tour {rep['tour_length_m']:.1f} m straight, {rep['path_length_m']:.1f} m flown "
         f"({rep['detoured_legs']} legs detoured around terrain/obstacles)\n"
         f"  planning {rep['planning_time_s']:.2f} s (route {rep['tsp_time_s']:.2f} s, "
@@ -258,7 +327,7 @@ def print_summary(result: PlanResult, out: TextIO) -> None:
     for s in rep["sorties"]:
         minutes = s["flight_time_s"] / 60.0
         out.write(
-            f"  drone {s['drone']} trip {s['trip']}: {len(s['targets'])} targets, "
+            f"  drone {s['drone']} trip {s['trip']}: {len(s['targets'])} {route.kind}, "
             f"{s['litres']:.2f} L, {s['length_m']:.0f} m, ~{minutes:.1f} min\n"
         )
     for path in result.mission_paths:

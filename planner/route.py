@@ -85,6 +85,7 @@ class Leg:
     end: str
     path_enu: FloatArray
     detoured: bool
+    spray: bool = False
 
     @property
     def length_m(self) -> float:
@@ -136,6 +137,7 @@ class Route:
     clearance_m: float
     speed_m_s: float
     takeoff_alt_m: float
+    kind: str = "targets"
     grid: VoxelGrid | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -167,7 +169,7 @@ def _depots(terrain: Terrain, home_enu: FloatArray, options: RouteOptions) -> Fl
     return np.column_stack([xy, ground + options.spray_height_m])
 
 
-def _grid_for(
+def grid_for(
     points: FloatArray, terrain: Terrain, obstacles: Obstacles, options: RouteOptions
 ) -> VoxelGrid:
     lo = points[:, :2].min(axis=0) - _GRID_MARGIN_M
@@ -224,7 +226,7 @@ def plan_route(
     names = ["home"] + [f"refill {k}" for k in range(1, len(depots))] + list(targets.ids)
 
     t_path = time.perf_counter()
-    grid = _grid_for(nodes, terrain, obstacles, options)
+    grid = grid_for(nodes, terrain, obstacles, options)
     _check_free(grid, nodes, names, options)
     costs = leg_cost_matrix(grid, nodes, method=options.search)
     path_time = time.perf_counter() - t_path

@@ -129,11 +129,30 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     parser = subparsers.add_parser("plan", help="plan a spraying mission", description=__doc__)
     parser.add_argument("--dem", required=True, type=Path, help="DEM GeoTIFF (any CRS)")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument(
+        "--targets", type=Path, help="plants to treat: CSV (lat,lon[,id,dose_l]) or GeoJSON points"
+    )
+    what.add_argument("--field", type=Path, help="or a field polygon (GeoJSON) to cover in lanes")
     parser.add_argument(
-        "--targets",
-        required=True,
-        type=Path,
-        help="plants to treat: CSV (lat,lon[,id,dose_l]) or GeoJSON points",
+        "--spacing",
+        type=positive,
+        default=3.0,
+        metavar="M",
+        help="with --field: distance between lanes (default 3 m)",
+    )
+    parser.add_argument(
+        "--angle",
+        type=float,
+        metavar="DEG",
+        help="with --field: lane heading in degrees from east (default: along the longest edge)",
+    )
+    parser.add_argument(
+        "--margin",
+        type=non_negative,
+        default=1.0,
+        metavar="M",
+        help="with --field: keep lanes this far inside the boundary (default 1 m)",
     )
     parser.add_argument("--obstacles", type=Path, help="GeoJSON of rows, buildings, trees ...")
     add_planning_arguments(parser)
@@ -156,6 +175,10 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
         dem=args.dem,
         targets=args.targets,
         obstacles=args.obstacles,
+        field=args.field,
+        spacing_m=args.spacing,
+        angle_deg=args.angle,
+        margin_m=args.margin,
         home=args.home,
         clearance_m=args.clearance,
         voxel_m=args.voxel,
