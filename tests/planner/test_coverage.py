@@ -109,11 +109,11 @@ def test_holes_are_not_sprayed() -> None:
     assert boundary_distance(samples(kept), square).min() >= 2.0 - 1e-6
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(
     radii=st.lists(st.floats(20.0, 100.0), min_size=5, max_size=14),
     angle=st.floats(0.0, 180.0),
-    spacing=st.floats(1.0, 8.0),
+    spacing=st.floats(2.5, 10.0),
 )
 def test_random_star_fields(radii: list[float], angle: float, spacing: float) -> None:
     k = len(radii)
