@@ -259,7 +259,12 @@ class MissionServer:
         self, msg: Any, partner: tuple[int, int], mtype: int, now_s: float
     ) -> list[Any]:
         del msg, now_s
-        return [self.mav.mission_count_encode(*partner, len(self.lists[mtype]), mtype)]
+        return [self.mav.mission_count_encode(*partner, self._count(mtype), mtype)]
+
+    def _count(self, mission_type: int) -> int:
+        """Items served: like ArduPilot, the mission list always holds home at seq 0."""
+        n = len(self.lists[mission_type])
+        return max(n, 1) if mission_type == MISSION and self.home is not None else n
 
     def _on_request(
         self, msg: Any, partner: tuple[int, int], mtype: int, now_s: float
@@ -267,15 +272,16 @@ class MissionServer:
         del now_s
         seq = int(msg.seq)
         items = self.lists[mtype]
-        if not 0 <= seq < len(items):
+        if not 0 <= seq < self._count(mtype):
             return [self._ack(partner, mtype, mavlink.MAV_MISSION_INVALID_SEQUENCE)]
-        item = items[seq]
         if mtype == MISSION and seq == 0 and self.home is not None:
             lat, lon, alt = self.home()
             item = StoredItem(
                 seq=0, frame=0, command=16, autocontinue=True, param1=0.0, param2=0.0,
                 param3=0.0, param4=0.0, x=_deg_to_e7(lat), y=_deg_to_e7(lon), z=alt,
             )  # fmt: skip
+        else:
+            item = items[seq]
         args = (
             *partner, seq, item.frame, item.command, 0, int(item.autocontinue),
             item.param1, item.param2, item.param3, item.param4,

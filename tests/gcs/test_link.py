@@ -5,6 +5,7 @@ from __future__ import annotations
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from sitl_helpers import free_tcp_port, free_udp_port, running_sitl, survey
 
 from gcs.cli import main
-from gcs.errors import LinkError, TransferRejectedError, VerifyError
+from gcs.errors import LinkError, TransferCancelledError, TransferRejectedError, VerifyError
 from gcs.link import Link, download, download_mission, parse_signing_key, upload, upload_mission
 from gcs.mission import Mission, MissionItem
 from gcs.mission_io import read_plan, write_plan
@@ -173,3 +174,17 @@ def test_gcs_sim_command_is_a_standalone_vehicle(tmp_path) -> None:  # type: ign
         _, err = proc.communicate(timeout=10)
     assert proc.returncode == 0
     assert "SITL vehicle 1/1 at 45.0000000,7.6000000" in err
+
+
+def test_empty_vehicle_downloads_as_an_empty_mission_and_cancel_stops_an_upload() -> None:
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl, Link(f"udpout:127.0.0.1:{port}") as link:
+        link.wait_vehicle(5.0)
+        empty = download_mission(link)
+        assert empty.items == () and empty.home_lat_deg == pytest.approx(45.0)
+        cancel = threading.Event()
+        cancel.set()
+        with pytest.raises(TransferCancelledError):
+            upload_mission(link, survey(50), cancel=cancel)
+        time.sleep(0.1)
+        assert not sitl.ap.server.uploading and sitl.ap.server.lists[0] == ()

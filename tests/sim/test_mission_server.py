@@ -189,3 +189,13 @@ def test_legacy_mission_item_upload() -> None:
     (ack,) = server.handle(msg, 0.0)
     assert ack.type == 0
     assert abs(server.lists[MISSION][0].x - 451000000) <= 40  # float32 degrees: ~0.4 m
+
+
+def test_empty_mission_list_still_serves_home() -> None:
+    server = MissionServer(mav=VEHICLE, home=lambda: (45.0, 7.0, 100.0))
+    (cnt,) = server.handle(wire(GCS.mission_request_list_encode(1, 1, 0)), 0.0)
+    assert cnt.count == 1
+    (it,) = server.handle(wire(GCS.mission_request_int_encode(1, 1, 0, 0)), 0.0)
+    assert it.get_type() == "MISSION_ITEM_INT" and it.x == 450000000
+    (fence,) = server.handle(wire(GCS.mission_request_list_encode(1, 1, FENCE)), 0.0)
+    assert fence.count == 0
