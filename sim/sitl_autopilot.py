@@ -43,7 +43,7 @@ class Mode:
 
 
 R = mavlink  # short alias for enum constants
-_FORCE_DISARM = 21196.0
+_FORCE = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (ArduPilot)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -247,11 +247,11 @@ class Autopilot:
 
     def _cmd_arm(self, p: list[float], _z: float) -> int:
         if p[0] == 1.0:
-            return self._arm()
+            return self._arm(force=p[1] == _FORCE)
         if p[0] == 0.0:
             if not self.model.armed:
                 return R.MAV_RESULT_ACCEPTED
-            if not self.model.landed and p[1] != _FORCE_DISARM:
+            if not self.model.landed and p[1] != _FORCE:
                 self.statustext("Disarm refused: vehicle is flying", R.MAV_SEVERITY_WARNING)
                 return R.MAV_RESULT_DENIED
             self._disarm("disarmed by command")
@@ -262,6 +262,8 @@ class Autopilot:
         """Why the vehicle may not arm now (None when it may)."""
         if self.model.armed:
             return "already armed"
+        if self.failure is not None:
+            return f"vehicle lost ({self.failure}): restart the simulator"
         if self.mode not in (Mode.STABILIZE, Mode.GUIDED, Mode.AUTO):
             return f"mode {Mode.NAMES[self.mode]} not armable"
         if self.model.battery_pct < self.config.min_battery_pct:
@@ -272,8 +274,12 @@ class Autopilot:
             return "AUTO mode without a mission"
         return None
 
-    def _arm(self) -> int:
+    def _arm(self, *, force: bool = False) -> int:
+        """Arm after the pre-arm checks (`force`, param2 = 21196 as in ArduPilot, skips the
+        battery and mission checks but never arms a lost vehicle or one in the air)."""
         problem = self.prearm_failure()
+        if force and problem is not None and (problem.startswith("battery") or "AUTO" in problem):
+            problem = None
         if problem is not None:
             self.statustext(f"PreArm: {problem}", R.MAV_SEVERITY_CRITICAL)
             return R.MAV_RESULT_DENIED if problem != "already armed" else R.MAV_RESULT_ACCEPTED

@@ -99,6 +99,8 @@ def test_prearm_checks_refuse_arming() -> None:
     h.ap.mode = Mode.GUIDED
     assert h.command(400, 1.0) == R.MAV_RESULT_DENIED  # low battery
     assert not h.ap.model.armed
+    assert h.command(400, 1.0, 21196.0) == R.MAV_RESULT_ACCEPTED  # forced, as in ArduPilot
+    assert h.ap.model.armed
 
 
 def test_guided_takeoff_land_and_disarm_rules() -> None:
