@@ -279,19 +279,57 @@ def _feasible(problem: SortieProblem, trips: list[Trip]) -> bool:
 
 
 def _deal_blocks(problem: SortieProblem, trips: list[Trip], name: str) -> SortiePlan:
-    """Deal the home-to-home blocks of one split to the drones, longest first, least busy."""
+    """Deal the home-to-home blocks of one split to the drones: longest first to the least
+    busy drone, then single moves and swaps of blocks that shorten the busiest drone's day."""
     blocks: list[list[Trip]] = []
     for trip in trips:
         if not blocks or blocks[-1][-1][1] == 0:
             blocks.append([])
         blocks[-1].append(trip)
-    busy = [0.0] * problem.n_drones
+    times = np.array([_block_time(problem, blk) for blk in blocks])
+    owner = np.zeros(len(blocks), dtype=np.int64)
+    busy = np.zeros(problem.n_drones)
+    for b in np.argsort(-times, kind="stable"):
+        owner[b] = int(np.argmin(busy))
+        busy[owner[b]] += times[b]
+    if problem.n_drones > 1:
+        _rebalance(times, owner, busy)
     per_drone: list[list[Trip]] = [[] for _ in range(problem.n_drones)]
-    for block in sorted(blocks, key=lambda blk: -_block_time(problem, blk)):
-        drone = int(np.argmin(busy))
-        busy[drone] += _block_time(problem, block)
-        per_drone[drone].extend(block)
+    for b, block in enumerate(blocks):
+        per_drone[int(owner[b])].extend(block)
     return _assemble(problem, per_drone, name if problem.n_drones == 1 else f"{name}+deal")
+
+
+def _rebalance(times: FloatArray, owner: IntArray, busy: FloatArray) -> None:
+    """Improve the block-to-drone assignment in place until no move or swap lowers the
+    busiest drone's time (each accepted change strictly lowers the pair's maximum)."""
+    for _ in range(10 * len(times) + 10):
+        top = int(np.argmax(busy))
+        improved = False
+        for b in np.flatnonzero(owner == top):
+            for other in range(busy.shape[0]):
+                if other == top:
+                    continue
+                if busy[other] + times[b] < busy[top] - 1e-9:  # move b to the other drone
+                    owner[b] = other
+                    busy[top] -= times[b]
+                    busy[other] += times[b]
+                    improved = True
+                    break
+                for c in np.flatnonzero(owner == other):  # swap b with a shorter block c
+                    delta = times[b] - times[c]
+                    if delta > 1e-9 and busy[other] + delta < busy[top] - 1e-9:
+                        owner[b], owner[c] = other, top
+                        busy[top] -= delta
+                        busy[other] += delta
+                        improved = True
+                        break
+                if improved:
+                    break
+            if improved:
+                break
+        if not improved:
+            return
 
 
 def _block_time(problem: SortieProblem, block: list[Trip]) -> float:

@@ -153,6 +153,25 @@ def test_more_drones_never_finish_later(objective: str) -> None:
     assert spans[2] < 0.6 * spans[0]
 
 
+def test_many_sorties_are_balanced_between_drones() -> None:
+    cost, _ = field(120, HOME, 12)
+    demand = np.random.default_rng(4).uniform(0.2, 1.0, 120)
+    problem = SortieProblem(
+        cost_m=cost,
+        demand_l=demand,
+        tank_l=4.0,
+        service_s=2.0,
+        max_sortie_s=250.0,
+        n_drones=3,
+        objective="makespan",
+    )
+    plan = solve_sorties(problem, time_limit_s=0.5)
+    check_plan(problem, plan)
+    total = sum(s.flight_time_s for s in plan.sorties)
+    longest = max(s.flight_time_s for s in plan.sorties)
+    assert plan.makespan_s <= total / 3 + longest / 2  # near the even share
+
+
 def test_makespan_splits_an_unlimited_field_between_drones() -> None:
     cost, _ = field(80, HOME, 6)
     one = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.ones(80)))
