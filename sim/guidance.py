@@ -159,6 +159,7 @@ def build_path(
     land_ground_up_m: float | None,
     config: GuidanceConfig = GuidanceConfig(),
     start_speed_m_s: float | None = None,
+    initial_speed_m_s: float = 0.0,
 ) -> GuidancePath:
     """A GuidancePath (NED) for `waypoints`.
 
@@ -167,6 +168,9 @@ def build_path(
     the path starts at the first waypoint (the vehicle is already there, e.g. in flight).
     land_ground_up_m: the ground height (ENU up) below the last waypoint; the path ends with a
     vertical descent to 1 m below it, so the vehicle touches down. None: no landing.
+    start_speed_m_s: the takeoff climb speed (default config.takeoff_m_s).
+    initial_speed_m_s: the vehicle is already moving along the first leg at this speed (a new
+    target given in flight): the reference starts at it instead of from rest.
     """
     if len(waypoints) < 1:
         raise SimulationError("a mission needs at least one waypoint")
@@ -221,6 +225,8 @@ def build_path(
     stop = np.zeros(n, dtype=np.bool_)
     corner_v = np.full(n, np.inf)
     stop[0] = stop[-1] = True
+    if initial_speed_m_s > 0.0:
+        stop[0] = False
     for i in range(1, n - 1):
         turn = _turn_deg(wp_ned[i - 1], wp_ned[i], wp_ned[i + 1])
         if wp_hold[i] > 0.0 or turn > config.corner_stop_deg:
@@ -245,6 +251,8 @@ def build_path(
     for i in range(n):
         j = wp_idx[i]
         v[j] = 0.0 if stop[i] else min(v[j], corner_v[i])
+    if initial_speed_m_s > 0.0:
+        v[0] = min(v[0], initial_speed_m_s)
     a = config.accel_m_s2
     for i in range(1, len(v)):  # accelerate out of stops
         v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2.0 * a * seg_len[i - 1]))

@@ -372,8 +372,18 @@ class Vehicle:
                 climb = (here[0], here[1], target[2])
                 wps.append(Waypoint(pos_enu=climb, speed_m_s=self.guidance.takeoff_m_s))
             wps.append(Waypoint(pos_enu=tuple(target), acceptance_m=0.5, speed_m_s=speed_m_s))
+            # moving towards the new target already: start the reference at that speed
+            vel = self.vel_enu
+            direction = (target - here) / float(np.linalg.norm(target - here))
+            along = float(np.dot(vel, direction)) if not self.landed else 0.0
             self.follow(
-                build_path(wps, start_enu=None, land_ground_up_m=None, config=self.guidance)
+                build_path(
+                    wps,
+                    start_enu=None,
+                    land_ground_up_m=None,
+                    config=self.guidance,
+                    initial_speed_m_s=max(along, 0.0) if along > 0.3 else 0.0,
+                )
             )
         if yaw_deg is not None:
             self._vs[VS_YAW_MODE] = 0.0

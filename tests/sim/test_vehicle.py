@@ -136,3 +136,15 @@ def test_make_vehicle_is_the_sprayer_standing_on_the_ground() -> None:
     v.advance(1.0)
     np.testing.assert_allclose(v.pos_enu, [5.0, 6.0, 12.0])
     assert v.energy_used_wh > 0.0
+
+
+def test_a_new_target_in_flight_keeps_the_speed() -> None:
+    v = hovering(Q4T)
+    v.set_position_target((0.0, 80.0, 10.0), speed_m_s=5.0)
+    v.advance(8.0)
+    assert np.hypot(*v.vel_enu[:2]) > 4.8
+    v.start_log(10)
+    v.set_position_target((0.0, 80.0, 10.0), speed_m_s=5.0)  # e.g. a DO_CHANGE_SPEED re-send
+    v.advance(3.0)
+    speed = np.hypot(v.log_array()[:, 4], v.log_array()[:, 5])
+    assert speed.min() > 4.5
