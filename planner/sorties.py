@@ -33,8 +33,8 @@ from planner.errors import CapacityError, TourError
 from planner.sorties_check import check_problem
 from planner.sorties_polish import polish as _polish
 from planner.sorties_polish import trip_length as _trip_length
-from planner.sorties_pyvrp import Trip, pyvrp_trips
-from planner.sorties_split import home_costs, min_max_partition, split_from
+from planner.sorties_pyvrp import pyvrp_trips
+from planner.sorties_split import Trip, home_costs, min_max_partition, split_from
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

@@ -11,7 +11,7 @@ from planner import tsp
 
 if TYPE_CHECKING:
     from planner.sorties import SortieProblem
-    from planner.sorties_pyvrp import Trip
+    from planner.sorties_split import Trip
 
 IntArray = npt.NDArray[np.int64]
 

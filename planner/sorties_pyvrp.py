@@ -20,11 +20,12 @@ import numpy.typing as npt
 import pyvrp
 from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria, NoImprovement
 
+from planner.sorties_split import Trip
+
 if TYPE_CHECKING:
     from planner.sorties import SortieProblem
 
 IntArray = npt.NDArray[np.int64]
-Trip = tuple[int, int, IntArray]
 
 log = logging.getLogger(__name__)
 

@@ -14,6 +14,7 @@ from numba import njit
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+Trip = tuple[int, int, IntArray]  # a sortie: (start depot, end depot, node ids in order)
 
 
 @njit(cache=True)
