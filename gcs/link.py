@@ -214,7 +214,7 @@ class Link:
                     self.send(msg)
                 break
             self.heartbeat(now)
-            msg = self.recv(max(min(transfer.deadline_s - now, 0.05), 0.0))
+            msg = self.recv(max(min(transfer.deadline_s - now, 0.05), 0.001))
             now = time.monotonic()
             out = transfer.on_message(msg, now) if msg is not None else []
             out += transfer.on_tick(now)
