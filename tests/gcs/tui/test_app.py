@@ -207,3 +207,20 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
         assert bar.progress == bar.total and "flight" in str(
             app.query_one("#progress-label").render()
         )
+
+
+@pytest.mark.slow
+async def test_demo_validates_in_the_six_dof_simulator() -> None:
+    app = SprayGcsApp()
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(app, pilot)
+        await pilot.press("p")
+        await settle(app, pilot)
+        await pilot.press("v")
+        await settle(app, pilot, timeout_s=280.0)
+        assert errors(app) == []
+        report = app.validation
+        assert report is not None and report["flight_model"] != "KinematicModel"
+        assert report["completed"] is True and report["passed"] is True
+        assert report["waypoints_reached"] == report["waypoints_total"]
+        assert str(app.query_one("#validation-result").render()).startswith("validation: PASSED")
