@@ -126,7 +126,8 @@ def plot_flight(
 ) -> Path:
     """Trajectories (left) and attitude/controls (right) in one figure."""
     fig = plt.figure(figsize=(15, 8), layout="constrained")
-    left, right = fig.subfigures(1, 2, width_ratios=[1.25, 1.0])
+    subs = fig.subfigures(1, 2, width_ratios=[1.25, 1.0])
+    left, right = subs[0], subs[1]  # type: ignore[index]
     ax = left.add_subplot(projection="3d")
     _draw_trajectories(ax, flight, terrain, ideal_enu)
     _draw_attitude_controls(right, flight)

@@ -87,7 +87,7 @@ def electrical_power_w(
     power = shaft / eparams[E_ETA] + eparams[E_AVIONICS_W]
     if pumping:
         power += eparams[E_PUMP_W]
-    return power
+    return float(power)
 
 
 def cruise_power_w(

@@ -335,7 +335,7 @@ def reference_update(
             else:
                 gs[GS_K] = k + 1
                 gs[GS_PHASE] = PHASE_FOLLOW
-        return rate
+        return float(rate)
     s = gs[GS_S]
     j = int(gs[GS_SEG])
     m = points.shape[0]

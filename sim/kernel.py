@@ -107,14 +107,14 @@ def ground_up_m(
     i = min(int(fx), nx - 2) if nx > 1 else 0
     j = min(int(fy), ny - 2) if ny > 1 else 0
     if nx == 1 or ny == 1:
-        return heights[j, i]
+        return float(heights[j, i])
     tx = fx - i
     ty = fy - j
     h00 = heights[j, i]
     h10 = heights[j, i + 1]
     h01 = heights[j + 1, i]
     h11 = heights[j + 1, i + 1]
-    return (h00 * (1 - tx) + h10 * tx) * (1 - ty) + (h01 * (1 - tx) + h11 * tx) * ty
+    return float((h00 * (1 - tx) + h10 * tx) * (1 - ty) + (h01 * (1 - tx) + h11 * tx) * ty)
 
 
 @njit(cache=True, inline="always")
@@ -152,7 +152,7 @@ def _in_obstacle(
             if math.isnan(h):
                 return False  # beyond the DEM: the grid is solid there by convention
             top_ground = max(top_ground, h)
-    return bottom >= top_ground - 1e-6
+    return bool(bottom >= top_ground - 1e-6)
 
 
 @njit(cache=True)

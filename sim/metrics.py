@@ -53,7 +53,8 @@ def distance_to_polyline(points: npt.ArrayLike, polyline: npt.ArrayLike) -> Floa
     if len(line) == 0:
         raise SimulationError("the planned polyline is empty")
     if len(line) == 1:
-        return np.linalg.norm(p - line[0], axis=1)
+        out: FloatArray = np.linalg.norm(p - line[0], axis=1)
+        return out
     a = line[:-1]
     ab = line[1:] - a
     len2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)

@@ -358,7 +358,7 @@ class Vehicle:
         ground the vehicle first climbs vertically to the target's height."""
         target = np.asarray(pos_enu, dtype=np.float64)
         if target.shape != (3,) or not np.all(np.isfinite(target)):
-            raise SimulationError(f"position target must be 3 finite ENU numbers, got {pos_enu}")
+            raise SimulationError(f"position target must be 3 finite ENU numbers, got {pos_enu!r}")
         if not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
             raise SimulationError(f"target speed must be > 0 m/s, got {speed_m_s}")
         here = self.pos_enu
@@ -399,7 +399,7 @@ class Vehicle:
         loop sees the whole step (the paper's raw setpoint; the tilt limit bounds the motion)."""
         target = np.asarray(pos_enu, dtype=np.float64)
         if target.shape != (3,) or not np.all(np.isfinite(target)):
-            raise SimulationError(f"hold position must be 3 finite ENU numbers, got {pos_enu}")
+            raise SimulationError(f"hold position must be 3 finite ENU numbers, got {pos_enu!r}")
         self._path = None
         self._vs[VS_MODE] = MODE_HOLD
         self._vs[VS_HOLD_N : VS_HOLD_D + 1] = _enu_to_ned(target)

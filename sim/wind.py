@@ -140,7 +140,8 @@ class DrydenGusts:
         object.__setattr__(self, "_phase", rng.uniform(0.0, 2.0 * math.pi, (3, self.n_modes)))
 
     def velocity_ned(self, t_s: float, pos_ned: FloatArray) -> FloatArray:
-        return self.velocity_ned_many(np.array([t_s]), pos_ned)[0]
+        out: FloatArray = self.velocity_ned_many(np.array([t_s]), pos_ned)[0]
+        return out
 
     def velocity_ned_many(self, t_s: FloatArray, pos_ned: FloatArray) -> FloatArray:
         """Air velocity (k, 3) at times t_s (k,). The gust axes are along/across the mean
