@@ -7,13 +7,16 @@ calls it from `advance`. Terrain is a regular ENU grid (the planner's Terrain ar
 are the VoxelGrid's `solid` array. Array layouts are documented at the index constants below and
 in sim.state, sim.control and sim.guidance.
 
-Numba's on-disk cache keys `fly` on this file only: after editing sim/control.py, guidance.py,
-dynamics.py or energy.py, delete sim/__pycache__/*.nb[ic] (a fresh install has no cache).
+Numba's on-disk cache keys `fly` on this file's modification time only, yet `fly` inlines code
+from sim/dynamics.py, control.py, guidance.py and energy.py: at import this module touches itself
+when one of those is newer, so an edited controller is never run from a stale cache.
 """
 
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +27,20 @@ from sim.dynamics import rk4_inplace
 from sim.energy import electrical_power_w
 from sim.guidance import GS_K, GS_PHASE, PHASE_DONE, PHASE_FOLLOW, reference_update
 from sim.state import P_JXX, P_JYY, P_JZZ, P_MASS, FloatArray
+
+
+def _refresh_cache_stamp() -> None:
+    here = Path(__file__)
+    deps = ("dynamics.py", "control.py", "guidance.py", "energy.py", "state.py")
+    try:
+        newest = max((here.parent / name).stat().st_mtime for name in deps)
+        if newest > here.stat().st_mtime:
+            os.utime(here)
+    except OSError:  # read-only install: it cannot be stale either
+        pass
+
+
+_refresh_cache_stamp()
 
 # Vehicle scalars (float64 vector).
 VS_T = 0  # simulation time (s)
