@@ -169,9 +169,15 @@ def _rotate_to_depot(order: IntArray) -> IntArray:
     return np.ascontiguousarray(np.roll(order, -int(np.flatnonzero(order == 0)[0])))
 
 
+def _stream_seed(seed: int, stream: int) -> int:
+    """A 32-bit seed for numba's generator, distinct for every (seed, stream), any int seed."""
+    sequence = np.random.SeedSequence(entropy=seed % 2**64, spawn_key=(stream,))
+    return int(sequence.generate_state(1)[0])
+
+
 def _genetic(cost: FloatArray, seed: int, deadline: float | None, *, nn_seed: bool) -> IntArray:
     n = cost.shape[0]
-    seed_rng(seed)
+    seed_rng(_stream_seed(seed, 0))
     pop = random_population(n, GA_POPULATION)
     if nn_seed:
         pop[0] = nearest_neighbour(cost, 0)
@@ -217,7 +223,7 @@ def _ils(sym: FloatArray, seed: int, deadline: float | None) -> IntArray:
     chunk_no = 0
     while budget > 0:
         chunk = min(CHUNK_ITERATIONS, budget)
-        ils(sym, neigh, tour, chunk, KICK_SEGMENT, seed * 1_000_003 + chunk_no)
+        ils(sym, neigh, tour, chunk, KICK_SEGMENT, _stream_seed(seed, 1 + chunk_no))
         budget -= chunk
         chunk_no += 1
         if deadline is not None and time.perf_counter() > deadline:
