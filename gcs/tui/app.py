@@ -18,9 +18,11 @@ from textual import work
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.widgets import Button, DataTable, Footer, Header, Label, Static
+from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Static
 
 from gcs.errors import GcsError
+from gcs.mission import Mission
+from gcs.planning import PlanRequest
 from gcs.tui import jobs
 from gcs.tui.messages import (
     InputsLoaded,
@@ -138,7 +140,7 @@ class SprayGcsApp(App[int]):
         if not self.busy & {"plan", "load"}:
             self.query_one(FieldMap).loading = False
 
-    def _request(self):  # type: ignore[no-untyped-def]
+    def _request(self) -> PlanRequest:
         return plan_request(
             self.query_one(InputsForm).values(), self.query_one(ParamsForm).values()
         )
@@ -228,6 +230,14 @@ class SprayGcsApp(App[int]):
             self._cancel.set()
             self.notify("cancelling the transfer ...")
 
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        """Enter in an input field: (re)load the inputs, or plan from a parameter field."""
+        if (event.input.id or "").startswith("in-"):
+            self._load_from_form()
+        elif (event.input.id or "").startswith("p-"):
+            self.action_plan()
+        self.set_focus(None)  # back to the key bindings
+
     def on_button_pressed(self, event: Button.Pressed) -> None:
         key = (event.button.id or "").removeprefix("b-")
         action = getattr(self, f"action_{key}", None)
@@ -254,14 +264,14 @@ class SprayGcsApp(App[int]):
             self._fail("load", exc)
 
     @work(thread=True, group="load")
-    def _load_worker(self, request) -> None:  # type: ignore[no-untyped-def]
+    def _load_worker(self, request: PlanRequest) -> None:
         try:
             self.post_message(InputsLoaded(jobs.read_inputs(request)))
         except Exception as exc:
             self._fail("load", exc)
 
     @work(thread=True, group="plan")
-    def _plan_worker(self, request) -> None:  # type: ignore[no-untyped-def]
+    def _plan_worker(self, request: PlanRequest) -> None:
         try:
             self.post_message(PlanFinished(jobs.make_plan(request)))
         except Exception as exc:
@@ -279,7 +289,7 @@ class SprayGcsApp(App[int]):
             self._fail("validate", exc)
 
     @work(thread=True, group="upload")
-    def _upload_worker(self, url: str, mission) -> None:  # type: ignore[no-untyped-def]
+    def _upload_worker(self, url: str, mission: Mission) -> None:
         def progress(stage: str, done: int, total: int) -> None:
             self.post_message(TaskProgress("upload", stage, done, total))
 

@@ -6,8 +6,9 @@ from __future__ import annotations
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Button, Input, Label, ProgressBar, Static
+from textual.widgets.button import ButtonVariant
 
-BUTTONS = (
+BUTTONS: tuple[tuple[str, str, ButtonVariant], ...] = (
     ("plan", "Plan (p)", "primary"),
     ("demo", "Demo (d)", "default"),
     ("save", "Save (s)", "default"),
@@ -27,7 +28,7 @@ class ActionsPanel(Vertical):
     def compose(self) -> ComposeResult:
         with Horizontal(id="buttons"):
             for key, label, variant in BUTTONS:
-                yield Button(label, id=f"b-{key}", variant=variant)  # type: ignore[arg-type]
+                yield Button(label, id=f"b-{key}", variant=variant)
         yield Label("mission file (.plan, .waypoints)", classes="field-label")
         yield Input(value=self._mission_path, id="mission-path", classes="field")
         with Horizontal(id="link-row"):

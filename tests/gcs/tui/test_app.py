@@ -120,6 +120,19 @@ async def test_missing_file_from_flags_is_reported(tmp_path: Path) -> None:
         assert app.is_running and app.inputs_loaded is None
         assert len(errors(app)) == 1 and "nope" in errors(app)[0]
         assert "\n" not in errors(app)[0]
+        # the operator types the right paths and presses Enter in a path field: loaded
+        from planner.vineyard import write_vineyard
+
+        scenario = write_vineyard(tmp_path / "v", n_targets=5, seed=2)
+        app.query_one(InputsForm).set_values(
+            {"dem": str(scenario.dem), "targets": str(scenario.targets), "home": ""}
+        )
+        app.query_one("#in-targets").focus()
+        await pilot.press("enter")
+        await settle(app, pilot)
+        assert app.inputs_loaded is not None and len(app.inputs_loaded.inputs.targets) == 5
+        assert len(app.inputs_loaded.inputs.obstacles) == 0 and app.focused is None
+        assert app.query_one(FieldMap).raster.count(TARGET_GLYPH) >= 4
 
 
 async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -> None:
