@@ -76,15 +76,18 @@ def los_supercover(occ: np.ndarray, ax: int, ay: int, az: int, bx: int, by: int,
         mx = 1 if (cx < nx_ and (2 * cx + 1) * bd == bn * 2 * nx_) else 0
         my = 1 if (cy < ny_ and (2 * cy + 1) * bd == bn * 2 * ny_) else 0
         mz = 1 if (cz < nz_ and (2 * cz + 1) * bd == bn * 2 * nz_) else 0
-        # Every voxel sharing the crossed face / edge / corner, beyond the current one.
-        for sub in range(1, 8):
-            ox = sub & 1
-            oy = (sub >> 1) & 1
-            oz = (sub >> 2) & 1
-            if (ox and not mx) or (oy and not my) or (oz and not mz):
-                continue
-            if blocked(occ, x + sx * ox, y + sy * oy, z + sz * oz):
+        if mx + my + mz == 1:  # a face crossing (the common case): one new voxel
+            if blocked(occ, x + sx * mx, y + sy * my, z + sz * mz):
                 return False
+        else:  # an edge or a corner: every voxel sharing it, beyond the current one
+            for sub in range(1, 8):
+                ox = sub & 1
+                oy = (sub >> 1) & 1
+                oz = (sub >> 2) & 1
+                if (ox and not mx) or (oy and not my) or (oz and not mz):
+                    continue
+                if blocked(occ, x + sx * ox, y + sy * oy, z + sz * oz):
+                    return False
         x += sx * mx
         y += sy * my
         z += sz * mz

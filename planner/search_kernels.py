@@ -63,46 +63,48 @@ def _before(f1: float, g1: float, f2: float, g2: float) -> bool:
 
 
 @njit(cache=True)
-def _heap_push(hf, hg, hn, size, f, g, n):  # type: ignore[no-untyped-def]
+def _heap_push(h, size, f, g, n):  # type: ignore[no-untyped-def]
+    """Binary min-heap of records h[i] = (f, g, node) in one (cap, 3) array (cache friendly)."""
     i = size
-    hf[i] = f
-    hg[i] = g
-    hn[i] = n
     while i > 0:
         p = (i - 1) >> 1
-        if _before(hf[i], hg[i], hf[p], hg[p]):
-            hf[i], hf[p] = hf[p], hf[i]
-            hg[i], hg[p] = hg[p], hg[i]
-            hn[i], hn[p] = hn[p], hn[i]
+        if _before(f, g, h[p, 0], h[p, 1]):
+            h[i, 0] = h[p, 0]
+            h[i, 1] = h[p, 1]
+            h[i, 2] = h[p, 2]
             i = p
         else:
             break
+    h[i, 0] = f
+    h[i, 1] = g
+    h[i, 2] = n
     return size + 1
 
 
 @njit(cache=True)
-def _heap_pop(hf, hg, hn, size):  # type: ignore[no-untyped-def]
-    n = hn[0]
+def _heap_pop(h, size):  # type: ignore[no-untyped-def]
+    n = np.int64(h[0, 2])
     size -= 1
-    hf[0] = hf[size]
-    hg[0] = hg[size]
-    hn[0] = hn[size]
+    f = h[size, 0]
+    g = h[size, 1]
+    m = h[size, 2]
     i = 0
     while True:
-        left = 2 * i + 1
-        if left >= size:
+        c = 2 * i + 1
+        if c >= size:
             break
-        c = left
-        right = left + 1
-        if right < size and _before(hf[right], hg[right], hf[left], hg[left]):
-            c = right
-        if _before(hf[c], hg[c], hf[i], hg[i]):
-            hf[i], hf[c] = hf[c], hf[i]
-            hg[i], hg[c] = hg[c], hg[i]
-            hn[i], hn[c] = hn[c], hn[i]
+        if c + 1 < size and _before(h[c + 1, 0], h[c + 1, 1], h[c, 0], h[c, 1]):
+            c += 1
+        if _before(h[c, 0], h[c, 1], f, g):
+            h[i, 0] = h[c, 0]
+            h[i, 1] = h[c, 1]
+            h[i, 2] = h[c, 2]
             i = c
         else:
             break
+    h[i, 0] = f
+    h[i, 1] = g
+    h[i, 2] = m
     return n, size
 
 
@@ -176,21 +178,19 @@ def search_kernel(  # type: ignore[no-untyped-def]
     m_open = float(2 * gen)
     m_closed = float(2 * gen + 1)
     cap = 4096
-    hf = np.empty(cap, np.float64)
-    hg = np.empty(cap, np.float64)
-    hn = np.empty(cap, np.int64)
+    heap = np.empty((cap, 3), np.float64)
     size = 0
     start = (sx * ny + sy) * nz + sz
     goal = (gx * ny + gy) * nz + gz
     node[3 * start] = m_open
     node[3 * start + 1] = 0.0
     node[3 * start + 2] = start
-    size = _heap_push(hf, hg, hn, size, alpha * _dist(sx, sy, sz, gx, gy, gz), 0.0, start)
+    size = _heap_push(heap, size, alpha * _dist(sx, sy, sz, gx, gy, gz), 0.0, start)
     expansions = 0
     los_checks = 0
     status = STATUS_NO_PATH
     while size > 0:
-        s, size = _heap_pop(hf, hg, hn, size)
+        s, size = _heap_pop(heap, size)
         if node[3 * s] == m_closed:
             continue
         x = s // nyz
@@ -280,17 +280,11 @@ def search_kernel(  # type: ignore[no-untyped-def]
                 node[3 * t + 2] = newp
                 if size == cap:
                     cap *= 2
-                    hf2 = np.empty(cap, np.float64)
-                    hg2 = np.empty(cap, np.float64)
-                    hn2 = np.empty(cap, np.int64)
-                    hf2[:size] = hf[:size]
-                    hg2[:size] = hg[:size]
-                    hn2[:size] = hn[:size]
-                    hf = hf2
-                    hg = hg2
-                    hn = hn2
+                    grown = np.empty((cap, 3), np.float64)
+                    grown[:size] = heap[:size]
+                    heap = grown
                 f = newg + alpha * _dist(tx, ty, tz, gx, gy, gz)
-                size = _heap_push(hf, hg, hn, size, f, newg, t)
+                size = _heap_push(heap, size, f, newg, t)
     if status != STATUS_FOUND:
         return np.zeros((0, 3), np.int64), status, expansions, los_checks
     count = 1
