@@ -188,7 +188,7 @@ def main() -> dict[str, object]:
     run(Q4T, wps[:3], terrain=terrain, max_time_s=2.0)  # compile (or load the cache)
     best_cpu = math.inf
     flight = None
-    for _ in range(3):
+    for _ in range(5):  # best of 5: the machine is shared
         c0, w0 = time.process_time(), time.perf_counter()
         flight = run(Q4T, wps, terrain=terrain, log_every=10)
         cpu = time.process_time() - c0
