@@ -6,14 +6,33 @@ the occupancy grid is only read. A move between two neighbouring voxels is allow
 conservative supercover line of sight between their centres holds, so a diagonal step never
 squeezes past an occupied voxel that shares an edge or a corner with it. Costs and heuristic are
 Euclidean distances in voxels; f = g + alpha * h (the paper's heuristic weight).
+
+Numba's on-disk cache keys these kernels on this file's modification time only, yet they inline
+planner/los.py: at import this module touches itself when los.py is newer, so an edited line of
+sight is never run from a stale cache.
 """
 
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from planner.los import los_supercover
+
+
+def _refresh_cache_stamp() -> None:
+    here = Path(__file__)
+    try:
+        if (here.parent / "los.py").stat().st_mtime > here.stat().st_mtime:
+            os.utime(here)
+    except OSError:  # a read-only install cannot be stale either
+        pass
+
+
+_refresh_cache_stamp()
 
 MODE_A_STAR = 0
 MODE_THETA = 1
