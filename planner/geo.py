@@ -31,7 +31,8 @@ class GeoOrigin:
 
     def __post_init__(self) -> None:
         for name in ("lat_deg", "lon_deg", "alt_m"):
-            value = getattr(self, name)
+            value = float(getattr(self, name))  # numpy scalars would print as np.float64(...)
+            object.__setattr__(self, name, value)
             if not math.isfinite(value):
                 raise PlanningError(f"origin {name} is not a finite number: {value}")
         if not -90.0 < self.lat_deg < 90.0:

@@ -56,3 +56,11 @@ def test_ned_is_enu_swapped() -> None:
 def test_bad_origin(bad: dict[str, float]) -> None:
     with pytest.raises(PlanningError):
         GeoOrigin(**bad)
+
+
+def test_numpy_scalars_in_the_origin_give_the_same_frame() -> None:
+    plain = GeoOrigin(lat_deg=51.5, lon_deg=-0.1, alt_m=20.0)
+    numpy = GeoOrigin(lat_deg=np.float64(51.5), lon_deg=np.float64(-0.1), alt_m=np.float32(20.0))
+    p = geodetic_to_enu(plain, 51.501, -0.099, 25.0)
+    np.testing.assert_allclose(geodetic_to_enu(numpy, 51.501, -0.099, 25.0), p, atol=1e-9)
+    assert type(numpy.lat_deg) is float
