@@ -24,6 +24,7 @@ from gcs.errors import GcsError
 from gcs.mission import Mission
 from gcs.planning import PlanRequest
 from gcs.tui import jobs
+from gcs.tui.map_raster import View
 from gcs.tui.messages import (
     InputsLoaded,
     LogLine,
@@ -58,6 +59,9 @@ class SprayGcsApp(App[int]):
         Binding("u", "upload", "upload"),
         Binding("d", "demo", "demo"),
         Binding("c", "cancel", "cancel transfer"),
+        Binding("plus,equals_sign", "zoom(2)", "zoom in", show=False),
+        Binding("minus", "zoom(0.5)", "zoom out", show=False),
+        Binding("0", "zoom(0)", "whole field", show=False),
         Binding("escape", "leave_field", "leave field", show=False),
         Binding("q", "quit", "quit"),
     ]
@@ -151,6 +155,13 @@ class SprayGcsApp(App[int]):
         return self.planned
 
     # -- actions ---------------------------------------------------------------------------
+
+    def action_zoom(self, factor: float) -> None:
+        field_map = self.query_one(FieldMap)
+        if factor > 0:
+            field_map.zoom_by(factor)
+        else:
+            field_map.reset_view()
 
     def action_leave_field(self) -> None:
         self.set_focus(None)
@@ -312,6 +323,7 @@ class SprayGcsApp(App[int]):
         self.inputs_loaded = message
         self.planned = None
         self.query_one(PlanSummary).clear()
+        self.query_one(FieldMap).view = View()
         self.query_one(FieldMap).layers = jobs.inputs_layers(message.inputs)
         n = len(message.inputs.targets)
         self.sub_title = f"{n} targets, {len(message.inputs.obstacles)} obstacles loaded"

@@ -92,8 +92,23 @@ class MapRaster:
         return int((self.glyph == glyph).sum())
 
 
-def frame(layers: MapLayers, cols: int, rows: int) -> Projection:
-    """The projection that fits targets, depots and tracks (plus a margin) into cols x rows."""
+@dataclass(frozen=True, slots=True, kw_only=True)
+class View:
+    """Zoom (1 fits everything, 2 shows half the width) and the ENU point at the centre of the
+    map (None: the centre of what is shown)."""
+
+    zoom: float = 1.0
+    centre_xy: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.zoom) and self.zoom > 0):
+            raise ValueError(f"map zoom must be > 0, got {self.zoom}")
+
+
+def frame(layers: MapLayers, cols: int, rows: int, view: View | None = None) -> Projection:
+    """The projection that fits targets, depots and tracks (plus a margin) into cols x rows,
+    then zooms and re-centres it as `view` says."""
+    view = view or View()
     parts = [layers.targets_xy, layers.depots_xy, *[t for _, t in layers.tracks]]
     pts = np.vstack([p for p in parts if len(p)]) if any(len(p) for p in parts) else None
     if pts is None:
@@ -101,9 +116,9 @@ def frame(layers: MapLayers, cols: int, rows: int) -> Projection:
     else:
         xmin, ymin = pts.min(axis=0) - _MARGIN_M
         xmax, ymax = pts.max(axis=0) + _MARGIN_M
-    col_m = max((xmax - xmin) / cols, (ymax - ymin) / (rows * CELL_ASPECT), 1e-3)
+    col_m = max((xmax - xmin) / cols, (ymax - ymin) / (rows * CELL_ASPECT), 1e-3) / view.zoom
     row_m = col_m * CELL_ASPECT
-    cx, cy = (xmin + xmax) / 2.0, (ymin + ymax) / 2.0
+    cx, cy = view.centre_xy or ((xmin + xmax) / 2.0, (ymin + ymax) / 2.0)
     return Projection(
         x0_m=float(cx - cols * col_m / 2.0), y_top_m=float(cy + rows * row_m / 2.0),
         col_m=float(col_m), row_m=float(row_m), cols=cols, rows=rows,
@@ -171,10 +186,10 @@ def obstacle_cells(obstacles: Obstacles, proj: Projection) -> npt.NDArray[np.boo
     return fine.reshape(proj.rows, sub_r, proj.cols, sub_c).any(axis=(1, 3))
 
 
-def rasterize(layers: MapLayers, cols: int, rows: int) -> MapRaster:
-    """The map of `layers` on cols x rows terminal cells (both >= 1)."""
+def rasterize(layers: MapLayers, cols: int, rows: int, view: View | None = None) -> MapRaster:
+    """The map of `layers` on cols x rows terminal cells (both >= 1) as seen in `view`."""
     cols, rows = max(int(cols), 1), max(int(rows), 1)
-    proj = frame(layers, cols, rows)
+    proj = frame(layers, cols, rows, view)
     xs, ys = proj.centres()
     gx, gy = np.meshgrid(xs, ys)
     heights = layers.terrain.height_at(np.stack([gx, gy], axis=-1))

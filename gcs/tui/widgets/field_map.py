@@ -7,10 +7,13 @@ rasterises it for its current size, redraws on every resize and posts `FieldMap.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from rich.segment import Segment
 from rich.style import Style
 from rich.text import Text
-from textual.events import Resize
+from textual.binding import Binding, BindingType
+from textual.events import Click, Resize
 from textual.message import Message
 from textual.reactive import reactive
 from textual.strip import Strip
@@ -28,6 +31,7 @@ from gcs.tui.map_raster import (
     TARGET_GLYPH,
     MapLayers,
     MapRaster,
+    View,
     rasterize,
 )
 
@@ -52,6 +56,7 @@ def legend(raster: MapRaster, layers: MapLayers) -> Text:
         text.append(name)
     proj = raster.projection
     text.append(f"   north up, 1 column = {proj.col_m:.2f} m, 1 row = {proj.row_m:.2f} m")
+    text.append("   + - 0 zoom, click centres, arrows pan", style="dim")
     return text
 
 
@@ -66,7 +71,15 @@ class FieldMap(Widget):
             self.field_map = field_map
             self.legend = legend
 
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("left", "pan(-1, 0)", "pan", show=False),
+        Binding("right", "pan(1, 0)", "pan", show=False),
+        Binding("up", "pan(0, 1)", "pan", show=False),
+        Binding("down", "pan(0, -1)", "pan", show=False),
+    ]
+    can_focus = True
     layers: reactive[MapLayers | None] = reactive(None, layout=False)
+    view: reactive[View] = reactive(View, layout=False)
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
@@ -76,6 +89,45 @@ class FieldMap(Widget):
 
     def watch_layers(self) -> None:
         self._rebuild()
+
+    def watch_view(self) -> None:
+        self._rebuild()
+
+    def zoom_by(self, factor: float) -> None:
+        """Zoom in (factor > 1) or out about the current centre; 1x is the whole field."""
+        zoom = min(max(self.view.zoom * factor, 1.0), 64.0)
+        centre = self._centre() if zoom > 1.0 else None
+        self.view = View(zoom=zoom, centre_xy=centre)
+
+    def reset_view(self) -> None:
+        self.view = View()
+
+    def action_pan(self, right: int, up: int) -> None:
+        """Move the view by a quarter of the map's width/height."""
+        if self.raster is None:
+            return
+        proj = self.raster.projection
+        x, y = self._centre()
+        step_x, step_y = proj.cols * proj.col_m / 4.0, proj.rows * proj.row_m / 4.0
+        self.view = View(zoom=self.view.zoom, centre_xy=(x + right * step_x, y + up * step_y))
+
+    def on_click(self, event: Click) -> None:
+        """A click centres the map on the clicked point."""
+        if self.raster is None:
+            return
+        xs, ys = self.raster.projection.centres()
+        col = min(max(event.x, 0), len(xs) - 1)
+        row = min(max(event.y, 0), len(ys) - 1)
+        self.view = View(zoom=self.view.zoom, centre_xy=(float(xs[col]), float(ys[row])))
+
+    def _centre(self) -> tuple[float, float]:
+        if self.raster is None:
+            return self.view.centre_xy or (0.0, 0.0)
+        proj = self.raster.projection
+        return (
+            proj.x0_m + proj.cols * proj.col_m / 2.0,
+            proj.y_top_m - proj.rows * proj.row_m / 2.0,
+        )
 
     def on_resize(self, event: Resize) -> None:
         self._rebuild()
@@ -95,7 +147,7 @@ class FieldMap(Widget):
             self.raster, self._strips = None, []
             self.refresh()
             return
-        raster = rasterize(self.layers, width, height)
+        raster = rasterize(self.layers, width, height, self.view)
         # quantise the shading a little so runs of equal style merge into one segment
         rgb = (raster.bg_rgb // 4 * 4).tolist()
         glyphs, fgs = raster.glyph.tolist(), raster.fg.tolist()

@@ -79,6 +79,27 @@ async def test_demo_plan_table_totals_map_and_save(tmp_path: Path) -> None:
         assert field_map.raster.glyph.shape == (field_map.size.height, field_map.size.width)
         assert field_map.raster.count(TARGET_GLYPH) == _distinct_cells(field_map, spray_xy)
 
+        # zoom in twice about the centre, click to re-centre, pan, back to the whole field
+        col_m = field_map.raster.projection.col_m
+        await pilot.press("plus", "plus")
+        await pilot.pause()
+        assert field_map.raster.projection.col_m == pytest.approx(col_m / 4.0)
+        await pilot.click("#map", offset=(5, 3))
+        await pilot.pause()
+        proj = field_map.raster.projection
+        assert proj.col_m == pytest.approx(col_m / 4.0)
+        assert field_map.view.centre_xy is not None
+        r, c = proj.cell_of(np.array(field_map.view.centre_xy))
+        assert abs(int(r) - proj.rows // 2) <= 1 and abs(int(c) - proj.cols // 2) <= 1
+        x0 = proj.x0_m
+        await pilot.press("right")  # the map has the focus after the click
+        await pilot.pause()
+        assert field_map.raster.projection.x0_m > x0
+        await pilot.press("0")
+        await pilot.pause()
+        assert field_map.raster.projection.col_m == pytest.approx(col_m)
+        assert field_map.raster.count(TARGET_GLYPH) == _distinct_cells(field_map, spray_xy)
+
         out = tmp_path / "field" / "mission.plan"
         out.parent.mkdir()
         app.query_one(ActionsPanel).set_field("mission-path", str(out))

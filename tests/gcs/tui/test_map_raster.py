@@ -104,3 +104,19 @@ def test_shading_lights_north_west_slopes_and_greys_holes() -> None:
 def test_map_fits_into_one_cell() -> None:
     raster = rasterize(MapLayers(terrain=_terrain(), targets_xy=np.zeros((1, 2))), 1, 1)
     assert raster.glyph.shape == (1, 1) and raster.count(TARGET_GLYPH) == 1
+
+
+def test_zoom_and_centre() -> None:
+    from gcs.tui.map_raster import View
+
+    targets = _grid_targets(9, spacing_m=10.0)
+    layers = MapLayers(terrain=_terrain(), targets_xy=targets)
+    whole = rasterize(layers, 80, 30)
+    zoomed = rasterize(layers, 80, 30, View(zoom=4.0, centre_xy=(15.0, -5.0)))
+    assert zoomed.projection.col_m == pytest.approx(whole.projection.col_m / 4.0)
+    row, col = zoomed.projection.cell_of(np.array([15.0, -5.0]))
+    assert abs(int(row) - 15) <= 1 and abs(int(col) - 40) <= 1
+    # at 4x most targets fall outside the window and are not drawn (no wrap-around, no crash)
+    assert 0 <= zoomed.count(TARGET_GLYPH) < 9
+    with pytest.raises(ValueError, match="zoom"):
+        View(zoom=0.0)
