@@ -59,6 +59,7 @@ class SprayGcsApp(App[int]):
         Binding("u", "upload", "upload"),
         Binding("d", "demo", "demo"),
         Binding("c", "cancel", "cancel transfer"),
+        Binding("m", "toggle_side", "map only"),
         Binding("plus,equals_sign", "zoom(2)", "zoom in", show=False),
         Binding("minus", "zoom(0.5)", "zoom out", show=False),
         Binding("0", "zoom(0)", "whole field", show=False),
@@ -162,6 +163,11 @@ class SprayGcsApp(App[int]):
             field_map.zoom_by(factor)
         else:
             field_map.reset_view()
+
+    def action_toggle_side(self) -> None:
+        """Hide or show the left panel (the map takes the whole width on small terminals)."""
+        self.set_focus(None)
+        self.query_one("#side").toggle_class("-hidden")
 
     def action_leave_field(self) -> None:
         self.set_focus(None)

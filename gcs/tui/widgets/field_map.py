@@ -55,8 +55,8 @@ def legend(raster: MapRaster, layers: MapLayers) -> Text:
         text.append(f" {glyph} ", style=f"bold {colour}")
         text.append(name)
     proj = raster.projection
-    text.append(f"   north up, 1 column = {proj.col_m:.2f} m, 1 row = {proj.row_m:.2f} m")
-    text.append("   + - 0 zoom, click centres, arrows pan", style="dim")
+    text.append(f"   north up, {proj.col_m:.2f} m/column")
+    text.append("   +/-/0 zoom, click centres, arrows pan", style="dim")
     return text
 
 

@@ -100,6 +100,15 @@ async def test_demo_plan_table_totals_map_and_save(tmp_path: Path) -> None:
         assert field_map.raster.projection.col_m == pytest.approx(col_m)
         assert field_map.raster.count(TARGET_GLYPH) == _distinct_cells(field_map, spray_xy)
 
+        # m: the map takes the whole width, and back
+        width = field_map.size.width
+        await pilot.press("m")
+        await pilot.pause()
+        assert field_map.size.width > width and field_map.raster.glyph.shape[1] > width
+        await pilot.press("m")
+        await pilot.pause()
+        assert field_map.size.width == width
+
         out = tmp_path / "field" / "mission.plan"
         out.parent.mkdir()
         app.query_one(ActionsPanel).set_field("mission-path", str(out))
@@ -184,7 +193,7 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
         assert field_map.raster is not None
         assert {int(v) for v in np.unique(field_map.raster.fg)} >= {DRONE_BASE, DRONE_BASE + 1}
         legend = str(app.query_one("#legend").render())
-        assert "drone 1" in legend and "drone 2" in legend and "1 column =" in legend
+        assert "drone 1" in legend and "drone 2" in legend and "m/column" in legend
 
         # one file per drone, each read back equal to that drone's mission
         panel = app.query_one(ActionsPanel)
