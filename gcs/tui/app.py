@@ -10,18 +10,15 @@ from __future__ import annotations
 
 import logging
 import tempfile
-import threading
 from pathlib import Path
 from typing import Any, ClassVar
 
-from textual import work
-from textual.app import App, ComposeResult
+from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Static
 
 from gcs.errors import GcsError
-from gcs.mission import Mission
 from gcs.planning import PlanRequest
 from gcs.tui import jobs
 from gcs.tui.map_raster import View
@@ -34,19 +31,18 @@ from gcs.tui.messages import (
     TaskProgress,
 )
 from gcs.tui.params import plan_request
-from gcs.tui.validation import validate_text, validation_available
+from gcs.tui.validation import validation_available
 from gcs.tui.widgets.actions_panel import ActionsPanel
 from gcs.tui.widgets.field_map import FieldMap
 from gcs.tui.widgets.inputs_form import InputsForm
 from gcs.tui.widgets.params_form import ParamsForm
 from gcs.tui.widgets.plan_summary import PlanSummary, totals_text
-from planner.errors import PlanningError
+from gcs.tui.workers import OPERATOR_ERRORS, WorkerApp
 
 log = logging.getLogger(__name__)
-OPERATOR_ERRORS = (PlanningError, GcsError, OSError)
 
 
-class SprayGcsApp(App[int]):
+class SprayGcsApp(WorkerApp):
     """`gcs tui`. With no DEM/targets given it starts with the demo vineyard loaded."""
 
     CSS_PATH = "app.tcss"
@@ -85,12 +81,9 @@ class SprayGcsApp(App[int]):
         self._mission_path = mission_path
         self._connect = connect
         self._demo_dir: tempfile.TemporaryDirectory[str] | None = None
-        self._cancel = threading.Event()
         self.inputs_loaded: InputsLoaded | None = None
         self.planned: jobs.Planned | None = None
         self.busy: set[str] = set()
-        self.upload_timeout_s = 10.0
-        self.sim_model = "auto"  # flight model of the validation SITL (tests use "kinematic")
         self.validation: dict[str, Any] | None = None
         self.errors: list[str] = []  # every error line shown, oldest first
 
@@ -260,65 +253,6 @@ class SprayGcsApp(App[int]):
         action = getattr(self, f"action_{key}", None)
         if action is not None:
             action()
-
-    # -- workers (threads; they only post messages) -------------------------------------------
-
-    def _fail(self, task: str, exc: Exception) -> None:
-        if not isinstance(exc, OPERATOR_ERRORS):
-            log.info("%s failed", task, exc_info=exc)  # the traceback stays in the log
-            text = f"{task} failed unexpectedly: {type(exc).__name__}: {exc}"
-        else:
-            text = str(exc)
-        self.post_message(TaskFailed(task, text))
-
-    @work(thread=True, group="load")
-    def _demo_worker(self, out_dir: Path) -> None:
-        try:
-            paths = jobs.write_demo(out_dir)
-            request = plan_request(paths, {})
-            self.post_message(InputsLoaded(jobs.read_inputs(request), paths=paths))
-        except Exception as exc:
-            self._fail("load", exc)
-
-    @work(thread=True, group="load")
-    def _load_worker(self, request: PlanRequest) -> None:
-        try:
-            self.post_message(InputsLoaded(jobs.read_inputs(request)))
-        except Exception as exc:
-            self._fail("load", exc)
-
-    @work(thread=True, group="plan")
-    def _plan_worker(self, request: PlanRequest) -> None:
-        try:
-            self.post_message(PlanFinished(jobs.make_plan(request)))
-        except Exception as exc:
-            self._fail("plan", exc)
-
-    @work(thread=True, group="validate")
-    def _validate_worker(self, planned: jobs.Planned, drone: int) -> None:
-        def progress(stage: str, done: float, total: float) -> None:
-            self.post_message(TaskProgress("validate", stage, done, total))
-
-        try:
-            text, data = validate_text(planned, drone, progress, model=self.sim_model)
-            self.post_message(TaskFinished("validate", text, data))
-        except Exception as exc:
-            self._fail("validate", exc)
-
-    @work(thread=True, group="upload")
-    def _upload_worker(self, url: str, mission: Mission) -> None:
-        def progress(stage: str, done: int, total: int) -> None:
-            self.post_message(TaskProgress("upload", stage, done, total))
-
-        try:
-            self.post_message(
-                TaskFinished(
-                    "upload",
-                    jobs.upload_text(url, mission, progress, self._cancel, self.upload_timeout_s),
-                )
-            )
-        except Exception as exc:
-            self._fail("upload", exc)
 
     # -- messages up -> attributes down -------------------------------------------------------
 

@@ -1,0 +1,90 @@
+"""WorkerApp: the blocking jobs of the TUI (reading files, planning, validation, pymavlink),
+each run in a thread worker that reports with exactly one message (Textual: messages up)."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from pathlib import Path
+
+from textual import work
+from textual.app import App
+
+from gcs.errors import GcsError
+from gcs.mission import Mission
+from gcs.planning import PlanRequest
+from gcs.tui import jobs
+from gcs.tui.messages import InputsLoaded, PlanFinished, TaskFailed, TaskFinished, TaskProgress
+from gcs.tui.params import plan_request
+from gcs.tui.validation import validate_text
+from planner.errors import PlanningError
+
+log = logging.getLogger(__name__)
+OPERATOR_ERRORS = (PlanningError, GcsError, OSError)
+
+
+class WorkerApp(App[int]):
+    """The threads behind the app's actions; the subclass handles the messages they post."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._cancel = threading.Event()
+        self.upload_timeout_s = 10.0
+        self.sim_model = "auto"  # flight model of the validation SITL (tests use "kinematic")
+
+    def _fail(self, task: str, exc: Exception) -> None:
+        if not isinstance(exc, OPERATOR_ERRORS):
+            log.info("%s failed", task, exc_info=exc)  # the traceback stays in the log
+            text = f"{task} failed unexpectedly: {type(exc).__name__}: {exc}"
+        else:
+            text = str(exc)
+        self.post_message(TaskFailed(task, text))
+
+    @work(thread=True, group="load")
+    def _demo_worker(self, out_dir: Path) -> None:
+        try:
+            paths = jobs.write_demo(out_dir)
+            request = plan_request(paths, {})
+            self.post_message(InputsLoaded(jobs.read_inputs(request), paths=paths))
+        except Exception as exc:
+            self._fail("load", exc)
+
+    @work(thread=True, group="load")
+    def _load_worker(self, request: PlanRequest) -> None:
+        try:
+            self.post_message(InputsLoaded(jobs.read_inputs(request)))
+        except Exception as exc:
+            self._fail("load", exc)
+
+    @work(thread=True, group="plan")
+    def _plan_worker(self, request: PlanRequest) -> None:
+        try:
+            self.post_message(PlanFinished(jobs.make_plan(request)))
+        except Exception as exc:
+            self._fail("plan", exc)
+
+    @work(thread=True, group="validate")
+    def _validate_worker(self, planned: jobs.Planned, drone: int) -> None:
+        def progress(stage: str, done: float, total: float) -> None:
+            self.post_message(TaskProgress("validate", stage, done, total))
+
+        try:
+            text, data = validate_text(planned, drone, progress, model=self.sim_model)
+            self.post_message(TaskFinished("validate", text, data))
+        except Exception as exc:
+            self._fail("validate", exc)
+
+    @work(thread=True, group="upload")
+    def _upload_worker(self, url: str, mission: Mission) -> None:
+        def progress(stage: str, done: int, total: int) -> None:
+            self.post_message(TaskProgress("upload", stage, done, total))
+
+        try:
+            self.post_message(
+                TaskFinished(
+                    "upload",
+                    jobs.upload_text(url, mission, progress, self._cancel, self.upload_timeout_s),
+                )
+            )
+        except Exception as exc:
+            self._fail("upload", exc)
