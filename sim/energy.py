@@ -13,8 +13,9 @@ Model (documented here because the route planner relies on it for its battery li
 * Battery: `battery_wh` capacity, of which `battery_reserve_pct` stays unused by planning.
 
 `electrical_power_w` is the compiled per-step form the simulator integrates; `hover_power_w`,
-`cruise_power_w`, `leg_energy_wh` and `sortie_energy_wh` are closed-form estimates from the same
-model for the planner (steady flight, thrust = sqrt(weight^2 + drag^2)).
+`cruise_power_w` and `leg_energy_wh` are closed-form estimates from the same model (steady
+flight, thrust = sqrt(weight^2 + drag^2)); `sortie_energy_wh` integrates them along the
+guidance's speed profile, so it agrees with a simulated calm flight to a few per cent (tested).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy.typing as npt
 from numba import njit
 
 from sim.errors import SimulationError
+from sim.guidance import GuidanceConfig, Waypoint, build_path
 from sim.params import Airframe
 from sim.state import P_KDX, P_KDY, P_KDZ, P_KT, FloatArray
 
@@ -35,6 +37,7 @@ E_ETA = 2
 E_AVIONICS_W = 3
 E_PUMP_W = 4
 N_EPARAMS = 5
+SETTLE_S_PER_STOP = 0.5  # hover time a stop costs beyond the speed profile (measured, sim.loop)
 
 
 def energy_params(airframe: Airframe) -> FloatArray:
@@ -170,42 +173,78 @@ def sortie_energy_wh(
     tank_l: float | None = None,
     wind_m_s: float = 0.0,
     takeoff_up_m: float | None = None,
+    guidance: GuidanceConfig | None = None,
 ) -> float:
-    """Estimated energy (Wh) of one sortie through points_enu (n, 3).
+    """Estimated energy (Wh) of one sortie through points_enu (n, 3), as the simulator flies it.
 
     hold_s, spray_l: per point (n,) or one value for all: hover time and litres sprayed there
     (the tank, and so the mass, falls after each point; the pump runs while hovering).
-    takeoff_up_m: ground height (ENU up) at the first and last point: adds the vertical climb
-    from it and the descent back to it. The estimate includes 10 s of ground idle margin.
+    takeoff_up_m: ground height (ENU up) under the first and the last point: adds the vertical
+    takeoff from it and the landing back to it. The time along the route follows the guidance's
+    speed profile (sim.guidance.build_path: leg speeds, climb/descent limits, acceleration into
+    and out of every stop), the power `cruise_power_w` with the wind as a headwind (the safe
+    side); acceleration transients are neglected.
     """
     pts = np.asarray(points_enu, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1:
         raise SimulationError("sortie points must be an (n, 3) array")
+    if not speed_m_s > 0.0:
+        raise SimulationError("sortie speed must be > 0")
     n = len(pts)
     holds = np.broadcast_to(np.asarray(hold_s, dtype=np.float64), (n,))
     sprays = np.broadcast_to(np.asarray(spray_l, dtype=np.float64), (n,))
+    config = GuidanceConfig() if guidance is None else guidance
+    waypoints = [
+        Waypoint(pos_enu=tuple(p), speed_m_s=speed_m_s, hold_s=float(h), spray_l=float(q))
+        for p, h, q in zip(pts, holds, sprays, strict=True)
+    ]
+    start = None
+    if takeoff_up_m is not None:
+        start = (float(pts[0, 0]), float(pts[0, 1]), float(takeoff_up_m))
+    if n == 1 and start is None:
+        return float(hover_power_w(airframe, tank_l=tank_l) * holds[0] / 3600.0)
+    path = build_path(waypoints, start_enu=start, land_ground_up_m=takeoff_up_m, config=config)
     tank = airframe.tank_capacity_l if tank_l is None else float(tank_l)
-    total = 0.0
-    if takeoff_up_m is not None:
-        ground_first = pts[0].copy()
-        ground_first[2] = takeoff_up_m
-        total += leg_energy_wh(airframe, ground_first, pts[0], speed_m_s=1.5, tank_l=tank)
-    for i in range(n):
-        if i > 0:
-            total += leg_energy_wh(
-                airframe, pts[i - 1], pts[i], speed_m_s=speed_m_s, tank_l=tank, wind_m_s=wind_m_s
+    # the tank level on each enriched segment: it drops at every spraying waypoint passed
+    seg_s = 0.5 * (path.s_m[:-1] + path.s_m[1:])
+    sprayed = np.zeros(len(seg_s))
+    for k in range(len(path.wp_ned)):
+        litres = path.wp_spray_l_s[k] * path.wp_hold_s[k]
+        if litres > 0.0:
+            sprayed[seg_s > path.wp_s_m[k]] += litres
+    seg = np.diff(path.points_ned, axis=0)
+    ds = np.linalg.norm(seg, axis=1)
+    v = np.maximum(0.5 * (path.speed_m_s[:-1] + path.speed_m_s[1:]), config.creep_m_s)
+    dt = ds / v
+    horizontal = np.hypot(seg[:, 0], seg[:, 1]) / np.maximum(dt, 1e-12)
+    climb = -seg[:, 2] / np.maximum(dt, 1e-12)
+    energy_j = 0.0
+    for i in range(len(ds)):
+        if ds[i] <= 0.0:
+            continue
+        power = cruise_power_w(
+            airframe,
+            float(horizontal[i]) + abs(wind_m_s),
+            tank_l=max(tank - float(sprayed[i]), 0.0),
+            climb_m_s=float(climb[i]),
+        )
+        energy_j += power * float(dt[i])
+    # settling into each stop's acceptance radius (about half a second in the simulator)
+    energy_j += (
+        hover_power_w(airframe, tank_l=tank) * SETTLE_S_PER_STOP * float(np.sum(path.wp_stop))
+    )
+    for k in range(len(path.wp_ned)):
+        if path.wp_hold_s[k] > 0.0:
+            litres_before = float(np.sum(sprayed[seg_s < path.wp_s_m[k]][-1:]))
+            pumping = bool(path.wp_spray_l_s[k] > 0.0)
+            hover = hover_power_w(
+                airframe,
+                tank_l=max(tank - litres_before, 0.0),
+                wind_m_s=wind_m_s,
+                pumping=pumping,
             )
-        if holds[i] > 0.0:
-            pumping = bool(sprays[i] > 0.0)
-            power = hover_power_w(airframe, tank_l=tank, wind_m_s=wind_m_s, pumping=pumping)
-            total += power * holds[i] / 3600.0
-        tank = max(tank - float(sprays[i]), 0.0)
-    if takeoff_up_m is not None:
-        ground_last = pts[-1].copy()
-        ground_last[2] = takeoff_up_m
-        total += leg_energy_wh(airframe, pts[-1], ground_last, speed_m_s=0.7, tank_l=tank)
-    total += hover_power_w(airframe, tank_l=tank) * 10.0 / 3600.0
-    return total
+            energy_j += hover * float(path.wp_hold_s[k])
+    return energy_j / 3600.0
 
 
 def battery_left_pct(airframe: Airframe, energy_used_wh: float) -> float:

@@ -115,6 +115,27 @@ def min_obstacle_clearance_m(
     return float(max(np.min(d) - 0.5 * float(solid.voxel_m), 0.0))
 
 
+def energy_by_leg_wh(flight: Flight) -> dict[str, object]:
+    """Energy (Wh) split by phase: `takeoff_wh` (to the first waypoint), `legs_wh` (n-1 values:
+    flying to waypoint i+1 and hovering there), `landing_wh` (after the last waypoint)."""
+    e = flight.energy_wh
+    if len(e) == 0:
+        return {"takeoff_wh": 0.0, "legs_wh": [], "landing_wh": 0.0}
+    de = np.diff(np.concatenate([[0.0], e]))
+    target = flight.path.mission_index[np.clip(flight.path_index, 0, len(flight.path.wp_ned) - 1)]
+    # rows heading to an internal point: before the first waypoint it is takeoff, after it landing
+    first = int(np.flatnonzero(flight.path.mission_index >= 0)[0])
+    takeoff = (target < 0) & (flight.path_index <= first)
+    landing = (target < 0) & ~takeoff
+    n = len(flight.waypoints)
+    legs = np.bincount(np.clip(target, 0, None)[target >= 0], weights=de[target >= 0], minlength=n)
+    return {
+        "takeoff_wh": float(de[takeoff].sum() + legs[0]),
+        "legs_wh": [float(v) for v in legs[1:]],
+        "landing_wh": float(de[landing].sum()),
+    }
+
+
 def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 

@@ -14,10 +14,11 @@ from planner.terrain import Terrain, load_dem
 from planner.vineyard import write_grid_field
 from planner.voxels import voxelize
 from sim.control import Gains
+from sim.energy import sortie_energy_wh
 from sim.errors import SimulationError
 from sim.guidance import Waypoint
 from sim.loop import ExitStatus, Flight, run
-from sim.metrics import KEYS, validation_metrics
+from sim.metrics import KEYS, energy_by_leg_wh, validation_metrics
 from sim.params import Q4T, SPRAYER_25KG
 from sim.wind import ConstantWind, DrydenGusts
 
@@ -66,6 +67,19 @@ def test_vineyard_30_targets_calm(vineyard_route, airframe) -> None:
     if airframe.tank_capacity_l > 0:  # sprayed 0.1 l at each of the 30 targets
         assert flight.tank_left_l == pytest.approx(airframe.tank_capacity_l - 3.0, abs=1e-6)
     assert flight.real_time_factor > 50.0
+    legs = energy_by_leg_wh(flight)
+    assert len(legs["legs_wh"]) == len(wps) - 1 and min(legs["legs_wh"]) > 0.0
+    total = legs["takeoff_wh"] + sum(legs["legs_wh"]) + legs["landing_wh"]
+    assert total == pytest.approx(flight.energy_used_wh, rel=1e-3)
+    # the planner's closed-form estimate agrees with the simulated flight
+    pts = np.array([w.pos_enu for w in wps])
+    sprays = [w.spray_l if airframe.tank_capacity_l > 0 else 0.0 for w in wps]
+    ground = float(terrain.height_at(pts[0, :2]))
+    holds = [w.hold_s for w in wps]
+    estimate = sortie_energy_wh(
+        airframe, pts, speed_m_s=5.0, hold_s=holds, spray_l=sprays, takeoff_up_m=ground
+    )
+    assert estimate == pytest.approx(flight.energy_used_wh, rel=0.05)
 
 
 def test_vineyard_in_wind_completes_and_costs_more(vineyard_route) -> None:
@@ -76,6 +90,11 @@ def test_vineyard_in_wind_completes_and_costs_more(vineyard_route) -> None:
     )
     gusts = DrydenGusts(mean=ConstantWind(speed_m_s=5.0, from_deg=250.0), seed=3)
     gusty = run(SPRAYER_25KG, wps, terrain=terrain, wind=gusts)
+    pts = np.array([w.pos_enu for w in wps])
+    estimate = sortie_energy_wh(SPRAYER_25KG, pts, speed_m_s=5.0, hold_s=[w.hold_s for w in wps],
+                                spray_l=[w.spray_l for w in wps], wind_m_s=5.0,
+                                takeoff_up_m=float(terrain.height_at(pts[0, :2])))  # fmt: skip
+    assert estimate > 0.97 * windy.energy_used_wh  # the headwind assumption errs on the safe side
     for flight in (windy, gusty):
         m = validation_metrics(flight, terrain=terrain)
         assert m["completed"] and m["waypoints_reached"] == m["waypoints_total"], m
