@@ -219,7 +219,11 @@ class Autopilot(FlightExecutor):
             return [self._ack(cmd, R.MAV_RESULT_UNSUPPORTED)]
         if any(math.isinf(v) for v in (*p, p7)):
             return [self._ack(cmd, R.MAV_RESULT_DENIED)]
-        result = handler(p, p7)
+        try:
+            result = handler(p, p7)
+        except (ValueError, OverflowError) as exc:  # e.g. NaN where a number is needed
+            log.info("command %d refused: %s", cmd, exc)
+            result = R.MAV_RESULT_DENIED
         return [self._ack(cmd, result)]
 
     def _cmd_arm(self, p: list[float], _z: float) -> int:

@@ -253,7 +253,10 @@ def test_every_telemetry_message_is_sent() -> None:
 )
 def test_out_of_range_and_unexpected_messages_are_survived(msg: object) -> None:
     h = Harness()
-    h.send(msg)
+    replies = h.send(msg)
+    if msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):  # type: ignore[attr-defined]
+        (ack,) = [m for m in replies if m.get_type() == "COMMAND_ACK"]
+        assert ack.result != R.MAV_RESULT_ACCEPTED  # answered, and refused
     h.fly(1.0)
     assert not h.ap.model.armed or h.ap.model.landed
     assert h.of_type("HEARTBEAT")  # still alive and talking
