@@ -157,7 +157,8 @@ def run(
     chunk_s: float = 5.0,
 ) -> Flight:
     """Fly `waypoints` (ENU) from the ground below the first (or `start_enu`) and land below
-    the last. `max_time_s` defaults to three times the planned time plus two minutes."""
+    the last. Without terrain the ground is flat at ENU up 0 (or at start_enu's height).
+    `max_time_s` defaults to three times the planned time plus two minutes."""
     if len(waypoints) < 1:
         raise SimulationError("a mission needs at least one waypoint")
     if log_every < 1:
@@ -165,7 +166,9 @@ def run(
     wind = NoWind() if wind is None else wind
     config = GuidanceConfig() if guidance is None else guidance
     first = np.asarray(waypoints[0].pos_enu)
-    probe = Vehicle(airframe, terrain=terrain, start_enu=(first[0], first[1], first[2]))
+    # without terrain the ground is flat at the start's height (ENU up 0 by default: home level)
+    flat_up = 0.0 if start_enu is None else float(np.asarray(start_enu, dtype=np.float64)[2])
+    probe = Vehicle(airframe, terrain=terrain, start_enu=(first[0], first[1], flat_up))
     if start_enu is None:
         start = np.array([first[0], first[1], _ground(terrain, probe, first)])
     else:

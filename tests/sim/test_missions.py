@@ -171,3 +171,24 @@ def test_flight_plots_are_written(vineyard_route, tmp_path: Path) -> None:
     for path in paths.values():
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_flat_ground_without_terrain() -> None:
+    wps = [Waypoint(pos_enu=(0.0, 0.0, 5.0)), Waypoint(pos_enu=(20.0, 0.0, 5.0))]
+    flight = run(Q4T, wps, terrain=None)
+    assert flight.completed
+    assert flight.pos_enu[0, 2] == pytest.approx(0.0, abs=0.01)
+    assert flight.pos_enu[:, 2].max() == pytest.approx(5.0, abs=0.15)
+    assert flight.pos_enu[-1, 2] == pytest.approx(0.0, abs=0.01)
+    np.testing.assert_allclose(flight.pos_enu[-1, :2], [20.0, 0.0], atol=0.3)
+
+
+def test_obstacle_voxels_are_the_wall_not_the_ground(walled_field) -> None:
+    from sim.metrics import obstacle_voxels_enu
+
+    terrain, voxels = walled_field
+    centres = obstacle_voxels_enu(voxels, terrain)
+    assert len(centres) > 50
+    assert np.all(np.abs(centres[:, 0] - 35.0) < 1.5)  # the wall runs north-south at x = 35
+    agl = centres[:, 2] - terrain.height_at(centres[:, :2])
+    assert agl.min() > -0.3 and agl.max() < 6.5
