@@ -119,6 +119,8 @@ class Link:
             self.conn: Any = _open(url, source_system, source_component)
         except (OSError, ValueError) as exc:
             raise LinkError(f"cannot open MAVLink connection {url!r}: {exc}") from exc
+        except ImportError as exc:  # serial ports need pyserial
+            raise LinkError(f"cannot open {url!r}: {exc.name} is not installed") from exc
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.vehicle: VehicleInfo | None = None

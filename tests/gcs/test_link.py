@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import subprocess
 import sys
@@ -188,3 +189,38 @@ def test_empty_vehicle_downloads_as_an_empty_mission_and_cancel_stops_an_upload(
             upload_mission(link, survey(50), cancel=cancel)
         time.sleep(0.1)
         assert not sitl.ap.server.uploading and sitl.ap.server.lists[0] == ()
+
+
+def test_serial_link_through_a_pseudo_terminal() -> None:
+    """`/dev/pts/N,57600`: pyserial on a pty whose other end is bridged to the SITL over UDP."""
+    pytest.importorskip("serial")
+    import os
+    import select
+
+    port = free_udp_port()
+    master, slave = os.openpty()
+    device = os.ttyname(slave)
+    stop = threading.Event()
+
+    def bridge() -> None:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as udp:
+            udp.connect(("127.0.0.1", port))
+            while not stop.is_set():
+                ready, _, _ = select.select([master, udp], [], [], 0.05)
+                if master in ready:
+                    udp.send(os.read(master, 4096))
+                if udp in ready:
+                    with contextlib.suppress(ConnectionRefusedError):
+                        os.write(master, udp.recv(4096))
+
+    thread = threading.Thread(target=bridge, daemon=True)
+    with running_sitl(f"udpin:127.0.0.1:{port}"):
+        thread.start()
+        try:
+            result = upload(f"{device},57600", survey(12), timeout_s=10.0)
+        finally:
+            stop.set()
+            thread.join(2.0)
+            os.close(master)
+            os.close(slave)
+    assert result.downloaded.matches(survey(12))
