@@ -161,3 +161,29 @@ def test_gcs_upload_to_mavsdk_mission_raw_server(tmp_path) -> None:  # type: ign
         assert len(incoming[-1][1].mission_items) == 12
     finally:
         vehicle.destroy()
+
+
+def test_mavsdk_action_takeoff_rtl_on_our_sitl() -> None:
+    """MAVSDK's Action plugin drives our modes and commands (GUIDED takeoff, RTL, disarm)."""
+    port = free_udp_port()
+    with running_sitl(f"udpout:127.0.0.1:{port}", speedup=10.0) as sitl:
+        gcs = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            gcs.add_any_connection(f"udpin://127.0.0.1:{port}")
+            system = gcs.first_autopilot(10.0)
+            action = Action(system)
+            action.set_takeoff_altitude(7.0)
+            action.arm()
+            action.takeoff()
+            deadline = time.monotonic() + 20.0
+            while time.monotonic() < deadline and sitl.ap.model.pos_enu[2] < 6.5:
+                time.sleep(0.05)
+            assert sitl.ap.model.pos_enu[2] == pytest.approx(7.0, abs=0.6)
+            assert sitl.ap.mode == 4  # GUIDED
+            action.return_to_launch()
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline and sitl.ap.model.armed:
+                time.sleep(0.05)
+            assert sitl.ap.mode == 6 and not sitl.ap.model.armed and sitl.ap.model.landed
+        finally:
+            gcs.destroy()
