@@ -54,7 +54,7 @@ class SprayGcsApp(WorkerApp):
         Binding("v", "validate", "validate"),
         Binding("u", "upload", "upload"),
         Binding("d", "demo", "demo"),
-        Binding("c", "cancel", "cancel transfer"),
+        Binding("c", "cancel", "cancel"),
         Binding("m", "toggle_side", "map only"),
         Binding("plus,equals_sign", "zoom(2)", "zoom in", show=False),
         Binding("minus", "zoom(0.5)", "zoom out", show=False),
@@ -214,6 +214,7 @@ class SprayGcsApp(WorkerApp):
             self.error(str(exc))
             return
         if self._start("validate"):
+            self._cancel.clear()
             self.query_one(ActionsPanel).result("validation", f"drone {drone}: flying ...")
             self._validate_worker(planned, drone)
 
@@ -236,9 +237,11 @@ class SprayGcsApp(WorkerApp):
             self._upload_worker(url, mission)
 
     def action_cancel(self) -> None:
-        if "upload" in self.busy:
+        """Stop a running upload or validation (planning cannot be interrupted)."""
+        running = self.busy & {"upload", "validate"}
+        if running:
             self._cancel.set()
-            self.notify("cancelling the transfer ...")
+            self.notify(f"cancelling the {' and '.join(sorted(running))} ...")
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         """Enter in an input field: (re)load the inputs, or plan from a parameter field."""

@@ -5,6 +5,7 @@ one line. Kept apart so the app still runs (Validate says it is unavailable) wit
 from __future__ import annotations
 
 import importlib.util
+import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -49,9 +50,13 @@ def validate_text(
     *,
     speedup: float = SPEEDUP,
     model: str = "auto",
+    cancel: threading.Event | None = None,
 ) -> tuple[str, dict[str, Any]]:
     """Fly drone `drone`'s mission in the simulator (flight `model` "auto"/"6dof"/"kinematic"
-    of sim.sitl) at `speedup` times real time; (one-line summary, report dict)."""
+    of sim.sitl) at `speedup` times real time; (one-line summary, report dict).
+
+    Setting `cancel` stops it at the next progress report (every few simulated seconds): the
+    error raised from the progress callback unwinds validate_mission, which stops its SITL."""
     if not validation_available():
         raise GcsError("validation is not available: this build has no simulator validation")
     from gcs.validate import validate_mission
@@ -60,6 +65,8 @@ def validate_text(
     expected_s = sum(s.flight_time_s for s in result.route.sorties_of(drone)) or 1.0
 
     def report(stage: str, value: float) -> None:
+        if cancel is not None and cancel.is_set():
+            raise GcsError("validation cancelled by the operator")
         if stage == "upload":
             progress("upload", value * 100.0, 100.0)
         else:  # "flight": simulated seconds; the plan's estimate sets the bar's length

@@ -31,6 +31,7 @@ class WorkerApp(App[int]):
         self._cancel = threading.Event()
         self.upload_timeout_s = 10.0
         self.sim_model = "auto"  # flight model of the validation SITL (tests use "kinematic")
+        self.sim_speedup = 200.0  # simulated seconds per wall-clock second in validation
 
     def _fail(self, task: str, exc: Exception) -> None:
         if not isinstance(exc, OPERATOR_ERRORS):
@@ -69,7 +70,14 @@ class WorkerApp(App[int]):
             self.post_message(TaskProgress("validate", stage, done, total))
 
         try:
-            text, data = validate_text(planned, drone, progress, model=self.sim_model)
+            text, data = validate_text(
+                planned,
+                drone,
+                progress,
+                model=self.sim_model,
+                speedup=self.sim_speedup,
+                cancel=self._cancel,
+            )
             self.post_message(TaskFinished("validate", text, data))
         except Exception as exc:
             self._fail("validate", exc)

@@ -251,6 +251,22 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
             app.query_one("#progress-label").render()
         )
 
+        # c stops a running validation (slowed to 10x real time here, so it is still flying);
+        # its SITL is shut down and the app lives on
+        app.sim_speedup = 10.0
+        await pilot.press("v")
+        for _ in range(400):
+            await pilot.pause(0.05)
+            if "flight" in str(app.query_one("#progress-label").render()) and bar.progress < 30:
+                break
+        assert "validate" in app.busy
+        await pilot.press("c")
+        await settle(app, pilot, timeout_s=60.0)
+        assert errors(app)[-1] == "validation cancelled by the operator"
+        line = str(app.query_one("#validation-result").render())
+        assert line == "validation: FAILED: validation cancelled by the operator"
+        assert app.is_running and app.validation is report
+
 
 @pytest.mark.slow
 async def test_demo_validates_in_the_six_dof_simulator() -> None:
