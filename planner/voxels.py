@@ -200,6 +200,8 @@ def _clearance_structure(voxel_m: float, ch_m: float, cv_m: float) -> FloatArray
     """Per horizontal column offset, the clearance (m) a solid top there demands above the
     centre of this column: cv * sqrt(1 - (h / ch)^2), h the distance from this column's centre
     to the other column's square. -inf marks offsets out of reach (h >= ch)."""
+    if ch_m < 1e-9:  # no horizontal clearance (also guards h / ch against overflow)
+        ch_m = 0.0
     r = math.ceil(ch_m / voxel_m + 0.5) if ch_m > 0 else 0
     d = np.arange(-r, r + 1)
     gap = np.maximum(np.abs(d) - 0.5, 0.0) * voxel_m

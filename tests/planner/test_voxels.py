@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import planner.voxels as voxels
 from planner.errors import PathError
@@ -217,3 +219,68 @@ def test_500_m_field_at_half_a_metre_fits() -> None:
     grid = voxelize(terrain, voxel_m=0.5, top_m=60.0)
     assert grid.voxel_m == 0.5
     assert grid.shape[0] == 1000 and grid.shape[1] == 1000
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    ch=st.floats(0.0, 2.0),
+    cv=st.floats(0.0, 2.0),
+    voxel=st.sampled_from([0.25, 0.5, 1.0]),
+)
+def test_free_centres_keep_the_clearance_from_everything(seed, ch, cv, voxel) -> None:
+    """Independent check: at every sampled free voxel centre, nothing solid (ground or an
+    obstacle top) lies inside the clearance ellipsoid."""
+    rng = np.random.default_rng(seed)
+    amp, kx, ky = rng.uniform(0, 4), rng.uniform(0.05, 0.4), rng.uniform(0.05, 0.4)
+    terrain = terrain_from(lambda x, y: amp * np.sin(kx * x) * np.cos(ky * y) + 0.1 * x, 30.0)
+    cx, cy = rng.uniform(5, 25, size=2)
+    items = (
+        Obstacle(
+            kind="pole",
+            name="p",
+            height_m=float(rng.uniform(1, 5)),
+            point_enu=np.array([cx, cy]),
+            radius_m=float(rng.uniform(0.05, 1.0)),
+        ),
+        Obstacle(
+            kind="building",
+            name="b",
+            height_m=float(rng.uniform(2, 6)),
+            flat_roof=True,
+            polygon_enu=np.array([[3.0, 3.0], [9.0, 3.0], [9.0, 8.0], [3.0, 8.0]]),
+        ),
+        Obstacle(
+            kind="row",
+            name="r",
+            height_m=1.8,
+            line_enu=np.array([[2.0, 20.0], [28.0, 24.0]]),
+            width_m=0.8,
+        ),
+    )
+    grid = voxelize(
+        terrain,
+        Obstacles(items=items),
+        voxel_m=voxel,
+        clearance_h_m=ch,
+        clearance_v_m=cv,
+        top_m=20.0,
+    )
+    free = np.argwhere(~grid.occupied)
+    pick = free[rng.choice(len(free), size=min(300, len(free)), replace=False)]
+    c = grid.centre_of(pick)  # (m, 3)
+    ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    radii = [0.0] if ch == 0 else [0.0, 0.3 * ch, 0.6 * ch, 0.95 * ch]
+    roof_xy = np.stack(np.meshgrid(np.linspace(3, 9, 25), np.linspace(3, 8, 21)), -1)
+    roof = float(terrain.height_at(roof_xy).max()) + items[1].height_m
+    for r in radii:
+        need = cv * math.sqrt(1 - (r / ch) ** 2) if ch > 0 else cv
+        ring = c[:, None, :2] + r * np.stack([np.cos(ang), np.sin(ang)], -1)[None]
+        ground = terrain.height_at(ring)
+        top = ground.copy()
+        for o in items:
+            inside = o.distance_to(ring) <= 0.0
+            o_top = roof if o.flat_roof else ground + o.height_m
+            top = np.where(inside, np.maximum(top, o_top), top)
+        margin = c[:, 2:3] - top - need
+        assert np.all(np.isnan(margin) | (margin >= -1e-9)), (r, float(np.nanmin(margin)))
