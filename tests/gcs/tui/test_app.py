@@ -11,7 +11,7 @@ import pytest
 from tui_helpers import errors, settle
 
 from gcs.mission_io import read_mission
-from gcs.planning import plan
+from gcs.planning import PlanRequest, plan
 from gcs.tui.app import SprayGcsApp
 from gcs.tui.map_raster import DRONE_BASE, HOME_GLYPH, TARGET_GLYPH
 from gcs.tui.widgets.actions_panel import ActionsPanel
@@ -53,7 +53,15 @@ async def test_demo_plan_table_totals_map_and_save(tmp_path: Path) -> None:
         planned = app.planned
         assert planned is not None and not field_map.loading
 
-        direct = plan(planned.request)
+        # the same plan from gcs.planning directly, with a request built here from the demo's
+        # files and the defaults of PlanRequest (so a field mapped wrongly by the form shows)
+        lat, lon = (float(v) for v in paths["home"].split(","))
+        independent = PlanRequest(
+            dem=Path(paths["dem"]), targets=Path(paths["targets"]),
+            obstacles=Path(paths["obstacles"]), home=(lat, lon),
+        )  # fmt: skip
+        assert planned.request == independent
+        direct = plan(independent)
         table = app.query_one("#sorties")
         assert table.row_count == len(direct.route.sorties) >= 1
         cells = [table.get_row_at(k) for k in range(table.row_count)]
