@@ -33,6 +33,7 @@ from scipy import ndimage
 
 from planner.errors import PathError, TerrainError
 from planner.geo import FloatArray
+from planner.los import segment_free
 from planner.obstacles import Obstacles
 from planner.terrain import Terrain
 
@@ -109,6 +110,13 @@ class VoxelGrid:
         inside = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=-1)
         safe = np.where(inside[..., None], idx, 0)
         return inside & ~self.occupied[safe[..., 0], safe[..., 1], safe[..., 2]]
+
+    def sees(self, a_enu: npt.ArrayLike, b_enu: npt.ArrayLike) -> bool:
+        """Conservative line of sight between two ENU points (3,): no occupied voxel touches
+        the segment (planner.los.segment_free)."""
+        pa = self.to_index_coords(np.asarray(a_enu, dtype=np.float64).reshape(3))
+        pb = self.to_index_coords(np.asarray(b_enu, dtype=np.float64).reshape(3))
+        return bool(segment_free(self.occupied, *pa, *pb))
 
     def components(self) -> npt.NDArray[np.int32] | None:
         """(nx, ny, nz) labels of the 26-connected free regions (0 = occupied), computed once

@@ -51,6 +51,9 @@ def test_index_round_trip_and_contains() -> None:
     assert not grid.contains(grid.centre_of([-1, 0, 0]))
     assert not grid.contains(grid.centre_of([0, 0, grid.shape[2]]))
     assert grid.occupied.flags.writeable is False
+    z = first_free_centre(grid, 2, 2) + 0.3
+    assert grid.sees([0.5, 0.5, z], [19.0, 15.0, z])
+    assert not grid.sees([0.5, 0.5, z], [19.0, 15.0, -1.0])  # into the ground
 
 
 def test_flat_ground_solid_and_clearance() -> None:
