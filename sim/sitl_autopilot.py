@@ -23,7 +23,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.geo import GeoOrigin
-from sim.mission_server import MISSION, MissionServer
+from sim.mission_server import MISSION, MissionServer, StoredItem
 from sim.sitl_flight import FlightExecutor
 from sim.sitl_model import FlightModel
 from sim.sitl_telemetry import Telemetry
@@ -162,6 +162,11 @@ class Autopilot(FlightExecutor):
             elif kind == "SET_MODE":
                 self._set_mode(int(msg.custom_mode))
                 out = []
+            elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+                if int(msg.type_mask) & 0b111 != 0b111:  # position not ignored
+                    self._guided_goto(int(msg.lat_int), int(msg.lon_int), float(msg.alt),
+                                      int(msg.coordinate_frame), change_mode=False)  # fmt: skip
+                out = []
             elif kind == "MISSION_SET_CURRENT":
                 self._set_current(int(msg.seq))
                 out = []
@@ -209,6 +214,7 @@ class Autopilot(FlightExecutor):
             R.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p, _z: self._set_mode(Mode.RTL),
             R.MAV_CMD_NAV_LAND: lambda p, _z: self._set_mode(Mode.LAND),
             R.MAV_CMD_DO_CHANGE_SPEED: self._cmd_change_speed,
+            R.MAV_CMD_DO_REPOSITION: lambda p, z: self._cmd_reposition(msg, p, z),
             R.MAV_CMD_SET_MESSAGE_INTERVAL: self.telemetry.set_interval,
             R.MAV_CMD_REQUEST_MESSAGE: self.telemetry.request,
             R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p, _z: self.telemetry.request(
@@ -298,6 +304,36 @@ class Autopilot(FlightExecutor):
         self.mode = Mode.AUTO
         if self.model.armed:
             self._start_item()
+        return R.MAV_RESULT_ACCEPTED
+
+    def _cmd_reposition(self, msg: Any, p: list[float], alt: float) -> int:
+        """DO_REPOSITION: fly to a point in GUIDED (param1 speed, x/y or param5/6 lat/lon)."""
+        if msg.get_type() == "COMMAND_INT":
+            x, y, frame = int(msg.x), int(msg.y), int(msg.frame)
+        else:
+            x, y, frame = round(msg.param5 * 1e7), round(msg.param6 * 1e7), 6
+        if math.isfinite(p[0]) and p[0] > 0.0:
+            self.speed_m_s = p[0]
+        return self._guided_goto(x, y, alt, frame, change_mode=True)
+
+    def _guided_goto(self, x: int, y: int, alt_m: float, frame: int, *, change_mode: bool) -> int:
+        """Fly to lat/lon (x, y: degrees * 1e7) at `alt_m` in MAV_FRAME `frame` in GUIDED."""
+        if not self.model.armed or self.model.landed or not math.isfinite(alt_m):
+            return R.MAV_RESULT_DENIED
+        if not (-900_000_000 <= x <= 900_000_000 and -1_800_000_000 <= y <= 1_800_000_000):
+            return R.MAV_RESULT_DENIED
+        kind = {5: 0, 6: 3, 11: 10}.get(frame, frame)
+        target = self.item_enu(
+            StoredItem(seq=0, frame=kind, command=16, autocontinue=True, param1=0.0,
+                       param2=0.0, param3=0.0, param4=0.0, x=x, y=y, z=alt_m)
+        )  # fmt: skip
+        if target is None:
+            return R.MAV_RESULT_DENIED
+        if self.mode != Mode.GUIDED:
+            if not change_mode:
+                return R.MAV_RESULT_DENIED
+            self._set_mode(Mode.GUIDED)
+        self._goto(target)
         return R.MAV_RESULT_ACCEPTED
 
     def _cmd_change_speed(self, p: list[float], _z: float) -> int:

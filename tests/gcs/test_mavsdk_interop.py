@@ -187,3 +187,33 @@ def test_mavsdk_action_takeoff_rtl_on_our_sitl() -> None:
             assert sitl.ap.mode == 6 and not sitl.ap.model.armed and sitl.ap.model.landed
         finally:
             gcs.destroy()
+
+
+def test_mavsdk_goto_location_flies_there_in_guided() -> None:
+    port = free_udp_port()
+    with running_sitl(f"udpout:127.0.0.1:{port}", speedup=10.0) as sitl:
+        gcs = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            gcs.add_any_connection(f"udpin://127.0.0.1:{port}")
+            system = gcs.first_autopilot(10.0)
+            action = Action(system)
+            action.set_takeoff_altitude(5.0)
+            action.arm()
+            action.takeoff()
+            deadline = time.monotonic() + 20.0
+            while time.monotonic() < deadline and sitl.ap.model.pos_enu[2] < 4.6:
+                time.sleep(0.05)
+            lat, lon = HOME[0] + 2e-4, HOME[1] + 1e-4  # ~22 m north, ~8 m east
+            action.goto_location(lat, lon, 8.0, 0.0)  # absolute altitude: home ground is 0 m
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline:
+                there = sitl.ap.position_geodetic()
+                if abs(there[0] - lat) < 5e-6 and abs(there[1] - lon) < 5e-6:
+                    break
+                time.sleep(0.05)
+            there = sitl.ap.position_geodetic()
+            assert there[0] == pytest.approx(lat, abs=1e-5)
+            assert there[1] == pytest.approx(lon, abs=1e-5)
+            assert there[2] == pytest.approx(8.0, abs=0.7)
+        finally:
+            gcs.destroy()
