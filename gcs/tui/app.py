@@ -106,8 +106,11 @@ class SprayGcsApp(WorkerApp):
         yield Footer()
 
     def on_mount(self) -> None:
+        given = [k for k in ("dem", "targets", "obstacles") if self._initial[k]]
         if self._initial["dem"] and self._initial["targets"]:
             self._load_from_form()
+        elif given:  # keep what the operator gave rather than replace it by the demo
+            self.error("give both --dem and --targets (or neither, for the demo vineyard)")
         else:
             self.action_demo()
 

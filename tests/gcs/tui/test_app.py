@@ -291,3 +291,12 @@ async def test_demo_validates_in_the_six_dof_simulator() -> None:
         assert report["completed"] is True and report["passed"] is True
         assert report["waypoints_reached"] == report["waypoints_total"]
         assert str(app.query_one("#validation-result").render()).startswith("validation: PASSED")
+
+
+async def test_a_dem_without_targets_is_kept_and_explained(tmp_path: Path) -> None:
+    app = SprayGcsApp(dem=tmp_path / "field.tif")
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(app, pilot)
+        assert app.inputs_loaded is None
+        assert app.query_one(InputsForm).values()["dem"] == str(tmp_path / "field.tif")
+        assert errors(app) == ["give both --dem and --targets (or neither, for the demo vineyard)"]
