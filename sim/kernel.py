@@ -308,6 +308,10 @@ def fly(
             params[P_JYY] = af[AF_JYY] + liquid * af[AF_GYR2]
             params[P_JZZ] = af[AF_JZZ] + liquid * af[AF_GYR2]
         rk4_inplace(params, x, rotor, dt_s, wind, scratch)
+        if x[8] >= math.pi:  # keep the heading in [-pi, pi)
+            x[8] -= 2.0 * math.pi
+        elif x[8] < -math.pi:
+            x[8] += 2.0 * math.pi
         if vs[VS_ARMED] > 0.0:
             if nav_tick:
                 power = electrical_power_w(eparams, params, x, wind, pump > 0.0)

@@ -192,3 +192,16 @@ def test_obstacle_voxels_are_the_wall_not_the_ground(walled_field) -> None:
     assert np.all(np.abs(centres[:, 0] - 35.0) < 1.5)  # the wall runs north-south at x = 35
     agl = centres[:, 2] - terrain.height_at(centres[:, :2])
     assert agl.min() > -0.3 and agl.max() < 6.5
+
+
+def test_heading_control_option_flies_the_grid(grid_route) -> None:
+    terrain, wps = grid_route
+    flight = run(Q4T, wps, terrain=terrain, yaw_to_waypoint=True)
+    check_accurate(flight, terrain)
+    # at speed the nose points where the vehicle goes (yaw = course, a NED heading)
+    fast = np.linalg.norm(flight.vel_enu[:, :2], axis=1) > 4.0
+    yaw = np.degrees(flight.euler_rad[fast, 2])
+    assert np.all((yaw >= -180.0) & (yaw < 180.0))
+    course = np.degrees(np.arctan2(flight.vel_enu[fast, 0], flight.vel_enu[fast, 1]))
+    assert np.all(np.abs((yaw - course + 180.0) % 360.0 - 180.0) < 10.0)
+    assert np.any(np.abs(np.abs(yaw) - 90.0) < 5.0) and np.any(np.abs(yaw) < 5.0)

@@ -148,3 +148,17 @@ def test_a_new_target_in_flight_keeps_the_speed() -> None:
     v.advance(3.0)
     speed = np.hypot(v.log_array()[:, 4], v.log_array()[:, 5])
     assert speed.min() > 4.5
+
+
+def test_inertia_falls_with_the_tank() -> None:
+    from sim.params import dynamics_params
+    from sim.state import P_JXX, P_JZZ, P_MASS
+
+    full = dynamics_params(SPRAYER_25KG, 10.0)
+    empty = dynamics_params(SPRAYER_25KG, 0.0)
+    assert empty[P_MASS] == pytest.approx(15.0) and full[P_MASS] == pytest.approx(25.0)
+    assert empty[P_JXX] < full[P_JXX] and empty[P_JZZ] < full[P_JZZ]
+    v = hovering(SPRAYER_25KG)
+    v.set_spray(True, rate_l_s=1.0)
+    v.advance(4.0)
+    np.testing.assert_allclose(v._params, dynamics_params(SPRAYER_25KG, v.tank_l), rtol=1e-12)
