@@ -116,7 +116,7 @@ class Recorder:
         elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != 6:
             self.armed = bool(msg.base_mode & 128)
             self.was_armed |= self.armed
-            self.emergency = msg.system_status == 6  # MAV_STATE_EMERGENCY
+            self.emergency |= msg.system_status == 6  # MAV_STATE_EMERGENCY
         elif kind == "MISSION_ITEM_REACHED":
             if not any(seq == msg.seq for seq, _ in self.reached):
                 self.reached.append((int(msg.seq), self.t_s))
@@ -127,6 +127,7 @@ class Recorder:
             self.energy_wh = msg.energy_consumed / 36.0 if msg.energy_consumed >= 0 else None
         elif kind == "STATUSTEXT":
             self.texts.append(str(msg.text))
+            self.emergency |= int(msg.severity) == 0  # MAV_SEVERITY_EMERGENCY
 
     def flight(self, planned: FloatArray) -> FlightLog:
         rows = np.array(self.pos, dtype=np.float64).reshape(-1, 4)

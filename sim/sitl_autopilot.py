@@ -113,6 +113,7 @@ class Autopilot(FlightExecutor):
         self._hold_until_s = 0.0
         self._target_enu: np.ndarray | None = None
         self._rtl_phase = ""
+        self._clock_s = float(model.t_s)
         self.failure: str | None = None  # why the flight model stopped (crash, flyaway, nan)
 
     # -- time and frames ---------------------------------------------------------------------
@@ -180,6 +181,7 @@ class Autopilot(FlightExecutor):
 
     def step(self, dt_s: float, wall_s: float) -> list[Any]:
         """Fly `dt_s` seconds of simulated time; return the telemetry due and pending events."""
+        self._clock_s = self.t_s + dt_s
         self.model.advance(dt_s)
         self._check_model()
         self._run_mode()

@@ -50,10 +50,12 @@ class FlightExecutor:
     _hold_until_s: float
     _target_enu: np.ndarray | None
     _rtl_phase: str
+    _clock_s: float
 
     @property
     def t_s(self) -> float:
-        return float(self.model.t_s)
+        """Simulated time (s); it keeps running when a lost flight model stops its own clock."""
+        return max(float(self.model.t_s), self._clock_s)
 
     def statustext(self, text: str, severity: int = R.MAV_SEVERITY_INFO) -> None:
         raise NotImplementedError

@@ -85,3 +85,12 @@ def test_demo_plan_validates_in_calm_air_and_5_m_s_wind(vineyard, tmp_path, wind
     assert data["min_obstacle_clearance_m"] is None or data["min_obstacle_clearance_m"] >= 0.5
     assert data["wind"]["speed_m_s"] == (5.0 if wind else 0.0)
     assert math.isfinite(data["real_time_factor"])
+
+
+def test_a_flight_into_the_hillside_is_reported_as_a_crash(vineyard) -> None:  # type: ignore[no-untyped-def]
+    mission = hop_mission(vineyard, -3.0)  # waypoints 3 m below the ground
+    result = validate_mission(mission, dem_path=vineyard.dem, speedup=200)
+    assert not result.passed and not result.report["completed"]
+    assert result.report["exit_status"] in ("crash", "flyaway", "nan")
+    assert result.problems[0].startswith("flight ended:")
+    assert any("Vehicle lost" in text for text in result.flight.statustext)
