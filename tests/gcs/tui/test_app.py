@@ -129,7 +129,9 @@ async def test_demo_plan_table_totals_map_and_save(tmp_path: Path) -> None:
         assert len(back.items) == rep["items"]
 
 
-async def test_bad_parameter_is_one_error_line_and_the_app_lives_on() -> None:
+async def test_bad_parameter_is_one_error_line_and_the_app_lives_on(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     app = SprayGcsApp()
     async with app.run_test(size=SIZE) as pilot:
         await settle(app, pilot)
@@ -149,6 +151,21 @@ async def test_bad_parameter_is_one_error_line_and_the_app_lives_on() -> None:
         await settle(app, pilot)
         assert any("below the spray height" in e for e in errors(app))
         assert app.is_running and app.planned is None
+
+        # an unexpected failure below the UI (a bug) is one line too, never a traceback
+        from gcs.tui import jobs
+
+        def broken(request: PlanRequest) -> jobs.Planned:
+            raise ZeroDivisionError("float division by zero")
+
+        monkeypatch.setattr(jobs, "make_plan", broken)
+        app.query_one(ParamsForm).set_value("clearance_m", "1")
+        await pilot.press("p")
+        await settle(app, pilot)
+        assert (
+            errors(app)[-1] == "plan failed unexpectedly: ZeroDivisionError: float division by zero"
+        )
+        assert app.is_running and not app.busy and not app.query_one(FieldMap).loading
 
 
 async def test_missing_file_from_flags_is_reported(tmp_path: Path) -> None:
@@ -235,7 +252,7 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
 
         # nobody listening: the upload times out with one line, and the app lives on
         panel.set_field("connect", f"udpout:127.0.0.1:{free_udp_port()}")
-        app.upload_timeout_s = 1.0
+        app.upload_timeout_s = 0.5
         await pilot.press("u")
         await settle(app, pilot, timeout_s=20.0)
         assert app.is_running
