@@ -231,13 +231,14 @@ class SprayGcsApp(WorkerApp):
             url = panel.field("connect")
             if not url:
                 raise GcsError("vehicle connection: give one, e.g. udpin:0.0.0.0:14550")
+            key = jobs.signing_key(panel.field("signing-key"))
         except GcsError as exc:
             self.error(str(exc))
             return
         if self._start("upload"):
             self._cancel.clear()
             panel.result("upload", f"drone {drone}: connecting to {url} ...")
-            self._upload_worker(url, mission)
+            self._upload_worker(url, mission, key)
 
     def action_cancel(self) -> None:
         """Stop a running upload or validation (planning cannot be interrupted)."""

@@ -108,14 +108,31 @@ def pick_mission(planned: Planned, drone_text: str) -> tuple[int, Mission]:
 
 
 def upload_text(
-    url: str, mission: Mission, progress: Progress, cancel: threading.Event, timeout_s: float = 10.0
+    url: str,
+    mission: Mission,
+    progress: Progress,
+    cancel: threading.Event,
+    timeout_s: float = 10.0,
+    signing_key: bytes | None = None,
 ) -> str:
     """Upload and verify; the operator's result line."""
     from gcs.link import upload
 
-    result = upload(url, mission, timeout_s=timeout_s, progress=progress, cancel=cancel)
+    result = upload(
+        url, mission, signing_key=signing_key, timeout_s=timeout_s, progress=progress,
+        cancel=cancel,
+    )  # fmt: skip
     return (
         f"OK: {len(mission.items)} items ({result.wire_items} on the wire) to "
         f"{result.vehicle.firmware} vehicle {result.vehicle.system_id} in "
         f"{result.upload_s:.2f} s, verified by download in {result.verify_s:.2f} s"
     )
+
+
+def signing_key(text: str) -> bytes | None:
+    """The signing key typed by the operator (blank: unsigned link)."""
+    if not text.strip():
+        return None
+    from gcs.link import parse_signing_key
+
+    return parse_signing_key(text)

@@ -83,7 +83,7 @@ class WorkerApp(App[int]):
             self._fail("validate", exc)
 
     @work(thread=True, group="upload")
-    def _upload_worker(self, url: str, mission: Mission) -> None:
+    def _upload_worker(self, url: str, mission: Mission, key: bytes | None) -> None:
         def progress(stage: str, done: int, total: int) -> None:
             self.post_message(TaskProgress("upload", stage, done, total))
 
@@ -91,7 +91,9 @@ class WorkerApp(App[int]):
             self.post_message(
                 TaskFinished(
                     "upload",
-                    jobs.upload_text(url, mission, progress, self._cancel, self.upload_timeout_s),
+                    jobs.upload_text(
+                        url, mission, progress, self._cancel, self.upload_timeout_s, key
+                    ),
                 )
             )
         except Exception as exc:

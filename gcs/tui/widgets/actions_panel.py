@@ -38,6 +38,8 @@ class ActionsPanel(Vertical):
             with Vertical(id="connect-box"):
                 yield Label("vehicle connection", classes="field-label")
                 yield Input(value=self._connect, id="connect", classes="field")
+        yield Label("MAVLink 2 signing key (64 hex digits, optional)", classes="field-label")
+        yield Input(value="", password=True, id="signing-key", classes="field")
         yield Label("", id="progress-label")
         yield ProgressBar(total=100, show_eta=False, id="progress")
         yield Static("validation: not run", id="validation-result")

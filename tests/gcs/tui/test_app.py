@@ -238,11 +238,19 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
         assert panel.field("drone") == "2"
         mission = app.planned.result.missions[1]
         panel.set_field("connect", f"udpout:127.0.0.1:{port}")
-        with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        panel.set_field("signing-key", "abc")
+        await pilot.press("u")
+        await pilot.pause()
+        assert errors(app) == ["the signing key must be 64 hexadecimal digits (32 bytes)"]
+        assert "upload" not in app.busy
+        # a signed link: the SITL accepts only packets signed with its key
+        key = bytes(range(32))
+        panel.set_field("signing-key", key.hex())
+        with running_sitl(f"udpin:127.0.0.1:{port}", signing_key=key) as sitl:
             await pilot.press("u")
             await settle(app, pilot, timeout_s=30.0)
             stored = sitl.ap.server.lists[0]
-        assert errors(app) == []
+        assert len(errors(app)) == 1
         line = str(app.query_one("#upload-result").render())
         assert line.startswith("upload: OK") and f"{len(mission.items)} items" in line
         assert len(stored) == len(mission.items) + 1  # home at seq 0
@@ -256,7 +264,7 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
         await pilot.press("u")
         await settle(app, pilot, timeout_s=20.0)
         assert app.is_running
-        assert len(errors(app)) == 1 and "no vehicle heartbeat" in errors(app)[0]
+        assert len(errors(app)) == 2 and "no vehicle heartbeat" in errors(app)[-1]
         assert str(app.query_one("#upload-result").render()).startswith("upload: FAILED")
 
         # validation flies the mission in the SITL over loopback MAVLink, with progress; the
@@ -264,7 +272,7 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
         app.sim_model = "kinematic"
         await pilot.press("v")
         await settle(app, pilot, timeout_s=120.0)
-        assert len(errors(app)) == 1
+        assert len(errors(app)) == 2
         report = app.validation
         assert report is not None and report["completed"] is True
         assert report["waypoints_reached"] == report["waypoints_total"] >= 3
