@@ -75,7 +75,7 @@ def test_console_script_in_a_pty_plans_saves_and_quits(tmp_path: Path) -> None:
     _, status = os.waitpid(pid, 0)
     text = screen.decode("utf-8", "replace")
     assert os.waitstatus_to_exitcode(status) == 0
-    for words in ("spray-gcs", "obstacles loaded", "plan ready", "mission items", "wrote"):
+    for words in ("spray-gcs", "obstacles loaded", "plan ready", "sortie(s)", "wrote"):
         assert words in text, words
     assert "Traceback" not in text and "INFO " not in text  # no log lines over the screen
     from gcs.mission_io import read_mission
