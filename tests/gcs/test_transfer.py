@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.errors import (
@@ -303,3 +305,45 @@ def test_config_is_validated() -> None:
         TransferConfig(mission_type=5)
     with pytest.raises(TransferError):
         TransferConfig(item_timeout_s=0.0)
+
+
+def stored_matches(stored: tuple[object, ...], sent: list[MissionItem]) -> bool:
+    if len(stored) != len(sent):
+        return False
+    for s, item in zip(stored, sent, strict=True):
+        msg = VEHICLE.mission_item_int_encode(
+            0, 0, s.seq, s.frame, s.command, 0, int(s.autocontinue), s.param1,  # type: ignore[attr-defined]
+            s.param2, s.param3, s.param4, s.x, s.y, s.z, 0,  # type: ignore[attr-defined]
+        )  # fmt: skip
+        if not MissionItem.from_mavlink(msg).matches(item):
+            return False
+    return True
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    n=st.integers(min_value=0, max_value=25),
+    loss=st.floats(min_value=0.0, max_value=0.5),
+    dup=st.floats(min_value=0.0, max_value=0.5),
+    seed=st.integers(min_value=0, max_value=2**16),
+)
+def test_property_transfer_succeeds_exactly_or_fails_typed(
+    n: int, loss: float, dup: float, seed: int
+) -> None:
+    """Over any lossy, duplicating, reordering channel an upload either stores exactly the
+    mission or ends with a TransferError, and the vehicle then holds the old mission or
+    (when only the final acknowledgement was lost) exactly the new one, never a mix."""
+    server = MissionServer(mav=VEHICLE, retries=8)
+    before = items(3)
+    run_pair(UploadTransfer(before, CONFIG, mav=GCS), server)
+    kept = server.lists[0]
+    sent = items(n) if n else []
+    up = UploadTransfer(sent, TransferConfig(retries=8), mav=GCS)
+    run_pair(up, server, loss=loss, dup=dup, seed=seed, max_time_s=120.0)
+    assert up.done
+    stored = server.lists[0]
+    if up.succeeded:
+        assert stored_matches(stored, sent)
+    else:
+        assert isinstance(up.error, TransferError)
+        assert stored == kept or stored_matches(stored, sent)
