@@ -157,40 +157,42 @@ def allocate(params: FloatArray, u: FloatArray, rotor_out: FloatArray) -> None:
     with the inputs actually produced (eqs 1-4 of the returned speeds).
     """
     kt = params[P_KT]
+    inv_kt = 1.0 / kt
     arm = params[P_ARM]
-    c = params[P_KQ] / kt
+    c = params[P_KQ] * inv_kt
     fmin = kt * params[P_WMIN] ** 2
     fmax = kt * params[P_WMAX] ** 2
-    quarter = _clamp(u[0], 4.0 * fmin, 4.0 * fmax) / 4.0
-    d0 = u[2] / (2.0 * arm)
-    d1 = -u[1] / (2.0 * arm)
-    d = (d0, d1, -d0, -d1)
+    quarter = _clamp(u[0], 4.0 * fmin, 4.0 * fmax) * 0.25
+    half_arm_inv = 0.5 / arm
+    d0 = u[2] * half_arm_inv  # F1 = q + d0, F3 = q - d0
+    d1 = -u[1] * half_arm_inv  # F2 = q + d1, F4 = q - d1
+    ad0 = abs(d0)
+    ad1 = abs(d1)
+    # roll/pitch scale k: quarter +- k |d| must stay inside [fmin, fmax]
     k = 1.0
-    for i in range(4):
-        if d[i] > 1e-12:
-            k = min(k, (fmax - quarter) / d[i])
-        elif d[i] < -1e-12:
-            k = min(k, (fmin - quarter) / d[i])
-    k = max(k, 0.0)
+    dmax = max(ad0, ad1)
+    room = min(fmax - quarter, quarter - fmin)
+    if dmax > room:
+        k = max(room / dmax, 0.0) if dmax > 0.0 else 0.0
+    # yaw scale j: +y on rotors 1 and 3, -y on rotors 2 and 4
     y = u[3] / (4.0 * c)
-    s = (1.0, -1.0, 1.0, -1.0)
     j = 1.0
-    for i in range(4):
-        base = quarter + k * d[i]
-        yi = s[i] * y
-        if yi > 1e-12:
-            j = min(j, (fmax - base) / yi)
-        elif yi < -1e-12:
-            j = min(j, (fmin - base) / yi)
-    j = max(j, 0.0)
-    f0 = _clamp(quarter + k * d[0] + j * y, fmin, fmax)
-    f1 = _clamp(quarter + k * d[1] - j * y, fmin, fmax)
-    f2 = _clamp(quarter + k * d[2] + j * y, fmin, fmax)
-    f3 = _clamp(quarter + k * d[3] - j * y, fmin, fmax)
-    rotor_out[0] = math.sqrt(f0 / kt)
-    rotor_out[1] = math.sqrt(f1 / kt)
-    rotor_out[2] = math.sqrt(f2 / kt)
-    rotor_out[3] = math.sqrt(f3 / kt)
+    ay = abs(y)
+    if ay > 0.0:
+        if y > 0.0:
+            room_y = min(fmax - quarter - k * ad0, quarter - k * ad1 - fmin)
+        else:
+            room_y = min(fmax - quarter - k * ad1, quarter - k * ad0 - fmin)
+        if ay > room_y:
+            j = max(room_y / ay, 0.0)
+    f0 = _clamp(quarter + k * d0 + j * y, fmin, fmax)
+    f1 = _clamp(quarter + k * d1 - j * y, fmin, fmax)
+    f2 = _clamp(quarter - k * d0 + j * y, fmin, fmax)
+    f3 = _clamp(quarter - k * d1 - j * y, fmin, fmax)
+    rotor_out[0] = math.sqrt(f0 * inv_kt)
+    rotor_out[1] = math.sqrt(f1 * inv_kt)
+    rotor_out[2] = math.sqrt(f2 * inv_kt)
+    rotor_out[3] = math.sqrt(f3 * inv_kt)
     u[0] = f0 + f1 + f2 + f3
     u[1] = arm * (f3 - f1)
     u[2] = arm * (f0 - f2)
@@ -323,9 +325,10 @@ def control(
     q = x[10]
     r = x[11]
     if mem[M_HAS_PREV] > 0.0:
-        dp = (p - mem[M_PREV_P]) / dt_s
-        dq = (q - mem[M_PREV_Q]) / dt_s
-        dr = (r - mem[M_PREV_R]) / dt_s
+        inv_dt = 1.0 / dt_s
+        dp = (p - mem[M_PREV_P]) * inv_dt
+        dq = (q - mem[M_PREV_Q]) * inv_dt
+        dr = (r - mem[M_PREV_R]) * inv_dt
     else:
         dp = 0.0
         dq = 0.0

@@ -117,8 +117,9 @@ def ground_up_m(
 ) -> float:
     """Bilinear ground height (ENU up) at east e, north n; NaN outside the grid or in holes."""
     ny, nx = heights.shape
-    fx = (e - x0) / cell
-    fy = (n - y0) / cell
+    inv = 1.0 / cell
+    fx = (e - x0) * inv
+    fy = (n - y0) * inv
     if not (0.0 <= fx <= nx - 1 and 0.0 <= fy <= ny - 1):
         return math.nan
     i = min(int(fx), nx - 2) if nx > 1 else 0
@@ -223,6 +224,7 @@ def fly(
     n_wind = wind_table.shape[0]
     rows = 0
     crash_tilt_cos = math.cos(cf[CF_CRASH_TILT])
+    flyaway2 = cf[CF_FLYAWAY_M] ** 2
     nav_every = max(int(cf[CF_NAV_EVERY]), 1)
     nav_dt = nav_every * dt_s
     done = 0
@@ -321,11 +323,10 @@ def fly(
             vs[VS_POWER_W] = 0.0
         vs[VS_T] += dt_s
         done = it + 1
-        finite = True
+        total = 0.0
         for c in range(16):
-            if not math.isfinite(x[c]):
-                finite = False
-        if not finite:
+            total += x[c]
+        if not math.isfinite(total):  # NaN and infinities propagate into the sum
             vs[VS_STATUS] = STATUS_NAN
             break
         # terrain contact
@@ -370,10 +371,8 @@ def fly(
             vs[VS_STATUS] = STATUS_CRASH
             break
         if vs[VS_ARMED] > 0.0:
-            dref = math.sqrt(
-                (x[0] - pos_ref[0]) ** 2 + (x[1] - pos_ref[1]) ** 2 + (x[2] - pos_ref[2]) ** 2
-            )
-            if dref > cf[CF_FLYAWAY_M]:
+            dref2 = (x[0] - pos_ref[0]) ** 2 + (x[1] - pos_ref[1]) ** 2 + (x[2] - pos_ref[2]) ** 2
+            if dref2 > flyaway2:
                 vs[VS_STATUS] = STATUS_FLYAWAY
                 break
         log_count += 1

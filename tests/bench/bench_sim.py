@@ -25,6 +25,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests" / "sim"))
+
+from sim_scenarios import vineyard  # noqa: E402
 
 from sim.control import Gains  # noqa: E402
 from sim.guidance import GuidancePath, build_path, reference_update  # noqa: E402
@@ -32,7 +35,6 @@ from sim.loop import run  # noqa: E402
 from sim.metrics import validation_metrics  # noqa: E402
 from sim.params import Q4T, Airframe  # noqa: E402
 from sim.state import GRAVITY_M_S2  # noqa: E402
-from tests.sim.scenarios import vineyard  # noqa: E402
 
 NUMPY_SECONDS = 10.0
 DT_S = 0.001

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sim_scenarios import grid, terrain_following, vineyard
 
 from planner.obstacles import read_obstacles
 from planner.terrain import Terrain, load_dem
@@ -21,8 +22,6 @@ from sim.loop import ExitStatus, Flight, run
 from sim.metrics import KEYS, energy_by_leg_wh, validation_metrics
 from sim.params import Q4T, SPRAYER_25KG
 from sim.wind import ConstantWind, DrydenGusts
-
-from .scenarios import grid, terrain_following, vineyard
 
 
 @pytest.fixture(scope="module")
