@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from gcs.errors import LinkError, TransferError, TransferTimeoutError, VerifyError
 from gcs.mission import Mission, MissionItem, mission_from_wire
 from gcs.transfer import (
+    ClearTransfer,
     DownloadTransfer,
     TransferConfig,
     UploadTransfer,
@@ -35,6 +36,7 @@ __all__ = [
     "Timing",
     "UploadResult",
     "VehicleInfo",
+    "clear_mission",
     "download",
     "download_mission",
     "parse_signing_key",
@@ -327,6 +329,12 @@ def download_mission(
         rally=lists[2],
         vehicle_type=vehicle.vehicle_type,
     )
+
+
+def clear_mission(link: Link, mission_type: int = 0, *, timing: Timing | None = None) -> None:
+    """MISSION_CLEAR_ALL for one list (0 mission, 1 fence, 2 rally), retried until acknowledged."""
+    link.vehicle or link.wait_vehicle()
+    link.run(ClearTransfer(link.config(mission_type, timing=timing), mav=link.mav))
 
 
 def _wire(mission: Mission, firmware: str) -> tuple[MissionItem, ...]:

@@ -15,7 +15,15 @@ from sitl_helpers import free_tcp_port, free_udp_port, running_sitl, survey
 
 from gcs.cli import main
 from gcs.errors import LinkError, TransferCancelledError, TransferRejectedError, VerifyError
-from gcs.link import Link, download, download_mission, parse_signing_key, upload, upload_mission
+from gcs.link import (
+    Link,
+    clear_mission,
+    download,
+    download_mission,
+    parse_signing_key,
+    upload,
+    upload_mission,
+)
 from gcs.mission import Mission, MissionItem
 from gcs.mission_io import read_plan, write_plan
 
@@ -181,6 +189,8 @@ def test_empty_vehicle_downloads_as_an_empty_mission_and_cancel_stops_an_upload(
     port = free_udp_port()
     with running_sitl(f"udpin:127.0.0.1:{port}") as sitl, Link(f"udpout:127.0.0.1:{port}") as link:
         link.wait_vehicle(5.0)
+        upload_mission(link, survey(5))
+        clear_mission(link)
         empty = download_mission(link)
         assert empty.items == () and empty.home_lat_deg == pytest.approx(45.0)
         cancel = threading.Event()
