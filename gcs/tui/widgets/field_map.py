@@ -7,8 +7,11 @@ rasterises it for its current size, redraws on every resize and posts `FieldMap.
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Callable
 from typing import ClassVar
 
+import numpy as np
 from rich.segment import Segment
 from rich.style import Style
 from rich.text import Text
@@ -58,6 +61,22 @@ def legend(raster: MapRaster, layers: MapLayers) -> Text:
     text.append(f"   north up, {proj.col_m:.2f} m/column")
     text.append("   +/-/0 zoom, click centres, arrows pan", style="dim")
     return text
+
+
+def strips_of(raster: MapRaster, style_of: Callable[[int], Style]) -> list[Strip]:
+    """One Strip per row, one Segment per run of cells with the same glyph colour and ground
+    colour (the shading is quantised to 32 levels a channel so that runs are long)."""
+    rgb = (raster.bg_rgb // 8 * 8).astype(np.int64)
+    keys = (raster.fg.astype(np.int64) + 1) << 24 | rgb[..., 0] << 16 | rgb[..., 1] << 8
+    keys |= rgb[..., 2]
+    width = keys.shape[1]
+    strips = []
+    for glyphs, row in zip(raster.glyph, keys, strict=True):
+        text = "".join(glyphs.tolist())
+        cuts = [0, *(np.flatnonzero(row[1:] != row[:-1]) + 1).tolist(), width]
+        segments = [Segment(text[a:b], style_of(int(row[a]))) for a, b in itertools.pairwise(cuts)]
+        strips.append(Strip(segments, width))
+    return strips
 
 
 class FieldMap(Widget):
@@ -132,12 +151,13 @@ class FieldMap(Widget):
     def on_resize(self, event: Resize) -> None:
         self._rebuild()
 
-    def _style(self, fg: int, r: int, g: int, b: int) -> Style:
-        key = (fg, r, g, b)
+    def _style(self, key: int) -> Style:
+        """The style of a packed cell key: fg palette index << 24 | r << 16 | g << 8 | b."""
         style = self._styles.get(key)
         if style is None:
+            fg, rgb = (key >> 24) - 1, key & 0xFFFFFF
             colour, bold = _FG.get(fg, (None, False))
-            style = Style(color=colour, bgcolor=f"#{r:02x}{g:02x}{b:02x}", bold=bold)
+            style = Style(color=colour, bgcolor=f"#{rgb:06x}", bold=bold)
             self._styles[key] = style
         return style
 
@@ -148,16 +168,7 @@ class FieldMap(Widget):
             self.refresh()
             return
         raster = rasterize(self.layers, width, height, self.view)
-        # quantise the shading a little so runs of equal style merge into one segment
-        rgb = (raster.bg_rgb // 4 * 4).tolist()
-        glyphs, fgs = raster.glyph.tolist(), raster.fg.tolist()
-        strips = []
-        for j in range(height):
-            segments = [
-                Segment(glyphs[j][i], self._style(fgs[j][i], *rgb[j][i])) for i in range(width)
-            ]
-            strips.append(Strip(Segment.simplify(segments), width))
-        self.raster, self._strips = raster, strips
+        self.raster, self._strips = raster, strips_of(raster, self._style)
         self.refresh()
         self.post_message(self.Redrawn(self, legend(raster, self.layers)))
 
