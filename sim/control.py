@@ -136,12 +136,12 @@ def gains_for(max_tilt_deg: float = 25.0) -> Gains:
     return Gains(max_tilt_deg=max_tilt_deg)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else (hi if v > hi else v)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def wrap_pi(angle: float) -> float:
     """Angle wrapped into [-pi, pi)."""
     if -math.pi <= angle < math.pi:
@@ -149,7 +149,7 @@ def wrap_pi(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def allocate(params: FloatArray, u: FloatArray, rotor_out: FloatArray) -> None:
     """Rotor speeds (4,) for wanted inputs `u` = (u1, u2, u3, u4), inside [w_min, w_max].
 
@@ -199,7 +199,7 @@ def allocate(params: FloatArray, u: FloatArray, rotor_out: FloatArray) -> None:
     u[3] = c * (f0 - f1 + f2 - f3)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _outer(
     params: FloatArray,
     gains: FloatArray,
@@ -269,7 +269,7 @@ def _outer(
     mem[M_AD] = ad
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def control(
     params: FloatArray,
     gains: FloatArray,

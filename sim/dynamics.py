@@ -47,7 +47,7 @@ from sim.state import (
 )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _derivatives_trig(
     params: FloatArray,
     x: FloatArray,
@@ -105,7 +105,7 @@ def _derivatives_trig(
     out[11] = (u4 - p * q * (jy - jx)) * inv[3]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _inverses(params: FloatArray, inv: FloatArray) -> None:
     inv[0] = 1.0 / params[P_MASS]
     inv[1] = 1.0 / params[P_JXX]
@@ -114,7 +114,7 @@ def _inverses(params: FloatArray, inv: FloatArray) -> None:
     inv[4] = params[P_KQ] / params[P_KT]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def derivatives(params: FloatArray, x: FloatArray, wind_ned: FloatArray, out: FloatArray) -> None:
     """Write d(state[:12])/dt into out[:12] for state `x` (16,) with rotor speeds x[12:16]."""
     inv = np.empty(5)
@@ -134,7 +134,7 @@ def derivatives(params: FloatArray, x: FloatArray, wind_ned: FloatArray, out: Fl
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _shifted(s0: float, c0: float, d: float) -> tuple[float, float]:
     """(sin, cos) of a + d from sin a, cos a for a small d (|d| < 0.01: exact to ~1e-16)."""
     d2 = d * d
@@ -143,7 +143,7 @@ def _shifted(s0: float, c0: float, d: float) -> tuple[float, float]:
     return s0 * cd + c0 * sd, c0 * cd - s0 * sd
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _stage(
     params: FloatArray, x: FloatArray, base: FloatArray, trig: FloatArray, wind: FloatArray,
     out: FloatArray,
@@ -164,7 +164,7 @@ def _stage(
         )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_inplace(
     params: FloatArray,
     x: FloatArray,
@@ -220,7 +220,7 @@ def rk4_inplace(
         x[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step(
     params: FloatArray,
     state: FloatArray,
@@ -236,7 +236,7 @@ def step(
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def control_inputs(params: FloatArray, rotor_rad_s: FloatArray) -> FloatArray:
     """Eqs (1)-(4): (u1 N, u2 N m, u3 N m, u4 N m) from rotor speeds (4,) rad/s."""
     kt = params[P_KT]

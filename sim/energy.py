@@ -51,7 +51,7 @@ def energy_params(airframe: Airframe) -> FloatArray:
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rotor_power_w(thrust_n: float, climb_m_s: float, rho_a2: float) -> float:
     """Ideal (momentum theory) power of one rotor at thrust T and axial climb speed v_c."""
     if thrust_n <= 0.0:
@@ -63,7 +63,7 @@ def rotor_power_w(thrust_n: float, climb_m_s: float, rho_a2: float) -> float:
     return thrust_n * (half + math.sqrt(half * half + vh * vh))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def electrical_power_w(
     eparams: FloatArray, params: FloatArray, x: FloatArray, wind_ned: FloatArray, pumping: bool
 ) -> float:

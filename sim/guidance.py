@@ -280,7 +280,7 @@ def build_path(
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def reference_update(
     points: FloatArray,
     s_m: FloatArray,

@@ -111,7 +111,7 @@ L_POWER_W = 33
 N_LOG = 34
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def ground_up_m(
     heights: FloatArray, x0: float, y0: float, cell: float, e: float, n: float
 ) -> float:
@@ -135,7 +135,7 @@ def ground_up_m(
     return float((h00 * (1 - tx) + h10 * tx) * (1 - ty) + (h01 * (1 - tx) + h11 * tx) * ty)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _in_obstacle(
     solid: npt.NDArray[np.bool_],
     s_origin: FloatArray,
@@ -173,7 +173,7 @@ def _in_obstacle(
     return bool(bottom >= top_ground - 1e-6)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fly(
     n_steps: int,
     dt_s: float,
