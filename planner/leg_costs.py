@@ -263,7 +263,7 @@ def leg_cost_matrix(
     labels = names if names is not None else [f"point {i}" for i in range(n)]
     free = grid.is_free(pts)
     if not free.all():
-        bad = [labels[i] for i in np.nonzero(~free)[0]]
+        bad = [labels[int(i)] for i in np.nonzero(~free)[0]]
         raise PathError(
             f"{', '.join(bad[:5])} {'is' if len(bad) == 1 else 'are'} outside the planning grid "
             "or within the safety clearance of the terrain or an obstacle"
@@ -317,7 +317,9 @@ def leg_cost_matrix(
             searches += 1
             expansions += res.expansions
             if res.path is None and plane is None:
-                log.info("no path between %s and %s (%s)", labels[i], labels[j], res.status)
+                log.info(
+                    "no path between %s and %s (%s)", labels[key[0]], labels[key[1]], res.status
+                )
                 lengths[i, j] = lengths[j, i] = math.inf
                 paths[key] = None
                 continue

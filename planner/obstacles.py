@@ -88,7 +88,8 @@ class Obstacle:
         """Horizontal distance (m) from xy (..., 2) to the footprint; 0 inside it."""
         p = np.asarray(xy, dtype=np.float64)
         if self.point_enu is not None:
-            d = np.hypot(p[..., 0] - self.point_enu[0], p[..., 1] - self.point_enu[1])
+            px, py = float(self.point_enu[0]), float(self.point_enu[1])
+            d = np.hypot(p[..., 0] - px, p[..., 1] - py)
             return np.maximum(d - self.radius_m, 0.0)
         if self.line_enu is not None:
             return np.maximum(_polyline_distance(p, self.line_enu) - self.width_m / 2.0, 0.0)
@@ -212,19 +213,32 @@ def read_obstacles(
                 raise ObstacleError(f"{file}: {label}: malformed coordinates") from exc
             lonlat = to_lon_lat(pts, crs_name)
             enu = geodetic_to_enu(origin, lonlat[:, 1], lonlat[:, 0], origin.alt_m)[:, :2]
-            common = {"kind": kind, "name": name, "height_m": height}
             if simple == "Point":
                 radius = _number(
                     props, ("radius_m", "radius"), DEFAULT_RADIUS_M.get(kind, 0.5), label, file
                 )
-                items.append(Obstacle(**common, point_enu=enu[0], radius_m=radius))
+                items.append(
+                    Obstacle(
+                        kind=kind, name=name, height_m=height, point_enu=enu[0], radius_m=radius
+                    )
+                )
             elif simple == "LineString":
                 width = _number(
                     props, ("width_m", "width"), DEFAULT_WIDTH_M.get(kind, 0.5), label, file
                 )
-                items.append(Obstacle(**common, line_enu=enu, width_m=width))
+                items.append(
+                    Obstacle(kind=kind, name=name, height_m=height, line_enu=enu, width_m=width)
+                )
             else:
                 if np.allclose(enu[0], enu[-1]):
                     enu = enu[:-1]
-                items.append(Obstacle(**common, polygon_enu=enu, flat_roof=kind == "building"))
+                items.append(
+                    Obstacle(
+                        kind=kind,
+                        name=name,
+                        height_m=height,
+                        polygon_enu=enu,
+                        flat_roof=kind == "building",
+                    )
+                )
     return Obstacles(items=tuple(items))

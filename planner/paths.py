@@ -63,7 +63,7 @@ def polyline_length(points: npt.ArrayLike) -> float:
 
 
 @njit(cache=True)
-def _keep_mask(p: np.ndarray, tol: float) -> np.ndarray:
+def _keep_mask(p: FloatArray, tol: float) -> npt.NDArray[np.bool_]:
     n = p.shape[0]
     keep = np.zeros(n, np.bool_)
     keep[0] = True
@@ -99,7 +99,8 @@ def drop_collinear(points: npt.ArrayLike, *, tol_m: float = 1e-6) -> FloatArray:
     p = np.ascontiguousarray(points, dtype=np.float64)
     if len(p) <= 2:
         return p.copy()
-    return p[_keep_mask(p, float(tol_m))]
+    keep: npt.NDArray[np.bool_] = _keep_mask(p, float(tol_m))
+    return p[keep]
 
 
 def split_long_segments(points: npt.ArrayLike, max_segment_m: float) -> FloatArray:

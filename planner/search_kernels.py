@@ -72,7 +72,8 @@ def _dist(ax: int, ay: int, az: int, bx: int, by: int, bz: int) -> float:
     dx = float(ax - bx)
     dy = float(ay - by)
     dz = float(az - bz)
-    return np.sqrt(dx * dx + dy * dy + dz * dz)
+    dist: float = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return dist
 
 
 @njit(cache=True, inline="always")

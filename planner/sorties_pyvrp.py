@@ -75,8 +75,9 @@ def pyvrp_trips(
         clients=clients,
         depots=depots,
         vehicle_types=[vehicle],
-        distance_matrices=[distance],
-        duration_matrices=[duration],
+        # pyvrp's stubs spell the matrix type np.ndarray[int] (an int *shape* parameter).
+        distance_matrices=[distance],  # type: ignore[list-item]
+        duration_matrices=[duration],  # type: ignore[list-item]
     )
     start = _initial_solution(data, initial, d, multi_trip)
     limit = DEFAULT_CAP_S if time_limit_s is None else time_limit_s

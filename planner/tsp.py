@@ -178,10 +178,10 @@ def _stream_seed(seed: int, stream: int) -> int:
 def _genetic(cost: FloatArray, seed: int, deadline: float | None, *, nn_seed: bool) -> IntArray:
     n = cost.shape[0]
     seed_rng(_stream_seed(seed, 0))
-    pop = random_population(n, GA_POPULATION)
+    pop: IntArray = random_population(n, GA_POPULATION)
     if nn_seed:
         pop[0] = nearest_neighbour(cost, 0)
-    best = pop[0].copy()
+    best: IntArray = pop[0].copy()
     best_len, done, stall = np.inf, 0, 0
     while done < GA_GENERATIONS and stall < GA_PATIENCE:
         chunk = min(500, GA_GENERATIONS - done)

@@ -35,7 +35,7 @@ def random_population(n: int, pop_size: int) -> IntArray:
 @njit(cache=True)
 def _route_length(cost: FloatArray, route: IntArray) -> float:
     n = route.shape[0]
-    total = cost[route[n - 1], route[0]]
+    total: float = cost[route[n - 1], route[0]]
     for i in range(n - 1):
         total += cost[route[i], route[i + 1]]
     return total

@@ -24,10 +24,11 @@ EPS_M = 1e-9  # smallest gain (metres) counted as an improvement
 def tour_length(cost: FloatArray, tour: IntArray) -> float:
     """Length of the closed tour ``tour`` (n,) under ``cost`` (n, n)."""
     n = tour.shape[0]
-    total = 0.0
+    total: float = 0.0
     for i in range(n - 1):
         total += cost[tour[i], tour[i + 1]]
-    return total + cost[tour[n - 1], tour[0]]
+    total += cost[tour[n - 1], tour[0]]
+    return total
 
 
 def neighbour_lists(cost: FloatArray, k: int) -> IntArray:
@@ -45,13 +46,15 @@ def neighbour_lists(cost: FloatArray, k: int) -> IntArray:
 @njit(cache=True)
 def _succ(tour: IntArray, pos: IntArray, c: int) -> int:
     p = pos[c] + 1
-    return tour[0] if p == tour.shape[0] else tour[p]
+    city: int = tour[0] if p == tour.shape[0] else tour[p]
+    return city
 
 
 @njit(cache=True)
 def _pred(tour: IntArray, pos: IntArray, c: int) -> int:
     p = pos[c] - 1
-    return tour[tour.shape[0] - 1] if p < 0 else tour[p]
+    city: int = tour[tour.shape[0] - 1] if p < 0 else tour[p]
+    return city
 
 
 @njit(cache=True)
@@ -263,7 +266,9 @@ def _double_bridge(
     c1 = tour[(i + lb + 1) % n]
     c2 = tour[(i + lb + lc) % n]
     d = tour[(i + lb + lc + 1) % n]
-    delta = cost[a, c1] + cost[c2, b1] + cost[b2, d] - cost[a, b1] - cost[b2, c1] - cost[c2, d]
+    delta: float = (
+        cost[a, c1] + cost[c2, b1] + cost[b2, d] - cost[a, b1] - cost[b2, c1] - cost[c2, d]
+    )
     buf = np.empty(lb + lc, dtype=np.int64)
     for t in range(lc):
         buf[t] = tour[(i + lb + 1 + t) % n]

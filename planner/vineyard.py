@@ -62,7 +62,8 @@ def hillside_heights(x_m: FloatArray, y_m: FloatArray, *, seed: int, relief_m: f
     ridge = 0.12 * relief_m * np.sin(2 * np.pi * 0.8 * v + phase[0]) * (0.6 + 0.4 * u)
     hollow = 0.10 * relief_m * np.cos(2 * np.pi * 0.5 * (u + v) + phase[1])
     tilt = 0.08 * relief_m * v * np.sin(phase[2])
-    return base + ridge + hollow + tilt + 0.2 * relief_m
+    heights: FloatArray = base + ridge + hollow + tilt + 0.2 * relief_m
+    return heights
 
 
 def _write_dem(path: Path, west: float, north: float, heights: FloatArray) -> None:

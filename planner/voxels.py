@@ -102,14 +102,16 @@ class VoxelGrid:
     def contains(self, p_enu: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """(...) True where the ENU points (..., 3) fall inside the grid."""
         idx = self.index_of(p_enu)
-        return np.all((idx >= 0) & (idx < np.array(self.shape)), axis=-1)
+        inside: BoolArray = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=-1)
+        return inside
 
     def is_free(self, p_enu: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """(...) True where the ENU points (..., 3) are inside the grid and not occupied."""
         idx = self.index_of(p_enu)
-        inside = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=-1)
+        inside: BoolArray = np.all((idx >= 0) & (idx < np.array(self.shape)), axis=-1)
         safe = np.where(inside[..., None], idx, 0)
-        return inside & ~self.occupied[safe[..., 0], safe[..., 1], safe[..., 2]]
+        hit: BoolArray = self.occupied[safe[..., 0], safe[..., 1], safe[..., 2]]
+        return inside & ~hit
 
     def sees(self, a_enu: npt.ArrayLike, b_enu: npt.ArrayLike) -> bool:
         """Conservative line of sight between two ENU points (3,): no occupied voxel touches
