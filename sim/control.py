@@ -309,9 +309,14 @@ def control(
     e_theta = theta_cmd - theta
     e_psi = wrap_pi(yaw_ref_rad - psi)
     ia = gains[G_ATT_IMAX]
-    mem[M_IPHI] = _clamp(mem[M_IPHI] + e_phi * dt_s, -1.0, 1.0)
-    mem[M_ITHETA] = _clamp(mem[M_ITHETA] + e_theta * dt_s, -1.0, 1.0)
-    mem[M_IPSI] = _clamp(mem[M_IPSI] + e_psi * dt_s, -1.0, 1.0)
+    # the attitude integrators only trim small steady errors (within ~2 deg): integrating the
+    # lag behind a ramping command would overshoot it, past the tilt limit
+    if abs(e_phi) < 0.035:
+        mem[M_IPHI] = _clamp(mem[M_IPHI] + e_phi * dt_s, -1.0, 1.0)
+    if abs(e_theta) < 0.035:
+        mem[M_ITHETA] = _clamp(mem[M_ITHETA] + e_theta * dt_s, -1.0, 1.0)
+    if abs(e_psi) < 0.035:
+        mem[M_IPSI] = _clamp(mem[M_IPSI] + e_psi * dt_s, -1.0, 1.0)
     rmax = gains[G_MAX_RATE]
     ymax = gains[G_MAX_YAW_RATE]
     p_cmd = gains[G_ATT_KP] * e_phi + _clamp(gains[G_ATT_KI] * mem[M_IPHI], -ia, ia)

@@ -7,15 +7,16 @@ calls it from `advance`. Terrain is a regular ENU grid (the planner's Terrain ar
 are the VoxelGrid's `solid` array. Array layouts are documented at the index constants below and
 in sim.state, sim.control and sim.guidance.
 
-Numba's on-disk cache keys `fly` on this file's modification time only, yet `fly` inlines code
-from sim/dynamics.py, control.py, guidance.py and energy.py: at import this module touches itself
-when one of those is newer, so an edited controller is never run from a stale cache.
+Numba's on-disk cache keys `fly` on this file's contents only, yet `fly` inlines code from
+sim/dynamics.py, control.py, guidance.py, energy.py and state.py: at import this module keeps a
+digest of those beside the cache and flushes `fly`'s cache entries when it changes, so an edited
+controller never runs from a stale cache.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -27,20 +28,6 @@ from sim.dynamics import rk4_inplace
 from sim.energy import electrical_power_w
 from sim.guidance import GS_K, GS_PHASE, PHASE_DONE, PHASE_FOLLOW, reference_update
 from sim.state import P_JXX, P_JYY, P_JZZ, P_MASS, FloatArray
-
-
-def _refresh_cache_stamp() -> None:
-    here = Path(__file__)
-    deps = ("dynamics.py", "control.py", "guidance.py", "energy.py", "state.py")
-    try:
-        newest = max((here.parent / name).stat().st_mtime for name in deps)
-        if newest > here.stat().st_mtime:
-            os.utime(here)
-    except OSError:  # read-only install: it cannot be stale either
-        pass
-
-
-_refresh_cache_stamp()
 
 # Vehicle scalars (float64 vector).
 VS_T = 0  # simulation time (s)
@@ -398,3 +385,29 @@ def fly(
             row[L_POWER_W] = vs[VS_POWER_W]
             rows += 1
     return done, rows
+
+
+_INLINED = ("dynamics.py", "control.py", "guidance.py", "energy.py", "state.py")
+
+
+def _flush_stale_cache() -> None:
+    """Drop fly's cached machine code when a module it inlines has changed (see the docstring)."""
+    cache = getattr(fly, "_cache", None)
+    cache_path = getattr(cache, "_cache_path", None)
+    if cache is None or cache_path is None:
+        return
+    here = Path(__file__).parent
+    digest = hashlib.sha256()
+    try:
+        for name in _INLINED:
+            digest.update((here / name).read_bytes())
+        stamp = Path(cache_path) / "kernel.fly.deps"
+        new = digest.hexdigest()
+        if not stamp.exists() or stamp.read_text(encoding="ascii") != new:
+            cache.flush()
+            stamp.write_text(new, encoding="ascii")
+    except OSError:  # a read-only install cannot have been edited either
+        pass
+
+
+_flush_stale_cache()

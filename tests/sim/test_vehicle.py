@@ -43,7 +43,7 @@ def test_position_step_settles_inside_the_tilt_limit(airframe: Airframe) -> None
     north = log[:, 1]
     assert north.max() < 20.0 + 1.0  # overshoot below 5 %
     tilt = np.degrees(np.abs(log[:, L_EULER : L_EULER + 2]))
-    assert tilt.max() <= airframe.max_tilt_deg + 0.5
+    assert tilt.max() <= airframe.max_tilt_deg + 0.05
     assert tilt.max() > airframe.max_tilt_deg - 3.0  # the limit was really reached
     rotors = log[:, L_ROTORS : L_ROTORS + 4]
     assert rotors.min() >= airframe.rotor_min_rad_s and rotors.max() <= airframe.rotor_max_rad_s
