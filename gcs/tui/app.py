@@ -16,6 +16,7 @@ from typing import Any, ClassVar
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.notifications import SeverityLevel
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Static
 
 from gcs.errors import GcsError
@@ -271,9 +272,10 @@ class SprayGcsApp(WorkerApp):
         self.planned = None
         self.query_one(PlanSummary).clear()
         self.query_one(FieldMap).view = View()
-        self.query_one(FieldMap).layers = jobs.inputs_layers(message.inputs)
-        n = len(message.inputs.targets)
-        self.sub_title = f"{n} targets, {len(message.inputs.obstacles)} obstacles loaded"
+        self.query_one(FieldMap).map_layers = jobs.inputs_layers(message.inputs)
+        targets = message.inputs.targets  # None only for a field (coverage) request
+        what = f"{len(targets)} targets" if targets is not None else "a field"
+        self.sub_title = f"{what}, {len(message.inputs.obstacles)} obstacles loaded"
 
     def on_plan_finished(self, message: PlanFinished) -> None:
         self._done("plan")
@@ -284,7 +286,7 @@ class SprayGcsApp(WorkerApp):
         panel = self.query_one(ActionsPanel)
         panel.result("validation", "not run on this plan")
         panel.result("upload", "not run on this plan")
-        self.query_one(FieldMap).layers = jobs.plan_layers(planned)
+        self.query_one(FieldMap).map_layers = jobs.plan_layers(planned)
         self.sub_title = totals_text(planned.report).split(" | ")[0]
         self.notify("plan ready: s saves it, v validates it, u uploads it", timeout=4)
 
@@ -311,7 +313,7 @@ class SprayGcsApp(WorkerApp):
         )
 
     def on_log_line(self, message: LogLine) -> None:
-        severity = "error" if message.level >= logging.ERROR else "warning"
+        severity: SeverityLevel = "error" if message.level >= logging.ERROR else "warning"
         self.notify(message.text, severity=severity, timeout=6)
 
     def on_field_map_redrawn(self, message: FieldMap.Redrawn) -> None:

@@ -67,9 +67,12 @@ def make_plan(request: PlanRequest) -> Planned:
 
 
 def inputs_layers(inputs: PlanInputs) -> MapLayers:
-    """The map before planning: terrain, targets, obstacles and home (ENU origin)."""
+    """The map before planning: terrain, targets, obstacles and home (ENU origin); no targets
+    for a field (coverage) request."""
+    targets = inputs.targets
+    targets_xy = np.zeros((0, 2)) if targets is None else targets.points_enu[:, :2]
     return MapLayers(
-        terrain=inputs.terrain, targets_xy=inputs.targets.points_enu[:, :2],
+        terrain=inputs.terrain, targets_xy=targets_xy,
         obstacles=inputs.obstacles, depots_xy=np.zeros((1, 2)),
     )  # fmt: skip
 

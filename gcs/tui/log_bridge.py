@@ -6,6 +6,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any
 
 from textual.app import App
 
@@ -15,7 +16,7 @@ from gcs.tui.messages import LogLine
 class NotifyHandler(logging.Handler):
     """Posts each record (at `level` or above) to the app as a LogLine message; thread-safe."""
 
-    def __init__(self, app: App[object], level: int = logging.WARNING) -> None:
+    def __init__(self, app: App[Any], level: int = logging.WARNING) -> None:
         super().__init__(level)
         self.app = app
 
@@ -28,7 +29,7 @@ class NotifyHandler(logging.Handler):
 
 
 @contextmanager
-def log_to_app(app: App[object], level: int = logging.WARNING) -> Iterator[NotifyHandler]:
+def log_to_app(app: App[Any], level: int = logging.WARNING) -> Iterator[NotifyHandler]:
     """Swap the root logger's stream handlers for a NotifyHandler until the block ends."""
     root = logging.getLogger()
     streams = [

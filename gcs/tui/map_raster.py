@@ -73,8 +73,8 @@ class Projection:
 
     def centres(self) -> tuple[FloatArray, FloatArray]:
         """x (cols,) and y (rows,) of the cell centres (y decreasing: north at the top)."""
-        x = self.x0_m + (np.arange(self.cols) + 0.5) * self.col_m
-        y = self.y_top_m - (np.arange(self.rows) + 0.5) * self.row_m
+        x = self.x0_m + (np.arange(self.cols, dtype=np.float64) + 0.5) * self.col_m
+        y = self.y_top_m - (np.arange(self.rows, dtype=np.float64) + 0.5) * self.row_m
         return x, y
 
 
@@ -183,7 +183,12 @@ def obstacle_cells(obstacles: Obstacles, proj: Projection) -> npt.NDArray[np.boo
     fine = np.zeros((ys.size, xs.size), dtype=bool)
     for item in obstacles.items:
         fine |= item.footprint_mask(xs, ys, pad_m=step_m / np.sqrt(2.0))
-    return fine.reshape(proj.rows, sub_r, proj.cols, sub_c).any(axis=(1, 3))
+    # a 4-D array reduced over two axes is always a 2-D array (np.ndarray.any's stub says
+    # "bool or array")
+    cells: npt.NDArray[np.bool_] = np.any(
+        fine.reshape(proj.rows, sub_r, proj.cols, sub_c), axis=(1, 3)
+    )
+    return cells
 
 
 def rasterize(layers: MapLayers, cols: int, rows: int, view: View | None = None) -> MapRaster:

@@ -1,6 +1,6 @@
 """FieldMap: the top-down map of the field (terrain shading, obstacles, routes, targets, home).
 
-Attributes down: the app sets `layers` (a MapLayers, or None for an empty map); the widget
+Attributes down: the app sets `map_layers` (a MapLayers, or None for an empty map); the widget
 rasterises it for its current size, redraws on every resize and posts `FieldMap.Redrawn` up
 (the app updates the legend from it).
 """
@@ -97,16 +97,17 @@ class FieldMap(Widget):
         Binding("down", "pan(0, -1)", "pan", show=False),
     ]
     can_focus = True
-    layers: reactive[MapLayers | None] = reactive(None, layout=False)
+    # Not `layers`: that name is Textual's Widget.layers (the CSS layer names the compositor reads).
+    map_layers: reactive[MapLayers | None] = reactive(None, layout=False)
     view: reactive[View] = reactive(View, layout=False)
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
         self.raster: MapRaster | None = None
         self._strips: list[Strip] = []
-        self._styles: dict[tuple[int, int, int, int], Style] = {}
+        self._styles: dict[int, Style] = {}  # packed cell key (see _style) -> style
 
-    def watch_layers(self) -> None:
+    def watch_map_layers(self) -> None:
         self._rebuild()
 
     def watch_view(self) -> None:
@@ -163,14 +164,15 @@ class FieldMap(Widget):
 
     def _rebuild(self) -> None:
         width, height = self.size.width, self.size.height
-        if self.layers is None or width < 1 or height < 1:
+        layers = self.map_layers
+        if layers is None or width < 1 or height < 1:
             self.raster, self._strips = None, []
             self.refresh()
             return
-        raster = rasterize(self.layers, width, height, self.view)
+        raster = rasterize(layers, width, height, self.view)
         self.raster, self._strips = raster, strips_of(raster, self._style)
         self.refresh()
-        self.post_message(self.Redrawn(self, legend(raster, self.layers)))
+        self.post_message(self.Redrawn(self, legend(raster, layers)))
 
     def render_line(self, y: int) -> Strip:
         if y < len(self._strips):

@@ -6,7 +6,7 @@ import numpy as np
 from rich.style import Style
 
 from gcs.tui.map_raster import FG_NONE, FG_TARGET, TARGET_GLYPH, MapRaster, Projection
-from gcs.tui.widgets.field_map import DRONE_COLOURS, strips_of
+from gcs.tui.widgets.field_map import DRONE_COLOURS, FieldMap, strips_of
 
 
 def _raster(rows: int, cols: int) -> MapRaster:
@@ -41,3 +41,11 @@ def test_strips_hold_the_glyphs_and_colours() -> None:
     assert runs[-1][1] is not None and runs[-1][1].bgcolor is not None
     assert runs[-1][1].bgcolor.name == "#c8c8c8"  # 200 quantised to a multiple of 8
     assert len(DRONE_COLOURS) >= 6
+
+
+def test_map_layers_do_not_shadow_textual_layers() -> None:
+    """The map's data lives in `map_layers`; `layers` stays Textual's tuple of CSS layer names
+    (the compositor iterates it when the widget holds children)."""
+    field_map = FieldMap()
+    assert field_map.map_layers is None
+    assert field_map.layers == ("default",)
