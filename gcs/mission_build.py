@@ -315,7 +315,11 @@ def build_mission(
     if not legs:
         raise MissionError("the route visits no target: nothing to spray")
     w, frame = b.writer, b.frame
-    refill_point = b.home_air if refill_enu is None else _points([refill_enu], "refill point")[0]
+    refill_point = (
+        b.home_air
+        if refill_enu is None
+        else _points(np.asarray(refill_enu, dtype=np.float64)[np.newaxis], "refill point")[0]
+    )
     b.takeoff(b.home_air)
     for leg in legs:
         w.waypoints(leg.path_enu)

@@ -101,15 +101,14 @@ def _field_lat_lon(path: Path) -> TargetSet:
 
 def load_inputs(request: PlanRequest) -> PlanInputs:
     """Read the input files into the ENU frame at home."""
-    if (request.targets is None) == (request.field is None):
+    if request.targets is not None and request.field is None:
+        target_set = read_targets(request.targets)
+    elif request.field is not None and request.targets is None:
+        target_set = _field_lat_lon(request.field)
+    else:
         raise PlanningError(
             "give either --targets (plants to spray) or --field (a polygon to cover lane by lane)"
         )
-    target_set = (
-        read_targets(request.targets)
-        if request.targets is not None
-        else _field_lat_lon(request.field)
-    )  # type: ignore[arg-type]
     home = request.home or default_home(target_set)
     probe = load_dem(request.dem, home_lat_lon=home, area_enu=(-1.0, -1.0, 1.0, 1.0), cell_m=1.0)
     enu = geodetic_to_enu(probe.origin, target_set.lat_deg, target_set.lon_deg)
@@ -137,10 +136,8 @@ def load_inputs(request: PlanRequest) -> PlanInputs:
 
 
 def route_options(request: PlanRequest, terrain: Terrain) -> RouteOptions:
-    refill_xy = tuple(
-        tuple(float(v) for v in geodetic_to_enu(terrain.origin, lat, lon)[:2])
-        for lat, lon in request.refill
-    )
+    refill_enu = [geodetic_to_enu(terrain.origin, lat, lon) for lat, lon in request.refill]
+    refill_xy = tuple((float(p[0]), float(p[1])) for p in refill_enu)
     return RouteOptions(
         spray_height_m=request.spray_height_m,
         clearance_m=request.clearance_m,
@@ -152,7 +149,7 @@ def route_options(request: PlanRequest, terrain: Terrain) -> RouteOptions:
         objective=request.objective,
         max_sortie_s=request.max_sortie_s,
         refill_enu=refill_xy,
-        seed=request.seed,  # type: ignore[arg-type]
+        seed=request.seed,
     )
 
 

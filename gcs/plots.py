@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import LightSource
+from matplotlib.patches import Circle
 
 from planner.atomic import atomic_path
 from planner.obstacles import Obstacles
@@ -69,7 +70,8 @@ def plot_route(
             ring = np.vstack([item.polygon_enu, item.polygon_enu[:1]])
             ax2.fill(ring[:, 0], ring[:, 1], color=colour, alpha=0.6)
         elif item.point_enu is not None:
-            ax2.add_patch(plt.Circle(tuple(item.point_enu), item.radius_m, color=colour, alpha=0.6))
+            centre = (float(item.point_enu[0]), float(item.point_enu[1]))
+            ax2.add_patch(Circle(centre, item.radius_m, color=colour, alpha=0.6))
     for k, sortie in enumerate(route.sorties):
         colour = _COLOURS[(sortie.drone - 1) % len(_COLOURS)]
         track = sortie.track_enu()
@@ -85,7 +87,8 @@ def plot_route(
         spray[:, 0], spray[:, 1], c="white", edgecolors="k", s=25, zorder=5, label="targets"
     )
     for i, name in enumerate(route.target_ids):
-        ax2.annotate(name, spray[i, :2], fontsize=5, xytext=(3, 3), textcoords="offset points")
+        xy = (float(spray[i, 0]), float(spray[i, 1]))
+        ax2.annotate(name, xy, fontsize=5, xytext=(3, 3), textcoords="offset points")
     home = route.home_enu
     ax2.scatter(
         [home[0]], [home[1]], marker="^", c="gold", edgecolors="k", s=80, zorder=6, label="home"

@@ -26,7 +26,8 @@ def _hillshade(z: np.ndarray, cell_m: float) -> np.ndarray:
     aspect = np.arctan2(-gx, gy)
     az, alt = np.radians(315.0), np.radians(45.0)
     shade = np.sin(alt) * np.cos(slope) + np.cos(alt) * np.sin(slope) * np.cos(az - aspect)
-    return np.clip(shade, 0.0, 1.0)
+    clipped: np.ndarray = np.clip(shade, 0.0, 1.0)
+    return clipped
 
 
 def write_validation_plots(
@@ -36,7 +37,7 @@ def write_validation_plots(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fig = plt.figure(figsize=(13, 7), layout="constrained")
-    left, right = fig.subfigures(1, 2, width_ratios=[1.2, 1.0])
+    left, right = fig.subfigures(1, 2, squeeze=False, width_ratios=[1.2, 1.0])[0]
     ax = left.add_subplot()
     pts = (
         np.vstack([flight.planned_enu, flight.pos_enu])

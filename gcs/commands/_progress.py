@@ -6,7 +6,14 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+)
 
 from gcs.link import Progress as ProgressCallback
 
@@ -21,7 +28,7 @@ def transfer_progress(enabled: bool = True) -> Iterator[ProgressCallback]:
         TextColumn("{task.description:>8}"), BarColumn(), MofNCompleteColumn(),
         TimeElapsedColumn(), console=console, transient=False, disable=not enabled,
     )  # fmt: skip
-    tasks: dict[str, int] = {}
+    tasks: dict[str, TaskID] = {}
 
     def update(stage: str, done: int, total: int) -> None:
         if stage not in tasks:
