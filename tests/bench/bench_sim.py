@@ -106,7 +106,8 @@ class NumpyQuad:
         cos_tilt = max(math.cos(x[6]) * math.cos(x[7]), g.min_tilt_cos)
         u1 = float(np.clip(self.m * (GRAVITY_M_S2 - ad) / cos_tilt, 4 * fmin, 4 * fmax))
         e_att = np.array([ph - x[6], th - x[7], (0.0 - psi + math.pi) % (2 * math.pi) - math.pi])
-        self.i_att = np.clip(self.i_att + e_att * dt, -1.0, 1.0)
+        small = np.where(np.abs(e_att) < 0.035, e_att, 0.0)  # integrator zone, as compiled
+        self.i_att = np.clip(self.i_att + small * dt, -1.0, 1.0)
         kp = np.array([g.att_kp, g.att_kp, g.yaw_kp])
         ki = np.array([g.att_ki, g.att_ki, g.yaw_ki])
         rate_cmd = kp * e_att + np.clip(ki * self.i_att, -g.att_i_max_rad_s, g.att_i_max_rad_s)
