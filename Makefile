@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-test
 
-.PHONY: demo test test-all bench lint clean
+.PHONY: demo test test-all bench lint typecheck clean
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,10 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy planner gcs
+
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy planner gcs
 
 clean:
 	rm -rf $(VENV) demo-out .pytest_cache
