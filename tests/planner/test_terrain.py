@@ -30,7 +30,7 @@ def test_sample_matches_raster_at_a_pixel_centre(data_dir: Path) -> None:
     with rasterio.open(path) as src:
         band = src.read(1).astype(float)
         row, col = 90, 120
-        x, y = src.transform * (col + 0.5, row + 0.5)
+        x, y = src.xy(row, col)  # the pixel centre
         from pyproj import Transformer
 
         lon, lat = Transformer.from_crs(src.crs, "EPSG:4326", always_xy=True).transform(x, y)
