@@ -93,7 +93,10 @@ def _solid_for(terrain: Terrain, obstacles_path: str | Path | None, obstacles: A
         obstacles = read_obstacles(obstacles_path, terrain.origin)
     if obstacles is None or not len(obstacles):
         return None
-    return voxelize(terrain, obstacles, voxel_m=0.5, clearance_h_m=0.0, clearance_v_m=0.0)
+    x0, y0, x1, y1 = terrain.bounds
+    inner = (x0 + 0.5, y0 + 0.5, x1 - 0.5, y1 - 0.5)  # whole voxel columns over the DEM
+    return voxelize(terrain, obstacles, voxel_m=0.5, clearance_h_m=0.0, clearance_v_m=0.0,
+                    area_enu=inner)
 
 
 def validate_mission(

@@ -165,6 +165,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="mission file to write (.plan, or .waypoints/.txt for WPL 110)",
     )
     parser.add_argument("--report", type=Path, metavar="PLAN.json", help="JSON plan report")
+    parser.add_argument(
+        "--plot",
+        type=Path,
+        metavar="ROUTE.png",
+        help="route figure (3-D and top view over a hillshade)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -204,4 +210,9 @@ def run(args: argparse.Namespace) -> int:
 
     result = plan_files(request_from_args(args), output=args.output, report=args.report)
     print_summary(result, sys.stdout)
+    if args.plot is not None:
+        from gcs.plots import plot_route
+
+        inputs = result.inputs
+        print(f"  wrote {plot_route(result.route, inputs.terrain, inputs.obstacles, args.plot)}")
     return 0
