@@ -30,7 +30,7 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy planner gcs
 
 typecheck: $(STAMP)
-	$(VENV)/bin/mypy planner gcs
+	$(VENV)/bin/mypy planner gcs sim
 
 clean:
 	rm -rf $(VENV) demo-out .pytest_cache

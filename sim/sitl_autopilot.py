@@ -44,6 +44,10 @@ class Mode:
 
 
 R = mavlink  # short alias for enum constants
+# pymavlink's enums are untyped (Any): the MAV_RESULT values the command handlers return, as int.
+_ACCEPTED = int(R.MAV_RESULT_ACCEPTED)
+_DENIED = int(R.MAV_RESULT_DENIED)
+_UNSUPPORTED = int(R.MAV_RESULT_UNSUPPORTED)
 _FORCE = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (ArduPilot)
 
 
@@ -207,7 +211,7 @@ class Autopilot(FlightExecutor):
         cmd = int(msg.command)
         p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
         p7 = float(msg.z) if msg.get_type() == "COMMAND_INT" else float(msg.param7)
-        handler = {
+        handlers: dict[int, Callable[[list[float], float], int]] = {
             R.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm,
             R.MAV_CMD_DO_SET_MODE: lambda p, _z: self._set_mode(int(p[1])),
             R.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
@@ -222,16 +226,17 @@ class Autopilot(FlightExecutor):
             R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p, _z: self.telemetry.request(
                 [148.0, 0, 0, 0], 0.0
             ),
-        }.get(cmd)
+        }
+        handler = handlers.get(cmd)
         if handler is None:
-            return [self._ack(cmd, R.MAV_RESULT_UNSUPPORTED)]
+            return [self._ack(cmd, _UNSUPPORTED)]
         if any(math.isinf(v) for v in (*p, p7)):
-            return [self._ack(cmd, R.MAV_RESULT_DENIED)]
+            return [self._ack(cmd, _DENIED)]
         try:
             result = handler(p, p7)
         except (ValueError, OverflowError) as exc:  # e.g. NaN where a number is needed
             log.info("command %d refused: %s", cmd, exc)
-            result = R.MAV_RESULT_DENIED
+            result = _DENIED
         return [self._ack(cmd, result)]
 
     def _cmd_arm(self, p: list[float], _z: float) -> int:
@@ -239,13 +244,13 @@ class Autopilot(FlightExecutor):
             return self._arm(force=p[1] == _FORCE)
         if p[0] == 0.0:
             if not self.model.armed:
-                return R.MAV_RESULT_ACCEPTED
+                return _ACCEPTED
             if not self.model.landed and p[1] != _FORCE:
                 self.statustext("Disarm refused: vehicle is flying", R.MAV_SEVERITY_WARNING)
-                return R.MAV_RESULT_DENIED
+                return _DENIED
             self._disarm("disarmed by command")
-            return R.MAV_RESULT_ACCEPTED
-        return R.MAV_RESULT_DENIED
+            return _ACCEPTED
+        return _DENIED
 
     def prearm_failure(self) -> str | None:
         """Why the vehicle may not arm now (None when it may)."""
@@ -271,14 +276,14 @@ class Autopilot(FlightExecutor):
             problem = None
         if problem is not None:
             self.statustext(f"PreArm: {problem}", R.MAV_SEVERITY_CRITICAL)
-            return R.MAV_RESULT_DENIED if problem != "already armed" else R.MAV_RESULT_ACCEPTED
+            return _DENIED if problem != "already armed" else _ACCEPTED
         self.model.arm()
         self.statustext("Arming motors")
         if self.mode == Mode.AUTO:
             self._start_item()
         else:
             self._hold_here()
-        return R.MAV_RESULT_ACCEPTED
+        return _ACCEPTED
 
     def _disarm(self, why: str) -> None:
         self.model.disarm()
@@ -286,27 +291,27 @@ class Autopilot(FlightExecutor):
 
     def _cmd_takeoff(self, _p: list[float], alt_m: float) -> int:
         if self.mode != Mode.GUIDED or not self.model.armed or not math.isfinite(alt_m):
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         if alt_m <= 0.0:
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         pos = np.asarray(self.model.pos_enu, dtype=float)
         self._goto(np.array([pos[0], pos[1], alt_m]))
         self.statustext(f"Takeoff to {alt_m:.1f} m")
-        return R.MAV_RESULT_ACCEPTED
+        return _ACCEPTED
 
     def _cmd_mission_start(self, p: list[float], _z: float) -> int:
         items = self.server.lists[MISSION]
         if len(items) <= 1:
             self.statustext("Mission start refused: no mission", R.MAV_SEVERITY_WARNING)
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 1 else 1
         if first >= len(items):
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         self.current_seq = first
         self.mode = Mode.AUTO
         if self.model.armed:
             self._start_item()
-        return R.MAV_RESULT_ACCEPTED
+        return _ACCEPTED
 
     def _cmd_reposition(self, msg: Any, p: list[float], alt: float) -> int:
         """DO_REPOSITION: fly to a point in GUIDED (param1 speed, x/y or param5/6 lat/lon)."""
@@ -321,40 +326,40 @@ class Autopilot(FlightExecutor):
     def _guided_goto(self, x: int, y: int, alt_m: float, frame: int, *, change_mode: bool) -> int:
         """Fly to lat/lon (x, y: degrees * 1e7) at `alt_m` in MAV_FRAME `frame` in GUIDED."""
         if not self.model.armed or self.model.landed or not math.isfinite(alt_m):
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         if not (-900_000_000 <= x <= 900_000_000 and -1_800_000_000 <= y <= 1_800_000_000):
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         kind = {5: 0, 6: 3, 11: 10}.get(frame, frame)
         target = self.item_enu(
             StoredItem(seq=0, frame=kind, command=16, autocontinue=True, param1=0.0,
                        param2=0.0, param3=0.0, param4=0.0, x=x, y=y, z=alt_m)
         )  # fmt: skip
         if target is None:
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         if self.mode != Mode.GUIDED:
             if not change_mode:
-                return R.MAV_RESULT_DENIED
+                return _DENIED
             self._set_mode(Mode.GUIDED)
         self._goto(target)
-        return R.MAV_RESULT_ACCEPTED
+        return _ACCEPTED
 
     def _cmd_change_speed(self, p: list[float], _z: float) -> int:
         if not math.isfinite(p[1]) or p[1] <= 0.0:
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         self.speed_m_s = p[1]
         if self._target_enu is not None and self.model.armed:
             self._goto(self._target_enu)
-        return R.MAV_RESULT_ACCEPTED
+        return _ACCEPTED
 
     def _set_mode(self, custom_mode: int) -> int:
         if custom_mode not in Mode.ALL:
-            return R.MAV_RESULT_UNSUPPORTED
+            return _UNSUPPORTED
         if custom_mode == self.mode:
-            return R.MAV_RESULT_ACCEPTED
+            return _ACCEPTED
         self.mode = custom_mode
         self.statustext(f"Mode {Mode.NAMES[custom_mode]}")
         if not self.model.armed:
-            return R.MAV_RESULT_ACCEPTED
+            return _ACCEPTED
         if custom_mode == Mode.AUTO:
             self._start_item()
         elif custom_mode == Mode.RTL:
@@ -364,17 +369,17 @@ class Autopilot(FlightExecutor):
             self.model.land()
         else:
             self._hold_here()
-        return R.MAV_RESULT_ACCEPTED
+        return _ACCEPTED
 
     def _set_current(self, seq: int) -> int:
         items = self.server.lists[MISSION]
         if not 1 <= seq < len(items):
-            return R.MAV_RESULT_DENIED
+            return _DENIED
         self.current_seq = seq
         self.telemetry.mission_current_now()
         if self.mode == Mode.AUTO and self.model.armed:
             self._start_item()
-        return R.MAV_RESULT_ACCEPTED
+        return _ACCEPTED
 
     def _mission_changed(self, mission_type: int) -> None:
         if mission_type != MISSION:

@@ -110,11 +110,12 @@ class FlightExecutor:
     def _run_rtl(self) -> None:
         pos = np.asarray(self.model.pos_enu, dtype=float)
         alt = max(self.config.rtl_alt_m, float(pos[2]))
+        target = self._target_enu  # set by the "climb" phase's _goto before "rising"
         if self._rtl_phase == "climb":
             self._goto(np.array([pos[0], pos[1], alt]))
             self._rtl_phase = "rising"
-        elif self._rtl_phase == "rising" and abs(pos[2] - self._target_enu[2]) < 0.5:  # type: ignore[index]
-            self._goto(np.array([0.0, 0.0, self._target_enu[2]]))  # type: ignore[index]
+        elif self._rtl_phase == "rising" and target is not None and abs(pos[2] - target[2]) < 0.5:
+            self._goto(np.array([0.0, 0.0, target[2]]))
             self._rtl_phase = "home"
         elif self._rtl_phase == "home" and math.hypot(pos[0], pos[1]) < self.config.acceptance_m:
             if not self._slow():

@@ -10,6 +10,7 @@ mission-logic tests, fast benchmarks). It is not a substitute for the 6-DoF mode
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -22,18 +23,33 @@ __all__ = ["FlightModel", "KinematicModel"]
 
 @runtime_checkable
 class FlightModel(Protocol):
-    """A position-controlled multirotor with a clock (ENU metres, seconds)."""
+    """A position-controlled multirotor with a clock (ENU metres, seconds).
 
-    t_s: float
-    pos_enu: FloatArray  # (3,)
-    vel_enu: FloatArray  # (3,)
-    euler_rad: FloatArray  # (3,) roll, pitch, yaw (yaw from north, clockwise: NED heading)
-    armed: bool
-    landed: bool
-    energy_used_wh: float
-    battery_pct: float
-    tank_l: float
-    spraying: bool
+    The state is read-only here (properties): the autopilot only reads it and changes it
+    through the methods, so a model may expose it as plain attributes or as properties.
+    """
+
+    @property
+    def t_s(self) -> float: ...
+    @property
+    def pos_enu(self) -> FloatArray: ...  # (3,)
+    @property
+    def vel_enu(self) -> FloatArray: ...  # (3,)
+    # (3,) roll, pitch, yaw (yaw from north, clockwise: NED heading)
+    @property
+    def euler_rad(self) -> FloatArray: ...
+    @property
+    def armed(self) -> bool: ...
+    @property
+    def landed(self) -> bool: ...
+    @property
+    def energy_used_wh(self) -> float: ...
+    @property
+    def battery_pct(self) -> float: ...
+    @property
+    def tank_l(self) -> float: ...
+    @property
+    def spraying(self) -> bool: ...
 
     def arm(self) -> None: ...
     def disarm(self) -> None: ...
@@ -57,7 +73,7 @@ class KinematicModel:
         self,
         *,
         start_enu: FloatArray | None = None,
-        ground_m: object = None,
+        ground_m: Callable[[float, float], float] | None = None,
         capacity_wh: float = 400.0,
         hover_power_w: float = 700.0,
         tank_l: float = 10.0,
@@ -96,7 +112,7 @@ class KinematicModel:
     def ground_at(self, pos: FloatArray) -> float:
         if self._ground is None:
             return 0.0
-        h = float(self._ground(float(pos[0]), float(pos[1])))  # type: ignore[operator]
+        h = float(self._ground(float(pos[0]), float(pos[1])))
         return h if math.isfinite(h) else 0.0
 
     def arm(self) -> None:
