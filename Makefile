@@ -27,7 +27,7 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/mypy planner gcs
+	$(VENV)/bin/mypy planner gcs sim
 
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy planner gcs sim
