@@ -211,3 +211,100 @@ def test_bad_input_is_one_line_exit_2_no_output(
     assert len(lines) == 1 and needle in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
     assert not mission.exists() and not (tmp_path / "r.json").exists()
+
+
+def test_demo_with_a_tank_flies_refill_trips(tmp_path: Path) -> None:
+    proc = gcs("demo", "--out", tmp_path, "--tank", "2", "--no-validate")
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((tmp_path / "plan.json").read_text())
+    assert len(report["sorties"]) >= 4  # 30 plants x 0.25 L with a 2 L tank
+    assert all(s["litres"] <= 2.0 + 1e-9 for s in report["sorties"])
+    assert sum(len(s["targets"]) for s in report["sorties"]) == 30
+    commands = [item.command for item in read_plan(tmp_path / "mission.plan").items]
+    trips = len(report["sorties"])
+    assert commands.count(21) == trips - 1  # land to refill between trips
+    assert commands.count(22) == trips  # and take off again
+
+
+def test_several_drones_get_a_mission_each(planned, tmp_path: Path) -> None:
+    _, _, vineyard = planned
+    out = tmp_path / "m.plan"
+    proc = gcs(
+        "plan",
+        "--dem",
+        vineyard.dem,
+        "--targets",
+        vineyard.targets,
+        "--obstacles",
+        vineyard.obstacles,
+        "--home",
+        vineyard.home_arg,
+        "--drones",
+        "2",
+        "-o",
+        out,
+        "--report",
+        tmp_path / "r.json",
+    )
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert {s["drone"] for s in report["sorties"]} == {1, 2}
+    visited: list[str] = []
+    for k in (1, 2):
+        mission = read_plan(tmp_path / f"m-{k}.plan")
+        assert mission.items[0].command == 22
+        visited += [t for s in report["sorties"] if s["drone"] == k for t in s["targets"]]
+    assert len(visited) == len(set(visited)) == 30
+    assert not out.exists()
+
+
+def test_unreachable_target_is_named(vineyard, tmp_path: Path) -> None:
+    # A courtyard whose walls rise above the 120 m flight ceiling seals one plant in.
+    from planner.targets import read_targets
+
+    targets = read_targets(vineyard.targets)
+    lat, lon = float(targets.lat_deg[7]), float(targets.lon_deg[7])
+    d = 3.0 / 111_000.0
+    ring = [
+        [lon - d, lat - d],
+        [lon + d, lat - d],
+        [lon + d, lat + d],
+        [lon - d, lat + d],
+        [lon - d, lat - d],
+    ]
+    obstacles = tmp_path / "courtyard.geojson"
+    obstacles.write_text(
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "properties": {
+                            "kind": "wall",
+                            "name": "courtyard",
+                            "height_m": 200.0,
+                            "width_m": 0.5,
+                        },
+                        "geometry": {"type": "LineString", "coordinates": ring},
+                    }
+                ],
+            }
+        )
+    )
+    proc = gcs(
+        "plan",
+        "--dem",
+        vineyard.dem,
+        "--targets",
+        vineyard.targets,
+        "--obstacles",
+        obstacles,
+        "--home",
+        vineyard.home_arg,
+        "-o",
+        tmp_path / "m.plan",
+    )
+    assert proc.returncode == 2
+    assert targets.ids[7] in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "m.plan").exists()
