@@ -16,18 +16,18 @@ Every malformed input raises `MissionFileError(path, problem)`.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from gcs.errors import GcsError, MissionError, MissionFileError
 from gcs.mission import MavCmd, MavFrame, Mission, MissionItem
+from planner.atomic import write_text_atomic
+from planner.errors import OutputFileError
 
 __all__ = [
     "plan_to_json",
@@ -64,28 +64,11 @@ WPL_HEADER = "QGC WPL 110"
 
 
 def write_atomic(path: str | os.PathLike[str], text: str, *, newline: str = "\n") -> Path:
-    """Write `text` to `path` through a temporary file in the same folder and os.replace."""
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise MissionFileError(target, f"the folder {folder} does not exist")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    """Write `text` to `path` atomically (planner.atomic); errors name the file."""
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline=newline) as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp_name, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp_name, target)
-    except BaseException as exc:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp_name)
-        if isinstance(exc, OSError):
-            raise MissionFileError(target, f"cannot write the file: {exc.strerror}") from exc
-        raise
-    return target
+        return write_text_atomic(path, text, newline=newline)
+    except OutputFileError as exc:
+        raise MissionFileError(exc.path, exc.problem) from exc
 
 
 def _read_text(path: str | os.PathLike[str]) -> str:

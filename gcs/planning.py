@@ -16,13 +16,13 @@ import numpy as np
 from gcs.mission import Mission
 from gcs.mission_build import MissionLeg, build_coverage_mission, build_mission
 from gcs.mission_io import write_mission
-from planner.atomic import write_text_atomic
-from planner.errors import PlanningError
-from planner.geo import geodetic_to_enu
+from planner.atomic import check_output, write_text_atomic
+from planner.errors import PlanningError, TargetError, TerrainError
+from planner.geo import GeoOrigin, geodetic_to_enu
 from planner.obstacles import Obstacles, read_obstacles
 from planner.route import Route, RouteOptions, RouteSortie, plan_route
 from planner.targets import Targets, TargetSet, locate_targets, read_targets
-from planner.terrain import Terrain, load_dem
+from planner.terrain import Terrain, load_dem, sample_dem
 
 _HOME_OFFSET_M = 5.0
 _AREA_MARGIN_M = 60.0
@@ -109,10 +109,28 @@ def load_inputs(request: PlanRequest) -> PlanInputs:
         raise PlanningError(
             "give either --targets (plants to spray) or --field (a polygon to cover lane by lane)"
         )
+    if request.targets is not None:
+        ground = sample_dem(request.dem, target_set.lat_deg, target_set.lon_deg)
+        outside = [target_set.ids[i] for i in np.nonzero(~np.isfinite(ground))[0]]
+        if outside:
+            shown = ", ".join(outside[:5]) + (
+                f" and {len(outside) - 5} more" if len(outside) > 5 else ""
+            )
+            raise TargetError(
+                f"{request.targets}: targets outside the DEM {request.dem} "
+                f"(or in a nodata hole): {shown}"
+            )
     home = request.home or default_home(target_set)
-    probe = load_dem(request.dem, home_lat_lon=home, area_enu=(-1.0, -1.0, 1.0, 1.0), cell_m=1.0)
-    enu = geodetic_to_enu(probe.origin, target_set.lat_deg, target_set.lon_deg)
-    refill_enu = [geodetic_to_enu(probe.origin, lat, lon)[:2] for lat, lon in request.refill]
+    home_ground = float(sample_dem(request.dem, home[0], home[1]))
+    if not np.isfinite(home_ground):
+        which = "home" if request.home else "the default home (5 m south of the targets)"
+        raise TerrainError(
+            f"{request.dem}: no elevation at {which} {home[0]:.6f}, "
+            f"{home[1]:.6f}: give --home LAT,LON inside the DEM"
+        )
+    origin = GeoOrigin(lat_deg=home[0], lon_deg=home[1], alt_m=home_ground)
+    enu = geodetic_to_enu(origin, target_set.lat_deg, target_set.lon_deg)
+    refill_enu = [geodetic_to_enu(origin, lat, lon)[:2] for lat, lon in request.refill]
     pts = np.vstack([enu[:, :2], np.zeros((1, 2)), *[r[None] for r in refill_enu]])
     lo = pts.min(axis=0) - _AREA_MARGIN_M
     hi = pts.max(axis=0) + _AREA_MARGIN_M
@@ -293,13 +311,23 @@ def plan_files(request: PlanRequest, *, output: Path, report: Path | None = None
     """Plan and write the mission file(s) (mission-K.plan per drone when K > 1) and report."""
     if output.suffix.lower() not in (".plan", ".waypoints", ".txt"):
         raise PlanningError(f"{output}: mission file must end in .plan, .waypoints or .txt")
+    for path in (*mission_paths(output, max(1, request.drones)), report):
+        if path is not None:
+            check_output(path)
     result = plan(request)
     paths = mission_paths(output, len(result.missions))
-    for mission, path in zip(result.missions, paths, strict=True):
-        write_mission(mission, path)
     data = plan_report(result.route, result.missions, result.inputs, paths)
-    if report is not None:
-        write_text_atomic(report, json.dumps(data, indent=2) + "\n")
+    written: list[Path] = []
+    try:
+        for mission, path in zip(result.missions, paths, strict=True):
+            write_mission(mission, path)
+            written.append(path)
+        if report is not None:
+            write_text_atomic(report, json.dumps(data, indent=2) + "\n")
+    except BaseException:
+        for path in written:  # all or nothing: no mission without its siblings and report
+            path.unlink(missing_ok=True)
+        raise
     return PlanResult(
         inputs=result.inputs,
         route=result.route,

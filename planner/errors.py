@@ -43,3 +43,12 @@ class PathError(PlanningError):
 
 class UnreachableTargetError(PathError):
     """No collision-free path reaches a target."""
+
+
+class OutputFileError(PlanningError):
+    """An output file cannot be written where it was asked for."""
+
+    def __init__(self, path: object, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")

@@ -8,6 +8,7 @@ walls default to typical heights; a building needs its height.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,8 @@ import numpy.typing as npt
 from planner.errors import ObstacleError
 from planner.geo import FloatArray, GeoOrigin, geodetic_to_enu
 from planner.geojson import feature_label, iter_parts, load_features, to_lon_lat
+
+log = logging.getLogger(__name__)
 
 KINDS = ("row", "building", "tree", "pole", "wall", "other")
 DEFAULT_HEIGHT_M = {"row": 1.8, "tree": 6.0, "pole": 2.5, "wall": 2.0}
@@ -191,6 +194,7 @@ def read_obstacles(
         raw_kind = str(props.get("kind", props.get("type", "other"))).lower()
         kind = _KIND_ALIASES.get(raw_kind, raw_kind)
         if kind not in KINDS:
+            log.warning("%s: %s has unknown kind %r: treated as 'other'", file, label, raw_kind)
             kind = "other"
         fallback = DEFAULT_HEIGHT_M.get(kind, default_height_m)
         height = _number(props, ("height_m", "height"), fallback, label, file)

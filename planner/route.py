@@ -21,13 +21,14 @@ from planner.errors import CapacityError, PathError, PlanningError, UnreachableT
 from planner.geo import FloatArray, GeoOrigin
 from planner.leg_costs import leg_cost_matrix
 from planner.obstacles import Obstacles
-from planner.paths import flyable_path
+from planner.paths import flyable_path, polyline_length
 from planner.sorties import SortieProblem, solve_sorties
 from planner.targets import Targets
 from planner.terrain import Terrain
 from planner.voxels import VoxelGrid, voxelize
 
 CLIMB_RATE_M_S = 1.5
+DETOUR_FRACTION = 1e-3  # a leg counts as detoured when it is 0.1 % longer than straight
 _GRID_MARGIN_M = 12.0
 
 
@@ -273,7 +274,9 @@ def plan_route(
                 clearance_m=options.clearance_m,
                 max_segment_m=options.max_segment_m,
             )
-            legs.append(Leg(start=names[a], end=names[b], path_enu=path, detoured=len(raw) > 2))
+            straight = float(np.linalg.norm(nodes[b] - nodes[a]))
+            bent = len(raw) > 2 and polyline_length(raw) > straight * (1 + DETOUR_FRACTION)
+            legs.append(Leg(start=names[a], end=names[b], path_enu=path, detoured=bent))
         trips[sortie.drone] = trips.get(sortie.drone, 0) + 1
         length = sum(leg.length_m for leg in legs)
         climb = 2.0 * options.spray_height_m / CLIMB_RATE_M_S

@@ -142,6 +142,13 @@ def _read_csv(file: Path, crs: str | None) -> TargetSet:
     ids: list[str] = []
     for k, row in enumerate(body):
         line = k + 2
+        cells = len(row)
+        while cells > len(header) and not row[cells - 1].strip():
+            cells -= 1  # trailing empty cells, as spreadsheets write them
+        if cells != len(header):
+            raise InputFileError(
+                file, f"data row {k + 1} has {cells} cells but the header has {len(header)}"
+            )
         ids.append(row[id_c].strip() if id_c is not None and id_c < len(row) else str(k + 1))
         try:
             a[k] = float(row[c1])

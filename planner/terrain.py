@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -194,30 +196,36 @@ def _bilinear_pixels(data: FloatArray, col: FloatArray, row: FloatArray) -> Floa
     return np.where(inside, z, np.nan)
 
 
-def load_dem(
-    path: str | Path,
-    *,
-    home_lat_lon: tuple[float, float] | None = None,
-    area_enu: tuple[float, float, float, float] | None = None,
-    cell_m: float | None = None,
-    z_unit: str = "auto",
-    max_fill_cells: int = 64,
-    max_cells: int = 4_000_000,
-) -> Terrain:
-    """Read a DEM GeoTIFF (any CRS) and resample it onto an ENU grid anchored at home.
+@dataclass(frozen=True, slots=True)
+class _Raster:
+    """A DEM band in metres (NaN for nodata, small holes filled) with its georeferencing."""
 
-    home_lat_lon: the ENU origin (default: the DEM centre); its ground height becomes origin.alt_m.
-    area_enu: (xmin, ymin, xmax, ymax) to keep (default: the largest ENU rectangle inside the DEM).
-    cell_m: grid spacing (default: the DEM's ground resolution). z_unit: "auto", "m", "ft", "us-ft".
-    Small nodata holes (<= max_fill_cells) are filled; larger ones stay NaN.
-    """
+    values: FloatArray
+    transform: Any
+    crs: Any
+
+
+def _apply(aff: Any, cols: npt.ArrayLike, rows: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    c = np.asarray(cols, dtype=np.float64)
+    r = np.asarray(rows, dtype=np.float64)
+    return (aff.a * c + aff.b * r + aff.c, aff.d * c + aff.e * r + aff.f)
+
+
+def _read_raster(path: Path, z_unit: str, max_fill_cells: int) -> _Raster:
+    if not path.exists():
+        raise InputFileError(path, "no such file")
+    st = path.stat()
+    return _read_raster_cached(str(path.resolve()), st.st_mtime_ns, st.st_size, z_unit,
+                               max_fill_cells)
+
+
+@lru_cache(maxsize=4)
+def _read_raster_cached(path_s: str, _mtime_ns: int, _size: int, z_unit: str,
+                        max_fill_cells: int) -> _Raster:
     import rasterio
-    from pyproj import Transformer
     from rasterio.errors import RasterioError
 
-    dem_path = Path(path)
-    if not dem_path.exists():
-        raise InputFileError(dem_path, "no such file")
+    dem_path = Path(path_s)
     try:
         with rasterio.open(dem_path) as src:
             if src.crs is None:
@@ -240,20 +248,60 @@ def load_dem(
         raise InputFileError(dem_path, "raster has no valid elevation at all")
     values = values * _z_factor(z_unit, band_unit, crs_unit, dem_path)
     values = _fill_small_holes(values, max_fill_cells)
+    values.setflags(write=False)
+    return _Raster(values=values, transform=transform, crs=crs)
 
-    to_dem = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
-    to_wgs = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
-    inverse = ~transform
 
-    def apply(aff: Any, cols: FloatArray, rows: FloatArray) -> tuple[FloatArray, FloatArray]:
-        cols = np.asarray(cols, dtype=np.float64)
-        rows = np.asarray(rows, dtype=np.float64)
-        return (aff.a * cols + aff.b * rows + aff.c, aff.d * cols + aff.e * rows + aff.f)
+def _sampler(raster: _Raster) -> Callable[[FloatArray, FloatArray], FloatArray]:
+    from pyproj import Transformer
+
+    to_dem = Transformer.from_crs("EPSG:4326", raster.crs, always_xy=True)
+    inverse = ~raster.transform
 
     def sample(lon: FloatArray, lat: FloatArray) -> FloatArray:
         x, y = to_dem.transform(lon, lat)
-        col, row = apply(inverse, np.asarray(x), np.asarray(y))
-        return _bilinear_pixels(values, np.asarray(col) - 0.5, np.asarray(row) - 0.5)
+        col, row = _apply(inverse, np.asarray(x), np.asarray(y))
+        return _bilinear_pixels(raster.values, np.asarray(col) - 0.5, np.asarray(row) - 0.5)
+
+    return sample
+
+
+def sample_dem(
+    path: str | Path, lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, *, z_unit: str = "auto"
+) -> FloatArray:
+    """DEM height (m, AMSL) at WGS84 points, bilinear; NaN outside the DEM or in holes."""
+    raster = _read_raster(Path(path), z_unit, 64)
+    lat = np.asarray(lat_deg, dtype=np.float64)
+    lon = np.asarray(lon_deg, dtype=np.float64)
+    return _sampler(raster)(lon.ravel(), lat.ravel()).reshape(lat.shape)
+
+
+def load_dem(
+    path: str | Path,
+    *,
+    home_lat_lon: tuple[float, float] | None = None,
+    area_enu: tuple[float, float, float, float] | None = None,
+    cell_m: float | None = None,
+    z_unit: str = "auto",
+    max_fill_cells: int = 64,
+    max_cells: int = 4_000_000,
+) -> Terrain:
+    """Read a DEM GeoTIFF (any CRS) and resample it onto an ENU grid anchored at home.
+
+    home_lat_lon: the ENU origin (default: the DEM centre); its ground height becomes origin.alt_m.
+    area_enu: (xmin, ymin, xmax, ymax) to keep (default: the largest ENU rectangle inside the DEM).
+    cell_m: grid spacing (default: the DEM's ground resolution). z_unit: "auto", "m", "ft", "us-ft".
+    Small nodata holes (<= max_fill_cells) are filled; larger ones stay NaN. The raster read is
+    cached by path and modification time, so loading the same DEM again costs no I/O.
+    """
+    from pyproj import Transformer
+
+    dem_path = Path(path)
+    raster = _read_raster(dem_path, z_unit, max_fill_cells)
+    values, transform, crs = raster.values, raster.transform, raster.crs
+    to_wgs = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    sample = _sampler(raster)
+    apply = _apply
 
     nrows, ncols = values.shape
     if home_lat_lon is None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,12 +19,14 @@ import numpy as np
 from pyproj import Transformer
 
 from planner.atomic import atomic_path
+from planner.errors import OutputFileError, PlanningError
 from planner.geo import FloatArray
 
 CRS_EPSG = 32632
 SITE_LAT_DEG = 44.6000
 SITE_LON_DEG = 7.9000
 DEM_CELL_M = 0.5
+DEMO_DOSE_L = 0.25
 _MARGIN_M = 15.0
 
 
@@ -43,6 +46,13 @@ class ScenarioFiles:
     def home_arg(self) -> str:
         """`--home` value for the CLI."""
         return f"{self.home_lat_deg:.8f},{self.home_lon_deg:.8f}"
+
+
+def _make_folder(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputFileError(out, f"cannot create the folder: {exc.strerror}") from exc
 
 
 def _site_utm() -> tuple[float, float]:
@@ -130,11 +140,16 @@ def write_vineyard(
     row_spacing_m: float = 3.0,
     plant_spacing_m: float = 1.0,
     canopy_m: float = 1.8,
-    dose_l: float = 0.25,
+    dose_l: float = DEMO_DOSE_L,
 ) -> ScenarioFiles:
     """Write the Section V-B vineyard: dem.tif, rows.geojson (rows, two trees and a shed) and
     targets.csv (n_targets plants picked at random with seed). Returns the paths and home."""
+    rows = math.floor(size_m / row_spacing_m + 1e-9) + 1
+    per_row = math.floor(size_m / plant_spacing_m + 1e-9) + 1
+    if not 1 <= n_targets <= rows * per_row:
+        raise PlanningError(f"number of targets must be 1..{rows * per_row}, got {n_targets}")
     out = Path(out_dir)
+    _make_folder(out)
     west0, south0 = _site_utm()
     size_px = int(round((size_m + 2 * _MARGIN_M) / DEM_CELL_M)) + 1
     local = -_MARGIN_M + DEM_CELL_M * np.arange(size_px)
@@ -177,8 +192,6 @@ def write_vineyard(
     _write_geojson(out / "rows.geojson", features)
 
     plants = [(r, p, x, y) for r, y in enumerate(rows_y) for p, x in enumerate(plants_x)]
-    if not 1 <= n_targets <= len(plants):
-        raise ValueError(f"n_targets must be 1..{len(plants)}, got {n_targets}")
     picked = sorted(rng.choice(len(plants), size=n_targets, replace=False))
     east = np.array([west0 + plants[i][2] for i in picked])
     nrth = np.array([south0 + plants[i][3] for i in picked])
@@ -208,6 +221,7 @@ def write_grid_field(
     """Write the Section V-A grid field: a gentle slope (dem.tif), the field boundary
     (field.geojson) and a wall across the middle (wall.geojson); targets.csv holds the corners."""
     out = Path(out_dir)
+    _make_folder(out)
     west0, south0 = _site_utm()
     west0 += 200.0
     nx = int(round((width_m + 2 * _MARGIN_M) / DEM_CELL_M)) + 1

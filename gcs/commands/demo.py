@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from gcs.commands.plan import at_least_one, positive
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     parser = subparsers.add_parser(
@@ -26,14 +28,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     parser.add_argument(
         "--targets",
-        type=int,
+        type=at_least_one,
         default=30,
         metavar="N",
         help="plants to treat, picked at random (default 30)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the vineyard and solvers")
-    parser.add_argument("--tank", type=float, metavar="L", help="tank capacity: refill trips")
-    parser.add_argument("--drones", type=int, default=1, metavar="K")
+    parser.add_argument("--tank", type=positive, metavar="L", help="tank capacity: refill trips")
+    parser.add_argument(
+        "--drones",
+        type=at_least_one,
+        default=1,
+        metavar="K",
+        help="number of drones sharing the vineyard",
+    )
     parser.add_argument("--no-validate", action="store_true", help="skip the simulated flight")
     parser.set_defaults(func=run)
 
@@ -41,7 +49,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def run(args: argparse.Namespace) -> int:
     from gcs.planning import PlanRequest, plan_files, print_summary
     from gcs.plots import plot_route
-    from planner.vineyard import write_vineyard
+    from planner.errors import CapacityError
+    from planner.vineyard import DEMO_DOSE_L, write_vineyard
+
+    if args.tank is not None and args.tank < DEMO_DOSE_L:
+        raise CapacityError(
+            f"--tank {args.tank} L is below the dose of one plant "
+            f"({DEMO_DOSE_L} L): no plant could be sprayed"
+        )
 
     t0 = time.perf_counter()
     out: Path = args.out
@@ -72,6 +87,18 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_validate and importlib.util.find_spec("gcs.validate") is not None:
         from gcs.validate import validate_demo
 
-        status = validate_demo(result, out, sys.stdout)
+        flights = validate_demo(result, out)
+        for flight in flights:
+            check, r = flight.result, flight.result.report
+            who = "" if len(flights) == 1 else f" drone {flight.drone}"
+            print(
+                f"  validation{who}: {'passed' if check.passed else 'FAILED'} "
+                f"({r['exit_status']}, {r['waypoints_reached']}/{r['waypoints_total']} "
+                f"waypoints, max cross-track {r['max_cross_track_m']} m, "
+                f"x{r['real_time_factor']} real time); wrote {flight.report_path}"
+            )
+            for problem in check.problems:
+                print(f"    - {problem}")
+        status = 0 if all(f.result.passed for f in flights) else 1
     print(f"demo done in {time.perf_counter() - t0:.1f} s; outputs in {out}/")
     return status

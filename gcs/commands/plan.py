@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,14 +26,24 @@ def parse_lat_lon(text: str) -> tuple[float, float]:
 
 def positive(text: str) -> float:
     value = float(text)
-    if not value > 0:
+    if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def at_least_one(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from exc
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
     return value
 
 
 def non_negative(text: str) -> float:
     value = float(text)
-    if not value >= 0:
+    if not (value >= 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
     return value
 
@@ -83,7 +94,9 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="L",
         help="litres per plant when the targets file gives none (default 0.25)",
     )
-    parser.add_argument("--drones", type=int, default=1, metavar="K", help="number of drones")
+    parser.add_argument(
+        "--drones", type=at_least_one, default=1, metavar="K", help="number of drones"
+    )
     parser.add_argument(
         "--objective",
         choices=("distance", "makespan"),

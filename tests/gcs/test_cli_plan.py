@@ -189,7 +189,7 @@ def test_bad_input_is_one_line_exit_2_no_output(
                 }
             )
         )
-    mission = tmp_path / "out" / "m.plan"
+    mission = tmp_path / "m.plan"
     proc = gcs(
         "plan",
         "--dem",
@@ -308,3 +308,57 @@ def test_unreachable_target_is_named(vineyard, tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert targets.ids[7] in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "m.plan").exists()
+
+
+@pytest.mark.parametrize("case", ["file_as_folder", "folder", "fifo", "missing_folder"])
+def test_bad_report_path_is_refused_before_planning(vineyard, tmp_path: Path, case: str) -> None:
+    import os
+
+    report: Path = {
+        "file_as_folder": tmp_path / "m.plan.txt" / "r.json",
+        "folder": tmp_path,
+        "fifo": tmp_path / "fifo.json",
+        "missing_folder": tmp_path / "nodir" / "r.json",
+    }[case]
+    (tmp_path / "m.plan.txt").write_text("x")
+    if case == "fifo":
+        os.mkfifo(report)
+    out = tmp_path / "m.plan"
+    proc = gcs(
+        "plan",
+        "--dem",
+        vineyard.dem,
+        "--targets",
+        vineyard.targets,
+        "--home",
+        vineyard.home_arg,
+        "--drones",
+        "2",
+        "-o",
+        out,
+        "--report",
+        report,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert str(report) in proc.stderr or str(report.parent) in proc.stderr
+    assert not list(tmp_path.glob("m*.plan")) and not (tmp_path / "nodir").exists()
+    if case == "fifo":
+        assert report.is_fifo()  # not replaced by a regular file
+
+
+def test_target_outside_the_dem_is_named_without_home(vineyard, tmp_path: Path) -> None:
+    targets = tmp_path / "t.csv"
+    rows = vineyard.targets.read_text().splitlines()
+    targets.write_text("\n".join([*rows, "FAR,44.7,7.9,0.2"]) + "\n")
+    proc = gcs("plan", "--dem", vineyard.dem, "--targets", targets, "-o", tmp_path / "m.plan")
+    assert proc.returncode == 2
+    assert "outside the DEM" in proc.stderr and "FAR" in proc.stderr
+
+
+def test_ragged_csv_row_is_refused(vineyard, tmp_path: Path) -> None:
+    targets = tmp_path / "t.csv"
+    targets.write_text("id,lat,lon\na,44.6,7.9,0.2,extra\n")
+    proc = gcs("plan", "--dem", vineyard.dem, "--targets", targets, "-o", tmp_path / "m.plan")
+    assert proc.returncode == 2
+    assert "data row 1 has 5 cells but the header has 3" in proc.stderr

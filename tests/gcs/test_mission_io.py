@@ -600,7 +600,7 @@ def test_mavsdk_importer_agrees_on_samples(mavsdk_mission_raw, tmp_path: Path) -
 
 def test_write_over_a_folder(tmp_path: Path) -> None:
     (tmp_path / "m.plan").mkdir()
-    with pytest.raises(MissionFileError, match="cannot write"):
+    with pytest.raises(MissionFileError, match="is a folder"):
         write_plan(spray_mission(), tmp_path / "m.plan")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan"]
 
