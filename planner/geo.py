@@ -14,7 +14,7 @@ from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
-from pyproj import CRS, Transformer
+from pyproj import Transformer
 
 from planner.errors import PlanningError
 
@@ -96,10 +96,3 @@ def enu_to_ned(enu: npt.ArrayLike) -> FloatArray:
 def ned_to_enu(ned: npt.ArrayLike) -> FloatArray:
     """NED (..., 3) -> ENU (..., 3); the same swap, its own inverse."""
     return enu_to_ned(ned)
-
-
-def utm_crs_for(lat_deg: float, lon_deg: float) -> CRS:
-    """The WGS84 UTM zone CRS containing a point (for exports and metric reprojection)."""
-    zone = int((lon_deg + 180.0) // 6.0) % 60 + 1
-    epsg = (32600 if lat_deg >= 0.0 else 32700) + zone
-    return CRS.from_epsg(epsg)

@@ -27,7 +27,7 @@ from numba import njit
 
 from planner.errors import PathError
 from planner.geo import FloatArray
-from planner.los import segment_free, segments_free_pairs
+from planner.los import axis_start, segment_free, segments_free_pairs
 from planner.paths import attach_ends, drop_collinear, polyline_length, string_pull
 from planner.search import search
 from planner.search_kernels import Workspace
@@ -60,21 +60,7 @@ def plane_path(floor_k: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     tdelta = np.full(2, np.inf)
     dual = np.zeros(2, np.int64)
     for a in range(2):
-        if abs(d[a]) < 1e-12:
-            base = np.floor(p[a] + 0.5)
-            idx[a] = np.int64(base)
-            frac = p[a] + 0.5 - base
-            if frac < eps:
-                idx[a] -= 1
-                dual[a] = 1
-            elif frac > 1.0 - eps:
-                dual[a] = 1
-        else:
-            s = 1 if d[a] > 0 else -1
-            step[a] = s
-            idx[a] = np.int64(np.floor(p[a] - s * eps + 0.5))
-            tmax[a] = (idx[a] + 0.5 * s - p[a]) / d[a]
-            tdelta[a] = 1.0 / abs(d[a])
+        idx[a], step[a], tmax[a], tdelta[a], dual[a] = axis_start(p[a], d[a], eps)
     t_in = 0.0
     while True:
         t = min(tmax[0], tmax[1])

@@ -11,6 +11,8 @@ index coordinates, so voxel centres sit on integers. Three kernels:
   is checked.
 * `segment_free(occ, p, q)`: the same for float end points (index coordinates), with ties
   resolved conservatively within a tiny tolerance. Used to re-attach exact target positions.
+  It shares its per-axis set-up (`axis_start`, also used by planner.leg_costs.plane_path) and
+  the edge/corner rule (`beyond_blocked`) with the integer kernel.
 * `los_bresenham(occ, a, b)`: the paper's two-projection Bresenham (a 3-D Bresenham line with one
   voxel per step of the driving axis). Fast but NOT conservative: a diagonal step between two
   voxels that share only an edge skips the voxels on either side of that edge.
@@ -31,6 +33,60 @@ def blocked(occ: np.ndarray, x: int, y: int, z: int) -> bool:
     if x < 0 or y < 0 or z < 0 or x >= nx or y >= ny or z >= nz:
         return True
     return bool(occ[x, y, z])
+
+
+@njit(cache=True, inline="always")
+def axis_start(p: float, d: float, eps: float) -> tuple[int, int, float, float, int]:
+    """Float traversal state of one axis for a segment from p (index coordinate) along d:
+    (voxel, step, t of its first boundary crossing, t between crossings, dual). A moving axis
+    starts in the voxel just behind p along the direction of travel; a still one (|d| < 1e-12)
+    in p's voxel with dual = 1 when p lies within eps of a face plane (the voxel below it is
+    returned: both sides of that plane are touched)."""
+    if abs(d) < 1e-12:
+        base = np.floor(p + 0.5)
+        frac = p + 0.5 - base
+        if frac < eps:
+            return int(base) - 1, 0, np.inf, np.inf, 1
+        return int(base), 0, np.inf, np.inf, 1 if frac > 1.0 - eps else 0
+    s = 1 if d > 0 else -1
+    i = int(np.floor(p - s * eps + 0.5))
+    return i, s, (i + 0.5 * s - p) / d, 1.0 / abs(d), 0
+
+
+@njit(cache=True, inline="always")
+def beyond_blocked(
+    occ: np.ndarray,
+    x: int,
+    y: int,
+    z: int,
+    sx: int,
+    sy: int,
+    sz: int,
+    tied: int,
+    dual: int,
+    first: int,
+) -> bool:
+    """The edge/corner rule shared by the supercover kernels. ``tied`` and ``dual`` are axis bit
+    masks (1 = x, 2 = y, 4 = z). True when a voxel offset by (sx, sy, sz) along a subset of the
+    ``tied`` axes (the axes crossed at the same point: one for a face, two for an edge, three
+    for a corner), and by +1 along any subset of the ``dual`` axes (still axes lying on a face
+    plane), is blocked. Subsets are numbered ``first``..7: 1 skips the current voxel, 0
+    includes it."""
+    for sub in range(first, 8):
+        if sub & ~tied:
+            continue
+        ox = sub & 1
+        oy = (sub >> 1) & 1
+        oz = (sub >> 2) & 1
+        for dsub in range(8):
+            if dsub & ~dual:
+                continue
+            ex = dsub & 1
+            ey = (dsub >> 1) & 1
+            ez = (dsub >> 2) & 1
+            if blocked(occ, x + sx * ox + ex, y + sy * oy + ey, z + sz * oz + ez):
+                return True
+    return False
 
 
 @njit(cache=True)
@@ -79,15 +135,8 @@ def los_supercover(occ: np.ndarray, ax: int, ay: int, az: int, bx: int, by: int,
         if mx + my + mz == 1:  # a face crossing (the common case): one new voxel
             if blocked(occ, x + sx * mx, y + sy * my, z + sz * mz):
                 return False
-        else:  # an edge or a corner: every voxel sharing it, beyond the current one
-            for sub in range(1, 8):
-                ox = sub & 1
-                oy = (sub >> 1) & 1
-                oz = (sub >> 2) & 1
-                if (ox and not mx) or (oy and not my) or (oz and not mz):
-                    continue
-                if blocked(occ, x + sx * ox, y + sy * oy, z + sz * oz):
-                    return False
+        elif beyond_blocked(occ, x, y, z, sx, sy, sz, mx | my << 1 | mz << 2, 0, 1):
+            return False  # an edge or a corner: every voxel sharing it, beyond the current one
         x += sx * mx
         y += sy * my
         z += sz * mz
@@ -168,90 +217,37 @@ def segment_free(
     A voxel counts as touched when the segment comes within `eps` (1e-7 voxel) of its box.
     """
     eps = 1e-7
-    p = (px, py, pz)
-    q = (qx, qy, qz)
-    idx = np.zeros(3, np.int64)
-    step = np.zeros(3, np.int64)
-    tmax = np.full(3, np.inf)
-    tdelta = np.full(3, np.inf)
-    dual = np.zeros(3, np.int64)  # 1: a still axis lying on a face plane -> check both sides
-    for a in range(3):
-        d = q[a] - p[a]
-        if abs(d) < 1e-12:
-            base = np.floor(p[a] + 0.5)
-            idx[a] = np.int64(base)
-            frac = p[a] + 0.5 - base
-            if frac < eps:
-                idx[a] -= 1
-                dual[a] = 1
-            elif frac > 1.0 - eps:
-                dual[a] = 1
-            step[a] = 0
-        else:
-            s = 1 if d > 0 else -1
-            step[a] = s
-            # The voxel holding the point just behind p along the direction of travel.
-            idx[a] = np.int64(np.floor(p[a] - s * eps + 0.5))
-            boundary = idx[a] + 0.5 * s
-            tmax[a] = (boundary - p[a]) / d
-            tdelta[a] = 1.0 / abs(d)
+    ix, sx, tx, dtx, ux = axis_start(px, qx - px, eps)
+    iy, sy, ty, dty, uy = axis_start(py, qy - py, eps)
+    iz, sz, tz, dtz, uz = axis_start(pz, qz - pz, eps)
+    dual = ux | uy << 1 | uz << 2  # still axes on a face plane: check both sides
     teps = 1e-9
-    sub_max = 8
+    if beyond_blocked(occ, ix, iy, iz, 0, 0, 0, 0, dual, 0):  # the start voxel(s)
+        return False
     while True:
-        # Check the voxels at the current position, expanding the still axes on a face.
-        for sub in range(sub_max):
-            ox = sub & 1
-            oy = (sub >> 1) & 1
-            oz = (sub >> 2) & 1
-            if (ox and not dual[0]) or (oy and not dual[1]) or (oz and not dual[2]):
-                continue
-            if blocked(occ, idx[0] + ox, idx[1] + oy, idx[2] + oz):
-                return False
-        t = min(tmax[0], min(tmax[1], tmax[2]))
+        t = min(tx, min(ty, tz))
         if t > 1.0 + teps:
             break
-        tied = np.zeros(3, np.int64)
-        for a in range(3):
-            if tmax[a] <= t + teps:
-                tied[a] = 1
-        # Voxels beyond each subset of the tied crossings (edges and corners).
-        for sub in range(1, 8):
-            ox = sub & 1
-            oy = (sub >> 1) & 1
-            oz = (sub >> 2) & 1
-            if (ox and not tied[0]) or (oy and not tied[1]) or (oz and not tied[2]):
-                continue
-            for dsub in range(8):
-                ex = dsub & 1
-                ey = (dsub >> 1) & 1
-                ez = (dsub >> 2) & 1
-                if (ex and not dual[0]) or (ey and not dual[1]) or (ez and not dual[2]):
-                    continue
-                if blocked(
-                    occ,
-                    idx[0] + step[0] * ox + ex,
-                    idx[1] + step[1] * oy + ey,
-                    idx[2] + step[2] * oz + ez,
-                ):
-                    return False
-        for a in range(3):
-            if tied[a]:
-                idx[a] += step[a]
-                tmax[a] += tdelta[a]
+        mx = 1 if tx <= t + teps else 0
+        my = 1 if ty <= t + teps else 0
+        mz = 1 if tz <= t + teps else 0
+        if dual == 0 and mx + my + mz == 1:  # a face crossing (the common case): one voxel
+            if blocked(occ, ix + sx * mx, iy + sy * my, iz + sz * mz):
+                return False
+        # else the voxels beyond each subset of the tied crossings (edges and corners), which
+        # include the next current voxel(s)
+        elif beyond_blocked(occ, ix, iy, iz, sx, sy, sz, mx | my << 1 | mz << 2, dual, 1):
+            return False
+        if mx:
+            ix += sx
+            tx += dtx
+        if my:
+            iy += sy
+            ty += dty
+        if mz:
+            iz += sz
+            tz += dtz
     return True
-
-
-@njit(cache=True)
-def los_pairs(occ: np.ndarray, idx: np.ndarray, pairs: np.ndarray) -> np.ndarray:
-    """Supercover line of sight for many pairs: idx (n, 3) voxels, pairs (m, 2) -> (m,) bool."""
-    out = np.zeros(pairs.shape[0], np.bool_)
-    for r in range(pairs.shape[0]):
-        i = pairs[r, 0]
-        j = pairs[r, 1]
-        out[r] = los_supercover(
-            occ, idx[i, 0], idx[i, 1], idx[i, 2], idx[j, 0], idx[j, 1], idx[j, 2]
-        )
-    return out
 
 
 @njit(cache=True)

@@ -17,6 +17,9 @@ Model and assumptions (what a field operator should know):
   search (warm-started from the split) is a further candidate; the best plan wins.
 - With one drone and no tank or battery limit the plan is exactly ``tsp.solve`` over home and
   the targets (other depots unused).
+- Drones are numbered 0..K-1. A drone is never sent out empty: with fewer trips than drones
+  (say 3 drones for 2 targets) the extra drones stay idle and have no sortie; the flying ones
+  are always drones 0..m-1 (``SortiePlan.drones_flying`` = m).
 """
 
 from __future__ import annotations
@@ -46,7 +49,9 @@ OBJECTIVES = ("distance", "makespan")
 class SortieProblem:
     """``cost_m`` (d + n, d + n) travel metres, depots first (0 = home); ``demand_l`` (n,)
     litres per target; ``service_s`` scalar or (n,) seconds per target. ``tank_l`` and
-    ``max_sortie_s`` None mean unlimited."""
+    ``max_sortie_s`` None mean unlimited. ``target_ids`` (n,) optional names of the targets
+    (e.g. ``Targets.ids``), used in every message naming a target; without them targets are
+    named by their position 0..n-1. Drones are numbered 0..n_drones-1."""
 
     cost_m: FloatArray
     demand_l: FloatArray
@@ -58,6 +63,7 @@ class SortieProblem:
     n_drones: int = 1
     objective: str = "distance"
     tsp_method: str = "auto"  # planner.tsp method for the giant tour and each sortie's order
+    target_ids: tuple[str, ...] | None = None
     service_arr: FloatArray = field(init=False, repr=False)
     search_cost: FloatArray = field(init=False, repr=False)  # inf -> a finite penalty
 
@@ -71,6 +77,7 @@ class SortieProblem:
             service_s=self.service_s,
             max_sortie_s=self.max_sortie_s,
             n_drones=self.n_drones,
+            target_ids=None if self.target_ids is None else tuple(self.target_ids),
         )
         if self.objective not in OBJECTIVES:
             raise CapacityError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
@@ -78,6 +85,8 @@ class SortieProblem:
             raise TourError(
                 f"unknown TSP method {self.tsp_method!r}; use one of {', '.join(tsp.METHODS)}"
             )
+        if self.target_ids is not None:
+            object.__setattr__(self, "target_ids", tuple(str(t) for t in self.target_ids))
         object.__setattr__(self, "cost_m", cost)
         object.__setattr__(self, "demand_l", demand)
         object.__setattr__(self, "service_arr", service)
@@ -113,7 +122,12 @@ class Sortie:
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SortiePlan:
     """All sorties (per drone in flying order); total ``length_m``; ``makespan_s`` the longest
-    drone working time; the ``solver`` that made it."""
+    drone working time; the ``solver`` that made it.
+
+    Only drones that fly have sorties, and they are the first ones: with m flying drones the
+    sorties use drone numbers 0..m-1 exactly, and drones m..K-1 of the problem stay idle (no
+    sortie at all; this happens when there are fewer trips than drones, e.g. 3 drones for 2
+    targets)."""
 
     sorties: tuple[Sortie, ...]
     length_m: float
@@ -123,6 +137,14 @@ class SortiePlan:
     def __post_init__(self) -> None:
         if not math.isfinite(self.length_m) or not math.isfinite(self.makespan_s):
             raise CapacityError("sortie plan length and makespan must be finite")
+        flying = sorted({s.drone for s in self.sorties})
+        if flying != list(range(len(flying))):
+            raise CapacityError(f"flying drones must be numbered 0..m-1, got {flying}")
+
+    @property
+    def drones_flying(self) -> int:
+        """How many drones have at least one sortie (they are drones 0..drones_flying-1)."""
+        return len({s.drone for s in self.sorties})
 
     def drone_sorties(self, drone: int) -> tuple[Sortie, ...]:
         """The sorties of one drone, in flying order."""
@@ -337,9 +359,11 @@ def _block_time(problem: SortieProblem, block: list[Trip]) -> float:
 
 
 def _assemble(problem: SortieProblem, per_drone: list[list[Trip]], solver: str) -> SortiePlan:
+    """The plan of per-drone trip lists; drones with no trip stay idle and the flying ones are
+    renumbered 0..m-1 in order (so an idle drone never sits between two flying ones)."""
     sorties: list[Sortie] = []
-    busy = []
-    for drone, trips in enumerate(per_drone):
+    busy = [0.0]
+    for drone, trips in enumerate(t for t in per_drone if t):
         made = [_make_sortie(problem, drone, *t) for t in trips]
         sorties.extend(made)
         busy.append(sum(s.flight_time_s for s in made))

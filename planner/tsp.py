@@ -84,8 +84,12 @@ def solve(
     """Shortest closed tour through all cities, city 0 (the depot) first.
 
     ``points_or_cost``: (n, 2|3) points in metres (Euclidean costs), or an (n, n) cost matrix
-    (row = from, column = to). ``is_cost=None`` infers which: square arrays are cost matrices,
-    except a 2x2 / 3x3 array with a non-zero diagonal, which is read as points.
+    (row = from, column = to). Which one is decided by ``is_cost`` and the shape alone, never by
+    the values: ``is_cost=True`` reads a cost matrix, ``is_cost=False`` points, and with
+    ``is_cost=None`` an (n, n) array is a cost matrix only when n > 3 (it cannot be points);
+    every other array, including a 2 x 2 or 3 x 3 one (two 2-D or three 3-D points, say the
+    depot at the ENU origin and two targets), is read as points. Pass ``is_cost=True`` whenever
+    the input is a matrix.
     ``time_limit_s`` caps the GA and ILS (the result then depends on the machine's speed);
     without it they run a fixed budget and the result depends only on ``seed``.
     """
@@ -121,7 +125,8 @@ def solve(
 
 
 def cost_matrix(points_or_cost: npt.ArrayLike, *, is_cost: bool | None = None) -> FloatArray:
-    """(n, n) float64 validated costs from points (n, 2|3) or a cost matrix (n, n)."""
+    """(n, n) float64 validated costs from points (n, 2|3) or a cost matrix (n, n); ``is_cost``
+    as in ``solve`` (None: a square array is a cost matrix only when n > 3)."""
     try:
         arr = np.array(points_or_cost, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -130,7 +135,7 @@ def cost_matrix(points_or_cost: npt.ArrayLike, *, is_cost: bool | None = None) -
         raise TourError(f"TSP input must be (n, 2|3) points or an (n, n) matrix, got {arr.shape}")
     rows, cols = arr.shape
     if is_cost is None:
-        is_cost = rows == cols and (rows > 3 or not np.any(np.diag(arr)))
+        is_cost = rows == cols and rows > 3  # shape only: see solve()
     if rows < 2:
         raise TourError(f"a tour needs at least 2 cities (the depot and a target), got {rows}")
     if is_cost:

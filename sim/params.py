@@ -204,8 +204,3 @@ SPRAYER_25KG = Airframe(
 )
 
 AIRFRAMES: dict[str, Airframe] = {"q4t": Q4T, "sprayer": SPRAYER_25KG}
-
-
-def default_airframe() -> Airframe:
-    """The airframe the SITL flies unless told otherwise: the 25 kg sprayer."""
-    return SPRAYER_25KG

@@ -4,6 +4,7 @@ chain, more drones never finish later, and the unlimited single-drone case is th
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -286,3 +287,51 @@ def test_battery_message_names_the_unreachable_target() -> None:
     cost = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
     with pytest.raises(CapacityError, match=r"target 1 needs 200\.0 s"):
         SortieProblem(cost_m=cost, demand_l=np.ones(3), speed_m_s=5.0, max_sortie_s=60.0)
+
+
+def test_messages_name_targets_by_id_when_given() -> None:
+    pts = np.array([[0.0, 0, 0], [10.0, 0, 0], [500.0, 0, 0], [20.0, 0, 0]])
+    cost = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    ids = ("V-07", "V-12", "V-31")
+    ok = {"cost_m": cost, "demand_l": np.full(3, 0.25), "target_ids": ids}
+    with pytest.raises(CapacityError, match=r"^target V-07 needs 0\.25 l, more than the 0\.1 l"):
+        SortieProblem(**ok, tank_l=0.1)
+    with pytest.raises(CapacityError, match=r"^target V-12 needs 200\.0 s"):
+        SortieProblem(**ok, speed_m_s=5.0, max_sortie_s=60.0)
+    with pytest.raises(CapacityError, match="target V-31 has an invalid dose -1"):
+        SortieProblem(**ok | {"demand_l": np.array([1.0, 1.0, -1.0])})
+    with pytest.raises(CapacityError, match="target V-12 has an invalid service time"):
+        SortieProblem(**ok, service_s=np.array([0.0, np.nan, 0.0]))
+    walled = cost.copy()
+    walled[0, 3] = walled[3, 0] = np.inf
+    with pytest.raises(CapacityError, match="target V-31 cannot be reached"):
+        SortieProblem(**ok | {"cost_m": walled})
+    with pytest.raises(CapacityError, match="2 target ids given for 3 targets"):
+        SortieProblem(**ok | {"target_ids": ("a", "b")})
+    problem = SortieProblem(**ok | {"target_ids": ["a", "b", "c"]})  # any sequence
+    assert problem.target_ids == ("a", "b", "c")
+    assert SortieProblem(cost_m=cost, demand_l=np.ones(3)).target_ids is None
+
+
+@pytest.mark.parametrize("objective", ["distance", "makespan"])
+@pytest.mark.parametrize("tank", [None, 1.0])
+def test_more_drones_than_targets_leaves_drones_idle(objective: str, tank: float | None) -> None:
+    cost, _ = field(2, HOME, 4)
+    problem = SortieProblem(
+        cost_m=cost, demand_l=np.ones(2), n_drones=3, objective=objective, tank_l=tank
+    )
+    plan = solve_sorties(problem)
+    check_plan(problem, plan)
+    flying = sorted({s.drone for s in plan.sorties})
+    assert flying == list(range(plan.drones_flying))  # drones 0..m-1 fly, the rest are idle
+    assert 1 <= plan.drones_flying <= 2
+    assert plan.drone_sorties(2) == ()
+    assert all(s.targets for s in plan.sorties)
+
+
+def test_plan_rejects_a_gap_in_the_flying_drones() -> None:
+    cost, _ = field(2, HOME, 4)
+    plan = solve_sorties(SortieProblem(cost_m=cost, demand_l=np.ones(2), tank_l=1.0))
+    moved = tuple(replace(s, drone=2 * s.drone + 1) for s in plan.sorties)
+    with pytest.raises(CapacityError, match=r"numbered 0\.\.m-1"):
+        replace(plan, sorties=moved)

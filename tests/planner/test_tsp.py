@@ -249,12 +249,25 @@ def test_tiny_instances() -> None:
     assert tsp.solve([[0.0, 0.0], [3.0, 4.0]]).length == pytest.approx(10.0)
     corners = [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 4.0, 0.0]]
     assert tsp.solve(corners, is_cost=False).length == pytest.approx(12.0)
-    # a 3 x 3 array with a zero diagonal is ambiguous: read as a cost matrix unless told
-    assert tsp.solve(corners).length == pytest.approx(0.0)  # 0 -> 1 -> 2 -> 0
     asym = np.array([[0.0, 1.0, 9.0], [9.0, 0.0, 1.0], [1.0, 9.0, 0.0]])
-    tour = tsp.solve(asym)
+    tour = tsp.solve(asym, is_cost=True)
     assert tour.order.tolist() == [0, 1, 2]
     assert tour.length == pytest.approx(3.0)
+
+
+def test_small_square_arrays_are_points_unless_told() -> None:
+    # the depot at the ENU origin gives a zero diagonal: still three 3-D points, not costs
+    corners = [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 4.0, 0.0]]
+    assert tsp.solve(corners).length == pytest.approx(12.0)
+    assert tsp.solve([[0.0, 0.0], [0.0, 5.0]]).length == pytest.approx(10.0)  # two 2-D points
+    assert tsp.solve(corners, is_cost=True).length == pytest.approx(0.0)  # as costs: all zero
+    assert tsp.solve([[0.0, 2.0], [3.0, 0.0]], is_cost=True).length == pytest.approx(5.0)
+    np.testing.assert_allclose(tsp.cost_matrix(corners)[0], [0.0, 3.0, 4.0])
+    # n > 3 square arrays cannot be points: cost matrices, whatever their values
+    four = np.ones((4, 4))
+    assert tsp.solve(four).length == pytest.approx(4.0)
+    with pytest.raises(TourError, match="2 or 3 coordinates"):
+        tsp.solve(four, is_cost=False)
 
 
 @pytest.mark.parametrize(
