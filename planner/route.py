@@ -251,6 +251,7 @@ def plan_route(
             n_drones=options.drones,
             objective=options.objective if options.drones > 1 else "distance",
             tsp_method=options.solver,
+            target_ids=tuple(targets.ids),
         ),
         seed=options.seed,
         time_limit_s=options.time_limit_s,
