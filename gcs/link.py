@@ -1,9 +1,10 @@
 """The MAVLink link: the only place in gcs/ that opens pymavlink connections and sockets.
 
 `Link(url)` opens a pymavlink connection string (`udpin:H:P`, `udpout:H:P`, `tcp:H:P`,
-`tcpin:H:P`, `/dev/ttyUSB0,57600`), optionally with MAVLink 2 signing (a 32-byte key as 64 hex
-digits), `wait_vehicle()` waits for an autopilot HEARTBEAT (sending our own GCS heartbeat, so
-a `udpin` vehicle learns where we are) and `run(transfer)` drives a gcs.transfer state machine
+`tcpin:H:P`, `/dev/ttyUSB0,57600`; checked first by gcs.connection.parse_connection),
+optionally with MAVLink 2 signing (a 32-byte key as 64 hex digits), `wait_vehicle()` waits
+for an autopilot HEARTBEAT (sending our own GCS heartbeat, so a `udpin` vehicle learns where
+we are) and `run(transfer)` drives a gcs.transfer state machine
 until it ends. `upload(url, mission)` uploads and then verifies by downloading back;
 `download(url)` returns the vehicle's Mission.
 """
@@ -20,6 +21,7 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from gcs.connection import Connection, parse_connection
 from gcs.errors import LinkError, TransferError, TransferTimeoutError, VerifyError
 from gcs.mission import Mission, MissionItem, mission_from_wire
 from gcs.transfer import (
@@ -117,8 +119,9 @@ class Link:
         source_component: int = GCS_COMPONENT_ID,
     ) -> None:
         self.url = url
+        endpoint = parse_connection(url)  # LinkError naming the string when it is malformed
         try:
-            self.conn: Any = _open(url, source_system, source_component)
+            self.conn: Any = _open(endpoint, source_system, source_component)
         except (OSError, ValueError) as exc:
             raise LinkError(f"cannot open MAVLink connection {url!r}: {exc}") from exc
         except ImportError as exc:  # serial ports need pyserial
@@ -241,18 +244,17 @@ class Link:
         )
 
 
-def _open(url: str, source_system: int, source_component: int) -> Any:
+def _open(endpoint: Connection, source_system: int, source_component: int) -> Any:
     kwargs: dict[str, Any] = {
         "source_system": source_system,
         "source_component": source_component,
         "dialect": "ardupilotmega",
         "autoreconnect": True,
+        "input": endpoint.listens,
     }
-    device = url
-    if "," in url and not url.startswith(("udp", "tcp")):
-        device, baud = url.rsplit(",", 1)
-        kwargs["baud"] = int(baud)
-    conn = mavutil.mavlink_connection(device, **kwargs)
+    if endpoint.baud is not None:
+        kwargs["baud"] = endpoint.baud
+    conn = mavutil.mavlink_connection(endpoint.pymavlink, **kwargs)
     # mavutil picks the MAVLink 1 dialect unless an environment variable is set; speak 2.
     conn.mav = mavlink2.MAVLink(conn, srcSystem=source_system, srcComponent=source_component)
     conn.mav.robust_parsing = True

@@ -28,10 +28,12 @@ from gcs.errors import GcsError, LinkError
 from gcs.flight_judge import FlightLog, Recorder, ValidationLimits, judge, planned_enu
 from gcs.link import Link, upload_mission
 from gcs.mission import Mission
+from gcs.outputs import check_output_file, check_output_folder
 from planner.atomic import atomic_path
 from planner.terrain import Terrain, load_dem
 
 __all__ = [
+    "DemoValidation",
     "FlightLog",
     "ValidationLimits",
     "ValidationResult",
@@ -95,8 +97,9 @@ def _solid_for(terrain: Terrain, obstacles_path: str | Path | None, obstacles: A
         return None
     x0, y0, x1, y1 = terrain.bounds
     inner = (x0 + 0.5, y0 + 0.5, x1 - 0.5, y1 - 0.5)  # whole voxel columns over the DEM
-    return voxelize(terrain, obstacles, voxel_m=0.5, clearance_h_m=0.0, clearance_v_m=0.0,
-                    area_enu=inner)
+    return voxelize(
+        terrain, obstacles, voxel_m=0.5, clearance_h_m=0.0, clearance_v_m=0.0, area_enu=inner
+    )
 
 
 def validate_mission(
@@ -113,16 +116,27 @@ def validate_mission(
     telemetry_hz: float = 4.0,
     max_sim_time_s: float | None = None,
     plots_dir: str | Path | None = None,
+    plot_name: str = "flight.png",
     progress: Callable[[str, float], None] | None = None,
 ) -> ValidationResult:
     """Fly `mission` in the SITL over loopback MAVLink and judge it (see the module docstring).
 
     `obstacles` (planner Obstacles, or `obstacles_path` GeoJSON) are voxelised to measure the
     clearance and to let the 6-DoF model detect collisions. `progress(stage, value)` reports
-    "upload" (fraction) and "flight" (simulated seconds).
+    "upload" (fraction) and "flight" (simulated seconds). The figure goes to
+    `plots_dir`/`plot_name`; that path is checked before the flight. An empty mission or a
+    speed-up that is not a positive number raises GcsError before anything starts.
     """
     from sim.sitl import Sitl, build_autopilot
 
+    if not mission.items:
+        raise GcsError("the mission has no items: nothing to fly")
+    if not (math.isfinite(speedup) and speedup > 0.0):
+        raise GcsError(f"the simulation speed-up must be a positive number, got {speedup}")
+    if plots_dir is not None:
+        check_output_folder(plots_dir)
+        if Path(plots_dir).is_dir():
+            check_output_file(Path(plots_dir) / plot_name)
     limits = limits or ValidationLimits()
     home = (mission.home_lat_deg, mission.home_lon_deg)
     if terrain is None:
@@ -240,7 +254,7 @@ def validate_mission(
     if plots_dir is not None:
         from gcs.validate_plots import write_validation_plots
 
-        plots = write_validation_plots(flight, terrain, plots_dir)
+        plots = write_validation_plots(flight, terrain, plots_dir, name=plot_name)
     return ValidationResult(
         report=full, passed=not problems, problems=tuple(problems), flight=flight, plots=plots
     )
@@ -260,24 +274,32 @@ def write_report(report: dict[str, Any], path: str | Path) -> Path:
     return out
 
 
-def validate_demo(result: Any, out_dir: str | Path, out: Any) -> int:
-    """`gcs demo`'s validation step: fly the first mission of a PlanResult, write
-    validation.json and flight.png into `out_dir`, print one line; 0 when it passed."""
+@dataclass(frozen=True, slots=True, kw_only=True)
+class DemoValidation:
+    """One drone's validation in `gcs demo`: its number (1..K), the result, the report path."""
+
+    drone: int
+    result: ValidationResult
+    report_path: Path
+
+
+def validate_demo(result: Any, out_dir: str | Path) -> list[DemoValidation]:
+    """`gcs demo`'s validation step: fly every drone's mission of a PlanResult, one after the
+    other, and write validation.json and flight.png (drone 1) or validation-K.json and
+    flight-K.png (drone K >= 2) into `out_dir`."""
     folder = Path(out_dir)
-    check = validate_mission(
-        result.missions[0],
-        terrain=result.inputs.terrain,
-        obstacles=result.inputs.obstacles,
-        plots_dir=folder,
-    )
-    path = write_report(check.report, folder / "validation.json")
-    r = check.report
-    print(
-        f"  validation: {'passed' if check.passed else 'FAILED'} ({r['exit_status']}, "
-        f"{r['waypoints_reached']}/{r['waypoints_total']} waypoints, max cross-track "
-        f"{r['max_cross_track_m']} m, x{r['real_time_factor']} real time); wrote {path}",
-        file=out,
-    )
-    for problem in check.problems:
-        print(f"    - {problem}", file=out)
-    return 0 if check.passed else 1
+    done: list[DemoValidation] = []
+    for drone, mission in enumerate(result.missions, start=1):
+        suffix = "" if drone == 1 else f"-{drone}"
+        report_path = folder / f"validation{suffix}.json"
+        check_output_file(report_path)
+        check = validate_mission(
+            mission,
+            terrain=result.inputs.terrain,
+            obstacles=result.inputs.obstacles,
+            plots_dir=folder,
+            plot_name=f"flight{suffix}.png",
+        )
+        path = write_report(check.report, report_path)
+        done.append(DemoValidation(drone=drone, result=check, report_path=path))
+    return done

@@ -31,9 +31,9 @@ def _hillshade(z: np.ndarray, cell_m: float) -> np.ndarray:
 
 
 def write_validation_plots(
-    flight: FlightLog, terrain: Terrain, out_dir: str | Path
+    flight: FlightLog, terrain: Terrain, out_dir: str | Path, *, name: str = "flight.png"
 ) -> dict[str, Path]:
-    """flight.png (plan view, height above terrain, Euler angles) in `out_dir`."""
+    """`name` (flight.png: plan view, height above terrain, Euler angles) in `out_dir`."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fig = plt.figure(figsize=(13, 7), layout="constrained")
@@ -66,16 +66,16 @@ def write_validation_plots(
     axes = right.subplots(4, 1, sharex=True)
     axes[0].plot(flight.t_s, flight.agl_m, color="tab:green", lw=1)
     axes[0].set_ylabel("AGL (m)", fontsize=8)
-    for i, name in enumerate(("roll", "pitch", "yaw")):
+    for i, angle in enumerate(("roll", "pitch", "yaw")):
         axes[i + 1].plot(flight.att_t_s, np.degrees(flight.euler_rad[:, i]), lw=0.8)
-        axes[i + 1].set_ylabel(f"{name} (deg)", fontsize=8)
+        axes[i + 1].set_ylabel(f"{angle} (deg)", fontsize=8)
     for seq_t in flight.reached:
         axes[0].axvline(seq_t[1], color="0.7", lw=0.5)
     axes[-1].set_xlabel("time (s)")
     for a in axes:
         a.grid(alpha=0.3)
         a.tick_params(labelsize=7)
-    path = out / "flight.png"
+    path = out / name
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)

@@ -1,12 +1,40 @@
-"""Parsers for command-line values shared by several commands (LAT,LON and SPEED,FROM_DEG)."""
+"""Parsers for command-line values shared by several commands (LAT,LON, SPEED,FROM_DEG, and
+argparse types for positive finite numbers)."""
 
 from __future__ import annotations
 
+import argparse
 import math
 
 from gcs.errors import GcsError
 
-__all__ = ["parse_lat_lon", "parse_wind"]
+__all__ = ["non_negative_float", "parse_lat_lon", "parse_wind", "positive_float"]
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (seconds, speed-ups, distances)."""
+    value = _finite(text)
+    if value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be greater than 0, got {text!r}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    value = _finite(text)
+    if value < 0.0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text!r}")
+    return value
 
 
 def _two_numbers(text: str, what: str) -> tuple[float, float]:

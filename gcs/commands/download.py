@@ -5,9 +5,12 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from gcs.commands._args import positive_float
 from gcs.commands._progress import transfer_progress
+from gcs.connection import parse_connection
 from gcs.link import download, parse_signing_key
 from gcs.mission_io import write_mission
+from gcs.outputs import MISSION_SUFFIXES, check_output_file
 
 
 def register(subparsers: Any) -> None:
@@ -18,13 +21,19 @@ def register(subparsers: Any) -> None:
     parser.add_argument("-o", "--output", required=True, help="mission file to write (.plan)")
     parser.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
     parser.add_argument(
-        "--timeout", type=float, default=10.0, help="seconds to wait for the vehicle (default 10)"
+        "--timeout",
+        type=positive_float,
+        default=10.0,
+        help="seconds to wait for the vehicle (default 10)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    # everything that can be checked is checked before connecting
+    check_output_file(args.output, suffixes=MISSION_SUFFIXES)
+    parse_connection(args.connect)
     key = parse_signing_key(args.signing_key) if args.signing_key else None
     with transfer_progress(not args.no_progress) as progress:
         mission = download(args.connect, signing_key=key, timeout_s=args.timeout, progress=progress)

@@ -12,8 +12,9 @@ import signal
 import sys
 from typing import Any
 
-from gcs.commands._args import parse_lat_lon, parse_wind
-from gcs.errors import GcsError, LinkError
+from gcs.commands._args import parse_lat_lon, parse_wind, positive_float
+from gcs.connection import parse_connection
+from gcs.errors import LinkError
 from gcs.link import parse_signing_key
 
 log = logging.getLogger(__name__)
@@ -27,14 +28,16 @@ def register(subparsers: Any) -> None:
         "--connect", required=True,
         help="where to talk MAVLink: udpout:127.0.0.1:14550 (to a GCS) or udpin:0.0.0.0:14550",
     )  # fmt: skip
-    parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per second")
+    parser.add_argument(
+        "--speedup", type=positive_float, default=1.0, help="simulated seconds per second"
+    )
     parser.add_argument("--wind", help="constant wind as SPEED_M_S,FROM_DEG")
     parser.add_argument("--signing-key", help="MAVLink 2 signing key: refuse unsigned messages")
     parser.add_argument(
         "--model", choices=("auto", "6dof", "kinematic"), default="auto",
         help="flight model (default: the 6-DoF model when available)",
     )  # fmt: skip
-    parser.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    parser.add_argument("--duration", type=positive_float, help="stop after this many wall seconds")
     parser.set_defaults(func=run)
 
 
@@ -44,11 +47,12 @@ def run(args: argparse.Namespace) -> int:
     home = parse_lat_lon(args.home)
     wind = parse_wind(args.wind) if args.wind else None
     key = parse_signing_key(args.signing_key) if args.signing_key else None
-    if not args.speedup > 0.0:
-        raise GcsError(f"--speedup must be > 0, got {args.speedup}")
+    endpoint = parse_connection(args.connect)  # sim/ takes the string as it is: check it here
+    if endpoint.scheme == "serial":
+        raise LinkError(f"connection {args.connect!r}: the simulator talks over UDP or TCP only")
     autopilot = build_autopilot(home_lat_lon=home, dem_path=args.dem, wind=wind, model=args.model)
     try:
-        sitl = Sitl(autopilot, args.connect, speedup=args.speedup, signing_key=key)
+        sitl = Sitl(autopilot, endpoint.pymavlink, speedup=args.speedup, signing_key=key)
     except (OSError, ValueError) as exc:
         raise LinkError(f"cannot open {args.connect!r}: {exc}") from exc
     print(

@@ -9,6 +9,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gcs.commands._args import parse_lat_lon
+from gcs.connection import parse_connection
+from gcs.errors import GcsError
+from gcs.outputs import MISSION_SUFFIXES
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     parser = subparsers.add_parser(
@@ -34,7 +39,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.set_defaults(func=run)
 
 
+def _check_input(path: Path | None, flag: str) -> None:
+    if path is None:
+        return
+    if not path.exists():
+        raise GcsError(f"{path}: no such file ({flag})")
+    if not path.is_file():
+        raise GcsError(f"{path}: is not a file ({flag})")
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad arguments before the full-screen app takes the terminal (GcsError)."""
+    _check_input(args.dem, "--dem")
+    _check_input(args.targets, "--targets")
+    _check_input(args.obstacles, "--obstacles")
+    if args.home:
+        try:
+            parse_lat_lon(args.home)
+        except GcsError as exc:
+            raise GcsError(f"--home: {exc}") from None
+    if Path(args.output).suffix.lower() not in MISSION_SUFFIXES:
+        raise GcsError(f"{args.output}: unknown mission file type: use .plan or .waypoints (-o)")
+    parse_connection(args.connect)
+
+
 def run(args: argparse.Namespace) -> int:
+    check_args(args)
     from gcs.tui.app import SprayGcsApp
     from gcs.tui.log_bridge import log_to_app
 
@@ -42,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
         dem=args.dem, targets=args.targets, obstacles=args.obstacles, home=args.home,
         mission_path=args.output, connect=args.connect,
     )  # fmt: skip
-    with log_to_app(app):  # log lines would scribble over the screen on stderr
-        app.run()
+    try:
+        with log_to_app(app):  # log lines would scribble over the screen on stderr
+            app.run()
+    finally:
+        app.remove_demo_folder()  # also when the app died: no temporary folder left behind
     return int(app.return_code or 0)

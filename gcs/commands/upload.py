@@ -9,7 +9,10 @@ import argparse
 import sys
 from typing import Any
 
+from gcs.commands._args import positive_float
 from gcs.commands._progress import transfer_progress
+from gcs.connection import parse_connection
+from gcs.errors import MissionFileError
 from gcs.link import parse_signing_key, upload
 from gcs.mission_io import read_mission
 
@@ -24,7 +27,10 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
     parser.add_argument(
-        "--timeout", type=float, default=10.0, help="seconds to wait for the vehicle (default 10)"
+        "--timeout",
+        type=positive_float,
+        default=10.0,
+        help="seconds to wait for the vehicle (default 10)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -32,6 +38,9 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     mission = read_mission(args.mission)
+    if not mission.items:
+        raise MissionFileError(args.mission, "the mission has no items: nothing to upload")
+    parse_connection(args.connect)
     key = parse_signing_key(args.signing_key) if args.signing_key else None
     with transfer_progress(not args.no_progress) as progress:
         result = upload(

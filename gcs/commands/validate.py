@@ -11,8 +11,10 @@ import argparse
 import sys
 from typing import Any
 
-from gcs.commands._args import parse_wind
+from gcs.commands._args import non_negative_float, parse_wind, positive_float
+from gcs.errors import MissionFileError
 from gcs.mission_io import read_mission
+from gcs.outputs import check_output_file, check_output_folder
 from gcs.validate import ValidationLimits, validate_mission, write_report
 
 
@@ -24,20 +26,33 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--dem", required=True, help="terrain GeoTIFF (AMSL heights)")
     parser.add_argument("--obstacles", help="obstacles GeoJSON (clearance and collisions)")
     parser.add_argument("--wind", help="constant wind as SPEED_M_S,FROM_DEG")
-    parser.add_argument("--speedup", type=float, default=200.0, help="simulated s per s (200)")
+    parser.add_argument(
+        "--speedup", type=positive_float, default=200.0, help="simulated s per s (200)"
+    )
     parser.add_argument("--report", help="write the validation report (JSON) here")
     parser.add_argument("--plots", help="write flight figures into this folder")
     parser.add_argument(
         "--model", choices=("auto", "6dof", "kinematic"), default="auto",
         help="flight model (default: the 6-DoF model)",
     )  # fmt: skip
-    parser.add_argument("--max-cross-track", type=float, default=3.0, help="limit in m (3)")
-    parser.add_argument("--min-clearance", type=float, default=1.0, help="terrain limit, m (1)")
+    parser.add_argument(
+        "--max-cross-track", type=non_negative_float, default=3.0, help="limit in m (3)"
+    )
+    parser.add_argument(
+        "--min-clearance", type=non_negative_float, default=1.0, help="terrain limit, m (1)"
+    )
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     mission = read_mission(args.mission)
+    if not mission.items:
+        raise MissionFileError(args.mission, "the mission has no items: nothing to fly")
+    # the outputs are checked before the flight, not after minutes of it
+    if args.report:
+        check_output_file(args.report)
+    if args.plots:
+        check_output_folder(args.plots)
     limits = ValidationLimits(
         max_cross_track_m=args.max_cross_track, min_terrain_clearance_m=args.min_clearance
     )

@@ -19,6 +19,7 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.notifications import SeverityLevel
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Static
 
+from gcs.connection import parse_connection
 from gcs.errors import GcsError
 from gcs.planning import PlanRequest
 from gcs.tui import jobs
@@ -117,8 +118,13 @@ class SprayGcsApp(WorkerApp):
 
     def on_unmount(self) -> None:
         self._cancel.set()
+        self.remove_demo_folder()
+
+    def remove_demo_folder(self) -> None:
+        """Delete the temporary demo folder, if one was made (safe to call more than once)."""
         if self._demo_dir is not None:
             self._demo_dir.cleanup()
+            self._demo_dir = None
 
     # -- helpers ---------------------------------------------------------------------------
 
@@ -232,6 +238,7 @@ class SprayGcsApp(WorkerApp):
             url = panel.field("connect")
             if not url:
                 raise GcsError("vehicle connection: give one, e.g. udpin:0.0.0.0:14550")
+            parse_connection(url)
             key = jobs.signing_key(panel.field("signing-key"))
         except GcsError as exc:
             self.error(str(exc))

@@ -58,6 +58,7 @@ def test_cli_validate_exit_codes_and_report(vineyard, tmp_path) -> None:  # type
     low = tmp_path / "low.plan"
     write_plan(hop_mission(vineyard, 0.6), low)  # below the 1 m terrain clearance limit
     report = tmp_path / "out" / "low.json"
+    report.parent.mkdir()  # the report's folder must exist (checked before the flight)
     code = main(["validate", str(low), "--dem", str(vineyard.dem), "--report", str(report)])
     assert code == 1
     data = json.loads(report.read_text())
