@@ -562,7 +562,7 @@ def read_mission(path: str | os.PathLike[str]) -> Mission:
     return read_plan_text(text, path)
 
 
-_WRITERS: dict[str, Callable[[Mission, str | os.PathLike[str]], Path]] = {
+WRITERS: dict[str, Callable[[Mission, str | os.PathLike[str]], Path]] = {
     ".plan": write_plan,
     ".waypoints": write_wpl,
     ".txt": write_wpl,
@@ -572,7 +572,7 @@ _WRITERS: dict[str, Callable[[Mission, str | os.PathLike[str]], Path]] = {
 
 def write_mission(mission: Mission, path: str | os.PathLike[str]) -> Path:
     """Write by suffix: .plan -> QGC plan; .waypoints/.txt/.wpl -> WPL 110."""
-    writer = _WRITERS.get(Path(path).suffix.lower())
+    writer = WRITERS.get(Path(path).suffix.lower())
     if writer is None:
         raise MissionFileError(path, "unknown mission file type: use .plan or .waypoints")
     try:

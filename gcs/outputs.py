@@ -10,16 +10,18 @@ Both raise GcsError naming the path.
 from __future__ import annotations
 
 import os
-import stat
 from collections.abc import Iterable
 from pathlib import Path
 
 from gcs.errors import GcsError
+from gcs.mission_io import WRITERS
+from planner.atomic import check_output
+from planner.errors import OutputFileError
 
 __all__ = ["MISSION_SUFFIXES", "check_output_file", "check_output_folder"]
 
 #: the mission file types gcs.mission_io.write_mission writes, by suffix
-MISSION_SUFFIXES = (".plan", ".waypoints", ".txt", ".wpl")
+MISSION_SUFFIXES = tuple(WRITERS)
 
 
 def _problem(path: Path, problem: str) -> GcsError:
@@ -32,24 +34,10 @@ def check_output_file(path: str | os.PathLike[str], *, suffixes: Iterable[str] =
     allowed = tuple(s.lower() for s in suffixes)
     if allowed and target.suffix.lower() not in allowed:
         raise _problem(target, f"unknown file type: use {' or '.join(allowed)}")
-    folder = target.parent
-    if not folder.exists():
-        raise _problem(target, f"the folder {folder} does not exist")
-    if not folder.is_dir():
-        raise _problem(target, f"{folder} is a file, not a folder")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise _problem(target, f"the folder {folder} is not writable")
     try:
-        mode = target.lstat().st_mode
-    except FileNotFoundError:
-        return target
-    except OSError as exc:
-        raise _problem(target, f"cannot be written: {exc.strerror}") from None
-    if stat.S_ISDIR(mode):
-        raise _problem(target, "is a folder: give a file name")
-    if not stat.S_ISREG(mode):
-        raise _problem(target, "exists and is not a regular file: refusing to replace it")
-    return target
+        return check_output(target)
+    except OutputFileError as exc:
+        raise _problem(target, exc.problem) from None
 
 
 def check_output_folder(path: str | os.PathLike[str]) -> Path:
