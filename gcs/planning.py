@@ -345,7 +345,8 @@ def print_summary(result: PlanResult, out: TextIO) -> None:
         f"planned {rep['targets']} {route.kind}, {rep['litres']:.2f} L, with {rep['drones']} "
         f"drone(s) in {len(route.sorties)} sortie(s), solver {rep['solver']}\n"
         f"  tour {rep['tour_length_m']:.1f} m straight, {rep['path_length_m']:.1f} m flown "
-        f"({rep['detoured_legs']} legs detoured around terrain/obstacles)\n"
+        f"({rep['detoured_legs']} leg{'' if rep['detoured_legs'] == 1 else 's'} detoured over or "
+        "around terrain/obstacles)\n"
         f"  planning {rep['planning_time_s']:.2f} s (route {rep['tsp_time_s']:.2f} s, "
         f"paths {rep['path_time_s']:.2f} s), {rep['items']} mission items\n"
     )
