@@ -6,6 +6,7 @@ the mission file(s) and the JSON report, every file atomically.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +56,8 @@ class PlanRequest:
     alt_frame: str = "relative"
     spray_action: str = "sprayer"
     firmware: str = "ardupilot"
+    airframe: str = "sprayer"
+    battery_wh: float | None = None
     seed: int = 0
 
 
@@ -71,6 +74,9 @@ class PlanResult:
     inputs: PlanInputs
     route: Route
     missions: tuple[Mission, ...]
+    energy_wh: tuple[float, ...] = ()
+    airframe: str = ""
+    usable_wh: float = 0.0
     mission_paths: tuple[Path, ...] = ()
     report_path: Path | None = None
     report: dict[str, Any] = field(default_factory=dict)
@@ -153,7 +159,9 @@ def load_inputs(request: PlanRequest) -> PlanInputs:
     return PlanInputs(terrain=terrain, targets=targets, obstacles=obstacles)
 
 
-def route_options(request: PlanRequest, terrain: Terrain) -> RouteOptions:
+def route_options(
+    request: PlanRequest, terrain: Terrain, *, pump_l_s: float = 0.2, tank_l: float | None = None
+) -> RouteOptions:
     refill_enu = [geodetic_to_enu(terrain.origin, lat, lon) for lat, lon in request.refill]
     refill_xy = tuple((float(p[0]), float(p[1])) for p in refill_enu)
     return RouteOptions(
@@ -162,7 +170,8 @@ def route_options(request: PlanRequest, terrain: Terrain) -> RouteOptions:
         voxel_m=request.voxel_m,
         speed_m_s=request.speed_m_s,
         solver=request.solver,
-        tank_l=request.tank_l,
+        tank_l=request.tank_l if request.tank_l is not None else tank_l,
+        pump_l_s=pump_l_s,
         drones=request.drones,
         objective=request.objective,
         max_sortie_s=request.max_sortie_s,
@@ -224,7 +233,12 @@ def mission_paths(output: Path, drones: int) -> tuple[Path, ...]:
 
 
 def plan_report(
-    route: Route, missions: tuple[Mission, ...], inputs: PlanInputs, paths: tuple[Path, ...]
+    route: Route,
+    missions: tuple[Mission, ...],
+    inputs: PlanInputs,
+    paths: tuple[Path, ...],
+    energy_wh: tuple[float, ...] = (),
+    battery: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     def r(value: float, nd: int = 3) -> float:
         return round(float(value), nd)
@@ -239,8 +253,9 @@ def plan_report(
                 "litres": r(s.litres),
                 "length_m": r(s.length_m, 2),
                 "flight_time_s": r(s.flight_time_s, 1),
+                **({"energy_wh": r(energy_wh[k], 1)} if energy_wh else {}),
             }
-            for s in route.sorties
+            for k, s in enumerate(route.sorties)
         ],
         "tour_length_m": r(route.tour_length_m, 2),
         "path_length_m": r(route.path_length_m, 2),
@@ -259,6 +274,7 @@ def plan_report(
             "ground_amsl_m": r(inputs.terrain.origin.alt_m, 2),
         },
         "missions": [str(p) for p in paths],
+        **({"battery": battery} if battery else {}),
     }
 
 
@@ -280,31 +296,80 @@ def coverage_mission(route: Route, request: PlanRequest, terrain: Terrain) -> Mi
 
 
 def plan(request: PlanRequest) -> PlanResult:
-    """Plan without writing anything."""
+    """Plan without writing anything; every sortie is checked against the airframe's battery
+    with the simulator's energy model (gcs.energy_budget)."""
+    from gcs.energy_budget import airframe_for, fit_battery
+
+    airframe = airframe_for(request.airframe, request.battery_wh)
     inputs = load_inputs(request)
-    options = route_options(request, inputs.terrain)
+    tank = airframe.tank_capacity_l if airframe.tank_capacity_l > 0 else None
+    options = route_options(request, inputs.terrain, pump_l_s=airframe.pump_l_s, tank_l=tank)
+    loaded = options.tank_l
     if inputs.field_enu is not None:
         from planner.coverage_plan import plan_coverage
 
-        route = plan_coverage(
-            inputs.terrain,
-            inputs.field_enu,
-            inputs.obstacles,
-            options,
-            spacing_m=request.spacing_m,
-            angle_deg=request.angle_deg,
-            margin_m=request.margin_m,
+        field = inputs.field_enu
+        route, energy = fit_battery(
+            lambda _limit: plan_coverage(
+                inputs.terrain,
+                field,
+                inputs.obstacles,
+                options,
+                spacing_m=request.spacing_m,
+                angle_deg=request.angle_deg,
+                margin_m=request.margin_m,
+            ),
+            airframe,
+            speed_m_s=request.speed_m_s,
+            tank_l=loaded,
+            replan=False,
         )
+        mission = coverage_mission(route, request, inputs.terrain)
         return PlanResult(
-            inputs=inputs, route=route, missions=(coverage_mission(route, request, inputs.terrain),)
+            inputs=inputs,
+            route=route,
+            missions=(mission,),
+            energy_wh=energy,
+            airframe=airframe.name,
+            usable_wh=airframe.usable_energy_wh,
         )
-    assert inputs.targets is not None
-    route = plan_route(inputs.terrain, inputs.targets, inputs.obstacles, options)
+    targets = inputs.targets
+    assert targets is not None
+    route, energy = fit_battery(
+        lambda limit: plan_route(
+            inputs.terrain,
+            targets,
+            inputs.obstacles,
+            dataclasses.replace(options, max_sortie_s=limit),
+        ),
+        airframe,
+        speed_m_s=request.speed_m_s,
+        tank_l=loaded,
+        max_sortie_s=request.max_sortie_s,
+    )
     missions = tuple(
         mission_for_drone(route, route.sorties_of(k), request, inputs.terrain)
         for k in range(1, route.drones + 1)
     )
-    return PlanResult(inputs=inputs, route=route, missions=missions)
+    return PlanResult(
+        inputs=inputs,
+        route=route,
+        missions=missions,
+        energy_wh=energy,
+        airframe=airframe.name,
+        usable_wh=airframe.usable_energy_wh,
+    )
+
+
+def battery_summary(result: PlanResult) -> dict[str, Any]:
+    """The report's `battery` entry: airframe, usable energy and the most any sortie needs."""
+    if not result.energy_wh:
+        return {}
+    return {
+        "airframe": result.airframe,
+        "usable_wh": round(result.usable_wh, 1),
+        "max_sortie_wh": round(max(result.energy_wh), 1),
+    }
 
 
 def plan_files(request: PlanRequest, *, output: Path, report: Path | None = None) -> PlanResult:
@@ -316,7 +381,14 @@ def plan_files(request: PlanRequest, *, output: Path, report: Path | None = None
             check_output(path)
     result = plan(request)
     paths = mission_paths(output, len(result.missions))
-    data = plan_report(result.route, result.missions, result.inputs, paths)
+    data = plan_report(
+        result.route,
+        result.missions,
+        result.inputs,
+        paths,
+        result.energy_wh,
+        battery_summary(result),
+    )
     written: list[Path] = []
     try:
         for mission, path in zip(result.missions, paths, strict=True):
@@ -328,14 +400,11 @@ def plan_files(request: PlanRequest, *, output: Path, report: Path | None = None
         for path in written:  # all or nothing: no mission without its siblings and report
             path.unlink(missing_ok=True)
         raise
-    return PlanResult(
-        inputs=result.inputs,
-        route=result.route,
-        missions=result.missions,
-        mission_paths=paths,
-        report_path=report,
-        report=data,
-    )
+    return dataclasses.replace(result, mission_paths=paths, report_path=report, report=data)
+
+
+def _count(n: int, plural: str) -> str:
+    return f"{n} {plural if n != 1 else plural.removesuffix('s')}"
 
 
 def print_summary(result: PlanResult, out: TextIO) -> None:
@@ -352,9 +421,10 @@ def print_summary(result: PlanResult, out: TextIO) -> None:
     )
     for s in rep["sorties"]:
         minutes = s["flight_time_s"] / 60.0
+        energy = f", {s['energy_wh']:.0f} Wh" if "energy_wh" in s else ""
         out.write(
-            f"  drone {s['drone']} trip {s['trip']}: {len(s['targets'])} {route.kind}, "
-            f"{s['litres']:.2f} L, {s['length_m']:.0f} m, ~{minutes:.1f} min\n"
+            f"  drone {s['drone']} trip {s['trip']}: {_count(len(s['targets']), route.kind)}, "
+            f"{s['litres']:.2f} L, {s['length_m']:.0f} m, ~{minutes:.1f} min{energy}\n"
         )
     for path in result.mission_paths:
         out.write(f"  wrote {path}\n")

@@ -81,6 +81,6 @@ def check_problem(
         for i in np.flatnonzero(need_s > max_sortie_s + 1e-9):
             raise CapacityError(
                 f"{name(i)} needs {need_s[i]:.1f} s of flight from the nearest depot and back, "
-                f"more than the {max_sortie_s} s battery"
+                f"more than the {max_sortie_s:.1f} s battery"
             )
     return cost, demand, service

@@ -136,6 +136,19 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         help="spray on/off command (DO_SPRAYER for ArduPilot)",
     )
     parser.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
+    parser.add_argument(
+        "--airframe",
+        choices=("sprayer", "q4t"),
+        default="sprayer",
+        help="vehicle for the energy budget and pump rate: 25 kg sprayer (10 L tank) or Q4T 5 kg",
+    )
+    parser.add_argument(
+        "--battery",
+        type=positive,
+        metavar="WH",
+        help="battery capacity in Wh (default: the airframe's); each sortie must fit it less "
+        "the reserve, by the simulator's energy model",
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed of the solvers")
 
 
@@ -214,6 +227,8 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
         alt_frame=args.alt_frame,
         spray_action=args.spray_action,
         firmware=args.firmware,
+        airframe=args.airframe,
+        battery_wh=args.battery,
         seed=args.seed,
     )
 
