@@ -18,7 +18,7 @@ import numpy as np
 
 from planner.errors import CapacityError
 from planner.route import Route, RouteSortie
-from sim.energy import cruise_power_w, hover_power_w, sortie_energy_wh
+from sim.energy import cruise_power_w, hover_power_w, sortie_energy_wh, sortie_time_s
 from sim.params import AIRFRAMES, Airframe
 
 _MAX_REPLANS = 5
@@ -37,12 +37,9 @@ def airframe_for(name: str, battery_wh: float | None = None) -> Airframe:
     return dataclasses.replace(airframe, battery_wh=battery_wh)
 
 
-def sortie_energy(
-    route: Route, sortie: RouteSortie, airframe: Airframe, tank_l: float | None
-) -> float:
-    """Estimated energy (Wh) of one sortie: takeoff, every leg, the hover and spray at each
-    target (the tank lighter after each), landing. tank_l: litres loaded (default: the
-    sortie's own litres)."""
+def _sortie_points(route: Route, sortie: RouteSortie) -> tuple[np.ndarray, ...]:
+    """(k, 3) points of a sortie from its start depot, with the hover (s) and litres sprayed
+    at each (non-zero at the targets)."""
     points = [sortie.legs[0].path_enu[:1]]
     holds: list[np.ndarray] = [np.zeros(1)]
     sprays: list[np.ndarray] = [np.zeros(1)]
@@ -57,15 +54,34 @@ def sortie_energy(
         points.append(tail)
         holds.append(hold)
         sprays.append(spray)
+    return np.vstack(points), np.concatenate(holds), np.concatenate(sprays)
+
+
+def sortie_energy(
+    route: Route, sortie: RouteSortie, airframe: Airframe, tank_l: float | None
+) -> float:
+    """Estimated energy (Wh) of one sortie: takeoff, every leg, the hover and spray at each
+    target (the tank lighter after each), landing. tank_l: litres loaded (default: the
+    sortie's own litres)."""
+    points, holds, sprays = _sortie_points(route, sortie)
     loaded = sortie.litres if tank_l is None else tank_l
     return sortie_energy_wh(
         airframe,
-        np.vstack(points),
+        points,
         speed_m_s=route.speed_m_s,
-        hold_s=np.concatenate(holds),
-        spray_l=np.concatenate(sprays),
+        hold_s=holds,
+        spray_l=sprays,
         tank_l=min(loaded, airframe.tank_capacity_l),
         takeoff_up_m=float(route.home_enu[2]),
+    )
+
+
+def sortie_time(route: Route, sortie: RouteSortie) -> float:
+    """Estimated flight time (s) of one sortie with the simulator's speed profile (takeoff,
+    accelerating out of and braking into every stop, hovers, landing)."""
+    points, holds, _ = _sortie_points(route, sortie)
+    return sortie_time_s(
+        points, speed_m_s=route.speed_m_s, hold_s=holds, takeoff_up_m=float(route.home_enu[2])
     )
 
 
@@ -84,9 +100,11 @@ def fit_battery(
     tank_l: float | None,
     max_sortie_s: float | None = None,
     replan: bool = True,
-) -> tuple[Route, tuple[float, ...]]:
-    """Plan with `plan(time_limit_s)` until every sortie's energy fits the usable battery;
-    returns the route and the energy (Wh) of each sortie."""
+) -> tuple[Route, tuple[float, ...], tuple[float, ...]]:
+    """Plan with `plan(time_limit_s)` until every sortie's energy fits the usable battery and
+    its flight time the operator's limit (both by the simulator's models: the solver's own
+    time model is kinematic and optimistic); returns the route and each sortie's energy (Wh)
+    and flight time (s)."""
     usable = airframe.usable_energy_wh
     limit = full_tank_time_limit_s(airframe, speed_m_s)
     if max_sortie_s is not None:
@@ -103,13 +121,21 @@ def fit_battery(
         ) from exc
     for _ in range(_MAX_REPLANS):
         energies = tuple(sortie_energy(route, s, airframe, tank_l) for s in route.sorties)
+        times = tuple(sortie_time(route, s) for s in route.sorties)
         worst = max(energies) / usable
+        if max_sortie_s is not None:
+            worst = max(worst, max(times) / max_sortie_s)
         if worst <= 1.0:
-            return route, energies
+            return route, energies, times
         if not replan:
             break
         limit *= _MARGIN / worst
         route = plan(limit)
+    if max(energies) <= usable and max_sortie_s is not None:
+        raise CapacityError(
+            f"a sortie needs {max(times):.0f} s of flight, more than the {max_sortie_s:.0f} s "
+            "limit (--max-flight), even after splitting: raise the limit"
+        )
     raise CapacityError(
         f"a sortie needs {max(energies):.0f} Wh but the {airframe.name} battery gives "
         f"{usable:.0f} Wh above its {airframe.battery_reserve_pct:.0f} % reserve: use a bigger "

@@ -75,6 +75,7 @@ class PlanResult:
     route: Route
     missions: tuple[Mission, ...]
     energy_wh: tuple[float, ...] = ()
+    flight_time_s: tuple[float, ...] = ()
     airframe: str = ""
     usable_wh: float = 0.0
     mission_paths: tuple[Path, ...] = ()
@@ -239,6 +240,7 @@ def plan_report(
     paths: tuple[Path, ...],
     energy_wh: tuple[float, ...] = (),
     battery: dict[str, Any] | None = None,
+    flight_time_s: tuple[float, ...] = (),
 ) -> dict[str, Any]:
     def r(value: float, nd: int = 3) -> float:
         return round(float(value), nd)
@@ -252,7 +254,7 @@ def plan_report(
                 "targets": list(s.target_ids),
                 "litres": r(s.litres),
                 "length_m": r(s.length_m, 2),
-                "flight_time_s": r(s.flight_time_s, 1),
+                "flight_time_s": r(flight_time_s[k] if flight_time_s else s.flight_time_s, 1),
                 **({"energy_wh": r(energy_wh[k], 1)} if energy_wh else {}),
             }
             for k, s in enumerate(route.sorties)
@@ -309,7 +311,7 @@ def plan(request: PlanRequest) -> PlanResult:
         from planner.coverage_plan import plan_coverage
 
         field = inputs.field_enu
-        route, energy = fit_battery(
+        route, energy, times = fit_battery(
             lambda _limit: plan_coverage(
                 inputs.terrain,
                 field,
@@ -330,12 +332,13 @@ def plan(request: PlanRequest) -> PlanResult:
             route=route,
             missions=(mission,),
             energy_wh=energy,
+            flight_time_s=times,
             airframe=airframe.name,
             usable_wh=airframe.usable_energy_wh,
         )
     targets = inputs.targets
     assert targets is not None
-    route, energy = fit_battery(
+    route, energy, times = fit_battery(
         lambda limit: plan_route(
             inputs.terrain,
             targets,
@@ -356,6 +359,7 @@ def plan(request: PlanRequest) -> PlanResult:
         route=route,
         missions=missions,
         energy_wh=energy,
+        flight_time_s=times,
         airframe=airframe.name,
         usable_wh=airframe.usable_energy_wh,
     )
@@ -388,6 +392,7 @@ def plan_files(request: PlanRequest, *, output: Path, report: Path | None = None
         paths,
         result.energy_wh,
         battery_summary(result),
+        result.flight_time_s,
     )
     written: list[Path] = []
     try:

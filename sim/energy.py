@@ -27,7 +27,7 @@ import numpy.typing as npt
 from numba import njit
 
 from sim.errors import SimulationError
-from sim.guidance import GuidanceConfig, Waypoint, build_path
+from sim.guidance import GuidanceConfig, GuidancePath, Waypoint, build_path
 from sim.params import Airframe
 from sim.state import P_KDX, P_KDY, P_KDZ, P_KT, FloatArray
 
@@ -194,16 +194,9 @@ def sortie_energy_wh(
     holds = np.broadcast_to(np.asarray(hold_s, dtype=np.float64), (n,))
     sprays = np.broadcast_to(np.asarray(spray_l, dtype=np.float64), (n,))
     config = GuidanceConfig() if guidance is None else guidance
-    waypoints = [
-        Waypoint(pos_enu=tuple(p), speed_m_s=speed_m_s, hold_s=float(h), spray_l=float(q))
-        for p, h, q in zip(pts, holds, sprays, strict=True)
-    ]
-    start = None
-    if takeoff_up_m is not None:
-        start = (float(pts[0, 0]), float(pts[0, 1]), float(takeoff_up_m))
-    if n == 1 and start is None:
+    if n == 1 and takeoff_up_m is None:
         return float(hover_power_w(airframe, tank_l=tank_l) * holds[0] / 3600.0)
-    path = build_path(waypoints, start_enu=start, land_ground_up_m=takeoff_up_m, config=config)
+    path = _sortie_path(pts, holds, sprays, speed_m_s, takeoff_up_m, config)
     tank = airframe.tank_capacity_l if tank_l is None else float(tank_l)
     # the tank level on each enriched segment: it drops at every spraying waypoint passed
     seg_s = 0.5 * (path.s_m[:-1] + path.s_m[1:])
@@ -245,6 +238,53 @@ def sortie_energy_wh(
             )
             energy_j += hover * float(path.wp_hold_s[k])
     return energy_j / 3600.0
+
+
+def _sortie_path(
+    pts: FloatArray,
+    holds: FloatArray,
+    sprays: FloatArray,
+    speed_m_s: float,
+    takeoff_up_m: float | None,
+    config: GuidanceConfig,
+) -> GuidancePath:
+    waypoints = [
+        Waypoint(pos_enu=tuple(p), speed_m_s=speed_m_s, hold_s=float(h), spray_l=float(q))
+        for p, h, q in zip(pts, holds, sprays, strict=True)
+    ]
+    start = None
+    if takeoff_up_m is not None:
+        start = (float(pts[0, 0]), float(pts[0, 1]), float(takeoff_up_m))
+    return build_path(waypoints, start_enu=start, land_ground_up_m=takeoff_up_m, config=config)
+
+
+def sortie_time_s(
+    points_enu: npt.ArrayLike,
+    *,
+    speed_m_s: float,
+    hold_s: float | npt.ArrayLike = 0.0,
+    takeoff_up_m: float | None = None,
+    guidance: GuidanceConfig | None = None,
+) -> float:
+    """Estimated flight time (s) of one sortie through points_enu (n, 3) as the simulator
+    flies it: the guidance speed profile (accelerating out of and into every stop, climb and
+    descent limits, takeoff and landing when takeoff_up_m is given), the hover times, and the
+    settling at each stop. The same profile as sortie_energy_wh."""
+    pts = np.asarray(points_enu, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1:
+        raise SimulationError("sortie points must be an (n, 3) array")
+    if not speed_m_s > 0.0:
+        raise SimulationError("sortie speed must be > 0")
+    n = len(pts)
+    holds = np.broadcast_to(np.asarray(hold_s, dtype=np.float64), (n,))
+    if n == 1 and takeoff_up_m is None:
+        return float(holds[0])
+    config = GuidanceConfig() if guidance is None else guidance
+    path = _sortie_path(pts, holds, np.zeros(n), speed_m_s, takeoff_up_m, config)
+    ds = np.linalg.norm(np.diff(path.points_ned, axis=0), axis=1)
+    v = np.maximum(0.5 * (path.speed_m_s[:-1] + path.speed_m_s[1:]), config.creep_m_s)
+    settle = SETTLE_S_PER_STOP * float(np.sum(path.wp_stop))
+    return float(np.sum(ds / v)) + float(np.sum(path.wp_hold_s)) + settle
 
 
 def battery_left_pct(airframe: Airframe, energy_used_wh: float) -> float:

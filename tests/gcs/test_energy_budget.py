@@ -43,3 +43,14 @@ def test_small_battery_splits_the_route_into_sorties_that_fit(vineyard) -> None:
 def test_battery_too_small_for_any_plant(vineyard) -> None:
     with pytest.raises(CapacityError, match="battery"):
         plan(_request(vineyard, battery_wh=10.0))
+
+
+def test_flight_time_limit_holds_by_the_simulator_profile(vineyard) -> None:
+    result = plan(_request(vineyard, max_sortie_s=120.0))
+    assert len(result.route.sorties) >= 2
+    assert max(result.flight_time_s) <= 120.0
+    # The simulator's profile (braking into 30 stops) is slower than length / speed + hovers.
+    route = result.route
+    assert all(
+        t > s.flight_time_s for t, s in zip(result.flight_time_s, route.sorties, strict=True)
+    )

@@ -15,7 +15,7 @@ from planner.terrain import Terrain, load_dem
 from planner.vineyard import write_grid_field
 from planner.voxels import voxelize
 from sim.control import Gains
-from sim.energy import sortie_energy_wh
+from sim.energy import sortie_energy_wh, sortie_time_s
 from sim.errors import SimulationError
 from sim.guidance import Waypoint
 from sim.loop import ExitStatus, Flight, run
@@ -79,6 +79,9 @@ def test_vineyard_30_targets_calm(vineyard_route, airframe) -> None:
         airframe, pts, speed_m_s=5.0, hold_s=holds, spray_l=sprays, takeoff_up_m=ground
     )
     assert estimate == pytest.approx(flight.energy_used_wh, rel=0.05)
+    # and so does its flight time, from the same speed profile
+    duration = sortie_time_s(pts, speed_m_s=5.0, hold_s=holds, takeoff_up_m=ground)
+    assert duration == pytest.approx(flight.flight_time_s, rel=0.05)
 
 
 def test_vineyard_in_wind_completes_and_costs_more(vineyard_route) -> None:
