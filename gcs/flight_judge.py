@@ -148,6 +148,21 @@ def _distance_to_polyline(points: FloatArray, line: FloatArray) -> FloatArray:
     return distance_to_polyline(points, line)
 
 
+_REFILL_RADIUS_M = 2.5
+
+
+def _refill_points_xy(mission: Mission, terrain: Terrain) -> list[FloatArray]:
+    """ENU (x, y) of the NAV_LAND items that other items follow (refill stops)."""
+    items = mission.items
+    last_nav = max((k for k, it in enumerate(items) if it.command in _NAV_POSITIONED), default=-1)
+    points = []
+    for k, item in enumerate(items):
+        if item.command == 21 and k < last_nav and item.has_position:
+            enu = geodetic_to_enu(terrain.origin, item.lat_deg, item.lon_deg, terrain.origin.alt_m)
+            points.append(np.asarray(enu[:2], dtype=np.float64))
+    return points
+
+
 def judge(
     flight: FlightLog,
     mission: Mission,
@@ -164,12 +179,20 @@ def judge(
         end = reached_t.get(nav[-1], math.inf)
         mission_rows = (t >= reached_t[nav[0]]) & (t <= end)
     pos = flight.pos_enu
+    # Touching down at a refill stop (a NAV_LAND before the end) is planned, not a loss of
+    # clearance: the descent and climb over those points are left out of the terrain and
+    # cross-track checks.
+    refill_xy = _refill_points_xy(mission, terrain)
+    near_refill = np.zeros(len(t), dtype=bool)
+    for xy in refill_xy:
+        near_refill |= np.hypot(pos[:, 0] - xy[0], pos[:, 1] - xy[1]) < _REFILL_RADIUS_M
+    judged = mission_rows & ~near_refill
     xt = (
-        _distance_to_polyline(pos[mission_rows], flight.planned_enu)
-        if np.any(mission_rows) and len(flight.planned_enu)
+        _distance_to_polyline(pos[judged], flight.planned_enu)
+        if np.any(judged) and len(flight.planned_enu)
         else np.zeros(0)
     )
-    agl = flight.agl_m[mission_rows]
+    agl = flight.agl_m[judged]
     airborne = flight.agl_m > 0.3
     obstacle = None
     if solid is not None and np.any(airborne):

@@ -59,6 +59,9 @@ class ValidationResult:
     plots: dict[str, Path] = field(default_factory=dict)
 
 
+_DISARM_END_S = 3.0  # simulated seconds disarmed before a flight counts as ended
+
+
 def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
@@ -186,6 +189,7 @@ def validate_mission(
             raise GcsError(f"the SITL refused to arm (MAV_RESULT {result})")
         sim0 = autopilot.t_s
         last_report = 0.0
+        disarmed_at: float | None = None
         while True:
             msg = link.recv(0.5)
             if msg is not None:
@@ -195,8 +199,14 @@ def validate_mission(
                 exit_status = autopilot.failure or "crash"
                 break
             if recorder.was_armed and not recorder.armed:
-                exit_status = "complete" if recorder.mission_state == 5 else "landed_early"
-                break
+                # a refill landing disarms for an instant before the vehicle re-arms on the
+                # ground; only a disarm that lasts ends the flight
+                disarmed_at = recorder.t_s if disarmed_at is None else disarmed_at
+                if recorder.mission_state == 5 or recorder.t_s - disarmed_at > _DISARM_END_S:
+                    exit_status = "complete" if recorder.mission_state == 5 else "landed_early"
+                    break
+            else:
+                disarmed_at = None
             if recorder.mission_state == 5 and recorder.armed and _hovering_at_end(mission):
                 exit_status = "complete"
                 break

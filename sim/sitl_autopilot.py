@@ -65,6 +65,7 @@ class AutopilotConfig:
     spray_servo: int = 9
     spray_relay: int = 0
     spray_rate_l_s: float = 0.05
+    refill_wait_s: float = 20.0  # on the ground at a mid-mission NAV_LAND: refill, swap battery
     mission_capacity: int = 1000
     mission_item_timeout_s: float = 0.25  # re-request a lost item after this (wall clock)
     mission_retries: int = 20

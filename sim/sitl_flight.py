@@ -236,7 +236,21 @@ class FlightExecutor:
                 self.model.land()
                 self._item_phase = "landing"
         elif phase == "landing":
-            if self.model.landed:
+            if self.model.landed and self.current_seq + 1 < len(items):
+                # A NAV_LAND inside the mission is a refill stop (the planner's refill mode
+                # "land"): stay armed on the ground while the tank is refilled, then go on with
+                # the next item (its NAV_TAKEOFF), as ArduCopter does with a landing mid-mission.
+                self._reached(self.current_seq)
+                self.current_seq += 1
+                self.model.arm()
+                self._goto(np.asarray(self.model.pos_enu, dtype=float).copy())  # ends the landing
+                refill = getattr(self.model, "refill_tank", None)
+                if callable(refill):
+                    refill()
+                self.statustext("Landed for refill")
+                self._hold_until_s = self.t_s + self.config.refill_wait_s
+                self._item_phase = "refill"
+            elif self.model.landed:
                 self._reached(self.current_seq)
                 self.current_seq += 1
                 self._item_phase = "idle"
@@ -245,6 +259,10 @@ class FlightExecutor:
                 else:
                     self.statustext("Disarming motors (landed)")
                 self._finish_after_landing()
+        elif phase == "refill":
+            if self.t_s >= self._hold_until_s:
+                self.statustext("Refilled, taking off")
+                self._start_item()
         elif phase == "rtl_climb" and abs(pos[2] - target[2]) <= 0.5:
             self._goto(np.array([0.0, 0.0, target[2]]))
             self._item_phase = "goto_land"

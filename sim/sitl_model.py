@@ -92,6 +92,7 @@ class KinematicModel:
         self.capacity_wh = capacity_wh
         self.hover_power_w = hover_power_w
         self.tank_l = tank_l
+        self.tank_capacity_l = tank_l
         self.spraying = False
         self.rate_l_s = 0.0
         self.accel_m_s2 = accel_m_s2
@@ -137,6 +138,9 @@ class KinematicModel:
     def land(self) -> None:
         """Descend to the ground below the current horizontal target, then stop."""
         self._landing = True
+
+    def refill_tank(self) -> None:
+        self.tank_l = self.tank_capacity_l
 
     def set_spray(self, on: bool, *, rate_l_s: float = 0.05) -> None:
         self.spraying = bool(on) and self.tank_l > 0.0

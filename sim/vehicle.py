@@ -420,6 +420,10 @@ class Vehicle:
         self._vs[VS_YAW_MODE] = 0.0
         self._vs[VS_YAW_REF] = self._x[8]
 
+    def refill_tank(self) -> None:
+        """Fill the tank to the airframe's capacity (on the ground at a refill point)."""
+        self._vs[VS_TANK_L] = self.airframe.tank_capacity_l
+
     def set_spray(self, on: bool, *, rate_l_s: float | None = None) -> None:
         """Run the pump at `rate_l_s` (default the airframe's) while on; the tank drains."""
         rate = self.airframe.pump_l_s if rate_l_s is None else float(rate_l_s)
