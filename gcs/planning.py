@@ -26,6 +26,7 @@ from planner.targets import Targets, TargetSet, locate_targets, read_targets
 from planner.terrain import Terrain, load_dem, sample_dem
 
 _HOME_OFFSET_M = 5.0
+_NO_PUMP_L_S = 0.2  # airframes without a pump (the Q4T camera quad): hover times only
 _AREA_MARGIN_M = 60.0
 
 
@@ -305,7 +306,12 @@ def plan(request: PlanRequest) -> PlanResult:
     airframe = airframe_for(request.airframe, request.battery_wh)
     inputs = load_inputs(request)
     tank = airframe.tank_capacity_l if airframe.tank_capacity_l > 0 else None
-    options = route_options(request, inputs.terrain, pump_l_s=airframe.pump_l_s, tank_l=tank)
+    options = route_options(
+        request,
+        inputs.terrain,
+        pump_l_s=airframe.pump_l_s if airframe.pump_l_s > 0 else _NO_PUMP_L_S,
+        tank_l=tank,
+    )
     loaded = options.tank_l
     if inputs.field_enu is not None:
         from planner.coverage_plan import plan_coverage

@@ -54,3 +54,9 @@ def test_flight_time_limit_holds_by_the_simulator_profile(vineyard) -> None:
     assert all(
         t > s.flight_time_s for t, s in zip(result.flight_time_s, route.sorties, strict=True)
     )
+
+
+def test_the_paper_q4t_without_a_tank_plans_too(vineyard) -> None:
+    result = plan(_request(vineyard, airframe="q4t"))
+    assert len(result.route.sorties) == 1
+    assert 0 < result.energy_wh[0] < airframe_for("q4t").usable_energy_wh
