@@ -47,7 +47,7 @@ def _sortie_points(route: Route, sortie: RouteSortie) -> tuple[np.ndarray, ...]:
         tail = leg.path_enu[1:]
         hold = np.zeros(len(tail))
         spray = np.zeros(len(tail))
-        if k < len(sortie.target_index):
+        if route.kind == "targets" and k < len(sortie.target_index):  # lanes: full tank, safe
             target = sortie.target_index[k]
             hold[-1] = route.hover_s[target]
             spray[-1] = route.dose_l[target]
