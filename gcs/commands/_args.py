@@ -8,7 +8,14 @@ import math
 
 from gcs.errors import GcsError
 
-__all__ = ["non_negative_float", "parse_lat_lon", "parse_wind", "positive_float"]
+__all__ = [
+    "at_least_one",
+    "lat_lon_arg",
+    "non_negative_float",
+    "parse_lat_lon",
+    "parse_wind",
+    "positive_float",
+]
 
 
 def _finite(text: str) -> float:
@@ -25,7 +32,7 @@ def positive_float(text: str) -> float:
     """argparse type: a finite number > 0 (seconds, speed-ups, distances)."""
     value = _finite(text)
     if value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be greater than 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
     return value
 
 
@@ -33,8 +40,27 @@ def non_negative_float(text: str) -> float:
     """argparse type: a finite number >= 0."""
     value = _finite(text)
     if value < 0.0:
-        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
     return value
+
+
+def at_least_one(text: str) -> int:
+    """argparse type: a whole number >= 1 (drones, targets)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def lat_lon_arg(text: str) -> tuple[float, float]:
+    """argparse type around parse_lat_lon."""
+    try:
+        return parse_lat_lon(text)
+    except GcsError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _two_numbers(text: str, what: str) -> tuple[float, float]:

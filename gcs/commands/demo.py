@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from gcs.commands.plan import at_least_one, positive
+from gcs.commands._args import at_least_one, positive_float
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -34,7 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="plants to treat, picked at random (default 30)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the vineyard and solvers")
-    parser.add_argument("--tank", type=positive, metavar="L", help="tank capacity: refill trips")
+    parser.add_argument(
+        "--tank", type=positive_float, metavar="L", help="tank capacity: refill trips"
+    )
     parser.add_argument(
         "--drones",
         type=at_least_one,

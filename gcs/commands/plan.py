@@ -3,79 +3,48 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from gcs.commands._args import at_least_one, lat_lon_arg, non_negative_float, positive_float
+
 if TYPE_CHECKING:
     from gcs.planning import PlanRequest
-
-
-def parse_lat_lon(text: str) -> tuple[float, float]:
-    """'LAT,LON' -> (lat, lon) for argparse."""
-    try:
-        lat_s, lon_s = text.split(",")
-        lat, lon = float(lat_s), float(lon_s)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees, got {text!r}") from exc
-    if not (-90.0 < lat < 90.0 and -180.0 <= lon <= 180.0):
-        raise argparse.ArgumentTypeError(f"LAT,LON out of range: {text!r}")
-    return lat, lon
-
-
-def positive(text: str) -> float:
-    value = float(text)
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def at_least_one(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from exc
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
-    return value
-
-
-def non_negative(text: str) -> float:
-    value = float(text)
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
 
 
 def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags shared by `gcs plan` and `gcs demo`."""
     parser.add_argument(
         "--home",
-        type=parse_lat_lon,
+        type=lat_lon_arg,
         metavar="LAT,LON",
         help="launch point (default: centre of the targets' south edge)",
     )
     parser.add_argument(
         "--clearance",
-        type=non_negative,
+        type=non_negative_float,
         default=1.0,
         metavar="M",
         help="safety clearance from terrain and obstacles (default 1.0 m)",
     )
     parser.add_argument(
         "--voxel",
-        type=positive,
+        type=positive_float,
         default=0.5,
         metavar="M",
         help="voxel size of the path-planning grid (default 0.5 m)",
     )
     parser.add_argument(
-        "--speed", type=positive, default=5.0, metavar="M_S", help="cruise speed (default 5 m/s)"
+        "--speed",
+        type=positive_float,
+        default=5.0,
+        metavar="M_S",
+        help="cruise speed (default 5 m/s)",
     )
     parser.add_argument(
         "--spray-height",
-        type=positive,
+        type=positive_float,
         default=4.0,
         metavar="M",
         help="height of the spraying waypoint above the plant (default 4 m)",
@@ -86,10 +55,10 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         default="auto",
         help="tour solver: auto (best), ga (the paper's NN+GA), nn",
     )
-    parser.add_argument("--tank", type=positive, metavar="L", help="tank capacity in litres")
+    parser.add_argument("--tank", type=positive_float, metavar="L", help="tank capacity in litres")
     parser.add_argument(
         "--dose",
-        type=non_negative,
+        type=non_negative_float,
         default=0.25,
         metavar="L",
         help="litres per plant when the targets file gives none (default 0.25)",
@@ -105,13 +74,13 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--max-flight",
-        type=positive,
+        type=positive_float,
         metavar="S",
         help="battery limit: longest flight of one sortie in seconds",
     )
     parser.add_argument(
         "--refill",
-        type=parse_lat_lon,
+        type=lat_lon_arg,
         action="append",
         default=[],
         metavar="LAT,LON",
@@ -144,7 +113,7 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--battery",
-        type=positive,
+        type=positive_float,
         metavar="WH",
         help="battery capacity in Wh (default: the airframe's); each sortie must fit it less "
         "the reserve, by the simulator's energy model",
@@ -162,7 +131,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     what.add_argument("--field", type=Path, help="or a field polygon (GeoJSON) to cover in lanes")
     parser.add_argument(
         "--spacing",
-        type=positive,
+        type=positive_float,
         default=3.0,
         metavar="M",
         help="with --field: distance between lanes (default 3 m)",
@@ -175,7 +144,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     parser.add_argument(
         "--margin",
-        type=non_negative,
+        type=non_negative_float,
         default=1.0,
         metavar="M",
         help="with --field: keep lanes this far inside the boundary (default 1 m)",
