@@ -26,6 +26,7 @@ from planner.geo import GeoOrigin
 from sim.mission_server import MISSION, MissionServer, StoredItem
 from sim.sitl_flight import FlightExecutor
 from sim.sitl_model import FlightModel
+from sim.sitl_params import ParamStore, config_params
 from sim.sitl_telemetry import Telemetry
 
 __all__ = ["Autopilot", "AutopilotConfig", "Mode"]
@@ -108,6 +109,7 @@ class Autopilot(FlightExecutor):
             home=lambda: (self.home.lat_deg, self.home.lon_deg, self.home.alt_m),
             on_change=self._mission_changed,
         )
+        self.params = ParamStore(overrides=config_params(self.config), mav=self.mav)
         self.telemetry = Telemetry(self)
         self.current_seq = 1
         self.mission_state = R.MISSION_STATE_NO_MISSION
@@ -163,6 +165,10 @@ class Autopilot(FlightExecutor):
         try:
             if kind.startswith("MISSION_") and kind != "MISSION_SET_CURRENT":
                 out = self.server.handle(msg, wall_s)
+            elif kind.startswith("PARAM_"):
+                out = self.params.handle(msg, wall_s)
+            elif kind == "REQUEST_DATA_STREAM":
+                out = self.telemetry.request_data_stream(msg)
             elif kind in ("COMMAND_LONG", "COMMAND_INT"):
                 out = self._command(msg)
             elif kind == "SET_MODE":

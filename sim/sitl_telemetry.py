@@ -78,6 +78,10 @@ class Telemetry:
         self._requested.append(int(p[0]))
         return int(R.MAV_RESULT_ACCEPTED)
 
+    def request_data_stream(self, msg: Any) -> list[Any]:
+        """REQUEST_DATA_STREAM (stream rates; replaced by the SR0_ stream model below)."""
+        return []
+
     def mission_current_now(self) -> None:
         self._requested.append(42)
 
