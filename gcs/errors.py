@@ -41,9 +41,25 @@ class TransferRejectedError(TransferError):
         super().__init__(f"vehicle rejected the mission: {name} ({result})")
 
 
+class VehicleBusyError(TransferRejectedError):
+    """MISSION_ACK DENIED: another ground station is uploading to the vehicle."""
+
+
 class TransferCancelledError(TransferError):
     """The transfer was cancelled by the operator."""
 
 
 class VerifyError(TransferError):
     """The mission downloaded back differs from the one uploaded."""
+
+
+class ParamError(GcsError):
+    """A parameter could not be read or set (no answer, no such parameter, value refused)."""
+
+
+class ParamNotFoundError(ParamError):
+    """The vehicle has no parameter of that name (or never answered for it)."""
+
+
+class MissionParamsError(GcsError):
+    """The mission needs vehicle parameters that are not set (MIS_OPTIONS ContinueAfterLand)."""

@@ -8,14 +8,27 @@ or the typed TransferError that ended it; `items` holds the downloaded items.
 
 Timing follows the protocol and MAVSDK's client: a 1500 ms timeout waiting for MISSION_COUNT /
 the first request / MISSION_ACK, a 250 ms timeout per item during download, and 5 retries in a
-row without progress before TransferTimeoutError. On upload the vehicle drives the item
-exchange; every MISSION_REQUEST_INT (or legacy MISSION_REQUEST, answered with a legacy
-MISSION_ITEM) is answered, in any order, so the vehicle may re-request what it lost.
+row without progress before TransferTimeoutError. On top of that every transfer has an overall
+deadline that grows with the item count (`deadline_base_s` + `deadline_per_item_s` per item,
+10 s + 0.5 s by default, never more than `deadline_max_s`, 300 s), checked in `on_tick`: a vehicle
+that re-requests forever, or claims 65535 items and drips them, ends in TransferTimeoutError.
+
+On upload the vehicle drives the item exchange; every MISSION_REQUEST_INT or legacy
+MISSION_REQUEST (ArduPilot asks with the legacy one, MissionItemProtocol::queued_request_send) is
+answered, in any order, so the vehicle may re-request what it lost. A vehicle with
+MAV_PROTOCOL_CAPABILITY_MISSION_INT (`TransferConfig.mission_int`) gets MISSION_ITEM_INT even for a
+legacy request, as QGroundControl's PlanManager answers: the float32 MISSION_ITEM would move every
+position by up to ~0.4 m. Only a vehicle without it gets the legacy MISSION_ITEM, and is
+downloaded with the legacy MISSION_REQUEST. ArduPilot answers an item it did not ask for (a
+duplicate) with MISSION_ACK INVALID_SEQUENCE and carries on (MissionItemProtocol::
+handle_mission_item): during SENDING that acknowledgement is not fatal. MISSION_ACK DENIED means
+another ground station is uploading (VehicleBusyError).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -28,6 +41,7 @@ from gcs.errors import (
     TransferError,
     TransferRejectedError,
     TransferTimeoutError,
+    VehicleBusyError,
 )
 from gcs.mission import MissionItem
 
@@ -45,6 +59,8 @@ log = logging.getLogger(__name__)
 
 ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
 CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
+DENIED = int(mavlink.MAV_MISSION_DENIED)
+INVALID_SEQUENCE = int(mavlink.MAV_MISSION_INVALID_SEQUENCE)
 MISSION_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 #: What each MAV_MISSION_RESULT means to a field operator.
@@ -73,8 +89,19 @@ def result_name(result: int) -> str:
     return entry.name if entry is not None else f"MAV_MISSION_RESULT_{result}"
 
 
-def rejection_error(result: int) -> TransferRejectedError:
+def rejection_error(result: int, *, uploading: bool = True) -> TransferRejectedError:
     """The typed error for a MISSION_ACK with an error `result` (field-operator wording)."""
+    if result == DENIED:
+        busy = VehicleBusyError(result, result_name(result))
+        busy.args = (
+            (
+                "another ground station is uploading to the vehicle"
+                if uploading
+                else "the vehicle is receiving a mission from another ground station"
+            )
+            + f" ({result_name(result)}): wait until it has finished and try again",
+        )
+        return busy
     error = TransferRejectedError(result, result_name(result))
     text = MISSION_RESULT_TEXT.get(result, "unknown error")
     error.args = (f"vehicle rejected the mission: {text} ({result_name(result)}, {result})",)
@@ -101,6 +128,16 @@ class TransferConfig:
     ack_timeout_s: float = 1.5
     item_timeout_s: float = 0.25
     retries: int = 5
+    mission_int: bool = True  # answer legacy MISSION_REQUEST with MISSION_ITEM_INT; download INT
+    deadline_base_s: float = 10.0
+    deadline_per_item_s: float = 0.5
+    deadline_max_s: float = 300.0
+
+    def budget_s(self, items: int) -> float:
+        """The overall time allowed for a transfer of `items` items."""
+        return min(
+            self.deadline_base_s + self.deadline_per_item_s * max(items, 0), self.deadline_max_s
+        )
 
     def __post_init__(self) -> None:
         if not 0 <= self.target_system <= 255 or not 0 <= self.target_component <= 255:
@@ -111,6 +148,8 @@ class TransferConfig:
             raise TransferError(f"mission_type {self.mission_type} is not 0, 1 or 2")
         if self.ack_timeout_s <= 0.0 or self.item_timeout_s <= 0.0 or self.retries < 0:
             raise TransferError("transfer timeouts must be > 0 and retries >= 0")
+        if min(self.deadline_base_s, self.deadline_max_s) <= 0.0 or self.deadline_per_item_s < 0.0:
+            raise TransferError("transfer deadlines must be > 0")
 
 
 class _Phase(Enum):
@@ -131,6 +170,8 @@ class _Transfer:
         self.mav = mav if mav is not None else mavlink.MAVLink(None, 255, 190)
         self._phase = _Phase.IDLE
         self._deadline_s = 0.0
+        self._started_s = 0.0
+        self._overall_s = math.inf
         self._retries_left = config.retries
         self.error: TransferError | None = None
         self.progress: Callable[[int, int], None] | None = None
@@ -146,7 +187,14 @@ class _Transfer:
     @property
     def deadline_s(self) -> float:
         """When on_tick should next be called (meaningless once done)."""
-        return self._deadline_s
+        return min(self._deadline_s, self._overall_s)
+
+    def _set_budget(self, items: int) -> None:
+        self._overall_s = self._started_s + self.config.budget_s(items)
+
+    def _begin(self, now_s: float, items: int) -> None:
+        self._started_s = now_s
+        self._set_budget(items)
 
     def _arm(self, now_s: float, timeout_s: float, *, progress: bool) -> None:
         self._deadline_s = now_s + timeout_s
@@ -184,7 +232,18 @@ class _Transfer:
         )
 
     def on_tick(self, now_s: float) -> list[Any]:
-        if self.done or now_s < self._deadline_s:
+        if self.done:
+            return []
+        if now_s >= self._overall_s:
+            budget = self._overall_s - self._started_s
+            self._finish(
+                TransferTimeoutError(
+                    f"the {self._kind()} {self._direction()} did not finish within {budget:.0f} s "
+                    f"({self._overall_detail()})"
+                )
+            )
+            return [self._ack(CANCELLED)]
+        if now_s < self._deadline_s:
             return []
         if self._retries_left <= 0:
             self._finish(self._timeout(self._waiting_for()))
@@ -203,6 +262,12 @@ class _Transfer:
     def _waiting_for(self) -> str:
         raise NotImplementedError
 
+    def _direction(self) -> str:
+        raise NotImplementedError
+
+    def _overall_detail(self) -> str:
+        raise NotImplementedError
+
     def _retransmit(self, now_s: float) -> list[Any]:
         raise NotImplementedError
 
@@ -217,11 +282,23 @@ class UploadTransfer(_Transfer):
         self.items = tuple(items)
         self._sent: set[int] = set()
         self._highest_requested = -1
+        self._legacy = False  # the vehicle asks with the legacy MISSION_REQUEST
+        self._requests = 0
 
     def start(self, now_s: float) -> list[Any]:
         self._phase = _Phase.WAIT_REQUEST
+        self._begin(now_s, len(self.items))
         self._arm(now_s, self.config.ack_timeout_s, progress=True)
         return [self._count()]
+
+    def _direction(self) -> str:
+        return "upload"
+
+    def _overall_detail(self) -> str:
+        return (
+            f"{len(self.items)} items, {len(self._sent)} requested at least once, "
+            f"{self._requests} requests in all"
+        )
 
     def _count(self) -> Any:
         cfg = self.config
@@ -240,7 +317,7 @@ class UploadTransfer(_Transfer):
             return [self._count()]
         # The vehicle drives the item exchange; resending the last item nudges a vehicle
         # whose final MISSION_ACK was lost into acknowledging again.
-        return [self._item(self._highest_requested, legacy=False)]
+        return [self._item(self._highest_requested, legacy=self._legacy)]
 
     def _item(self, seq: int, *, legacy: bool) -> Any:
         cfg = self.config
@@ -251,7 +328,7 @@ class UploadTransfer(_Transfer):
             target_component=cfg.target_component,
             mission_type=cfg.mission_type,
         )
-        if not legacy:
+        if not legacy or cfg.mission_int:
             return msg
         return self.mav.mission_item_encode(
             msg.target_system, msg.target_component, msg.seq, msg.frame, msg.command,
@@ -279,6 +356,8 @@ class UploadTransfer(_Transfer):
             )
             return [self._ack(mavlink.MAV_MISSION_INVALID_SEQUENCE)]
         self._phase = _Phase.SENDING
+        self._legacy = legacy
+        self._requests += 1
         progressed = seq > self._highest_requested
         self._highest_requested = max(self._highest_requested, seq)
         self._arm(now_s, self.config.ack_timeout_s, progress=progressed)
@@ -289,6 +368,11 @@ class UploadTransfer(_Transfer):
         return [self._item(seq, legacy=legacy)]
 
     def _on_ack(self, result: int) -> list[Any]:
+        if result == INVALID_SEQUENCE and self._phase is _Phase.SENDING:
+            # ArduPilot's answer to an item it already has (a duplicate on the radio): the upload
+            # goes on with its next request; the retries and the deadline still bound it.
+            log.debug("MISSION_ACK INVALID_SEQUENCE during the upload: not fatal, waiting")
+            return []
         if result != ACCEPTED:
             self._finish(rejection_error(result))
             return []
@@ -326,8 +410,17 @@ class DownloadTransfer(_Transfer):
 
     def start(self, now_s: float) -> list[Any]:
         self._phase = _Phase.WAIT_COUNT
+        self._begin(now_s, 0)
         self._arm(now_s, self.config.ack_timeout_s, progress=True)
         return [self._request_list()]
+
+    def _direction(self) -> str:
+        return "download"
+
+    def _overall_detail(self) -> str:
+        if self.count is None:
+            return "no MISSION_COUNT"
+        return f"the vehicle claims {self.count} items, {len(self.received)} arrived"
 
     def _request_list(self) -> Any:
         cfg = self.config
@@ -337,9 +430,12 @@ class DownloadTransfer(_Transfer):
 
     def _request(self, seq: int) -> Any:
         cfg = self.config
-        return self.mav.mission_request_int_encode(
-            cfg.target_system, cfg.target_component, seq, cfg.mission_type
+        encode = (
+            self.mav.mission_request_int_encode
+            if cfg.mission_int
+            else self.mav.mission_request_encode
         )
+        return encode(cfg.target_system, cfg.target_component, seq, cfg.mission_type)
 
     def _waiting_for(self) -> str:
         if self._phase is _Phase.WAIT_COUNT:
@@ -368,7 +464,7 @@ class DownloadTransfer(_Transfer):
             self.received[self._seq] = MissionItem.from_mavlink(msg)
             return self._next(now_s)
         if kind == "MISSION_ACK" and int(msg.type) != ACCEPTED:
-            self._finish(rejection_error(int(msg.type)))
+            self._finish(rejection_error(int(msg.type), uploading=False))
         return []
 
     def _on_count(self, count: int, now_s: float) -> list[Any]:
@@ -377,6 +473,7 @@ class DownloadTransfer(_Transfer):
         if any(seq >= count for seq in self.received):
             self.received.clear()
         self.count = count
+        self._set_budget(count)
         self._phase = _Phase.WAIT_ITEM
         return self._next(now_s)
 

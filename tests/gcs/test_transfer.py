@@ -15,6 +15,7 @@ from gcs.errors import (
     TransferError,
     TransferRejectedError,
     TransferTimeoutError,
+    VehicleBusyError,
 )
 from gcs.mission import MissionItem
 from gcs.transfer import (
@@ -146,13 +147,35 @@ def test_upload_answers_requests_in_any_order_and_legacy_requests() -> None:
         (reply,) = up.on_message(from_vehicle("mission_request_int", 255, 190, seq, 0), 0.1)
         assert reply.get_type() == "MISSION_ITEM_INT" and reply.seq == seq
         assert MissionItem.from_mavlink(reply).matches(sent[seq])
-    (legacy,) = up.on_message(from_vehicle("mission_request", 255, 190, 2, 0), 0.2)
-    assert legacy.get_type() == "MISSION_ITEM" and legacy.seq == 2
-    assert MissionItem.from_mavlink(legacy).matches(sent[2]) or math.isclose(
-        legacy.x, sent[2].lat_deg, abs_tol=1e-5
-    )
+    # a vehicle with MISSION_INT asking with the legacy request (ArduPilot) gets the INT item
+    (answer,) = up.on_message(from_vehicle("mission_request", 255, 190, 2, 0), 0.2)
+    assert answer.get_type() == "MISSION_ITEM_INT" and answer.seq == 2
+    assert answer.x == round(sent[2].lat_deg * 1e7) and answer.y == round(sent[2].lon_deg * 1e7)
     up.on_message(from_vehicle("mission_ack", 255, 190, 0, 0), 0.3)
     assert up.succeeded
+
+
+def test_upload_to_a_vehicle_without_mission_int_answers_legacy_with_legacy() -> None:
+    sent = items(3)
+    up = UploadTransfer(sent, TransferConfig(mission_int=False), mav=GCS)
+    up.start(0.0)
+    (legacy,) = up.on_message(from_vehicle("mission_request", 255, 190, 2, 0), 0.2)
+    assert legacy.get_type() == "MISSION_ITEM" and legacy.seq == 2
+    assert math.isclose(legacy.x, sent[2].lat_deg, abs_tol=1e-5)
+    (modern,) = up.on_message(from_vehicle("mission_request_int", 255, 190, 1, 0), 0.2)
+    assert modern.get_type() == "MISSION_ITEM_INT"
+    # the retransmission after a timeout answers as the vehicle last asked: legacy
+    up.on_message(from_vehicle("mission_request", 255, 190, 2, 0), 0.3)
+    (again,) = up.on_tick(2.0)
+    assert again.get_type() == "MISSION_ITEM" and again.seq == 2
+    down = DownloadTransfer(TransferConfig(mission_int=False), mav=GCS)
+    down.start(0.0)
+    (req,) = down.on_message(from_vehicle("mission_count", 255, 190, 1, 0), 0.0)
+    assert req.get_type() == "MISSION_REQUEST" and req.seq == 0
+    item = from_vehicle("mission_item", 255, 190, 0, 3, 16, 0, 1, 0, 0, 0, 0, 45.0, 7.6, 10.0, 0)
+    (ack,) = down.on_message(item, 0.1)
+    assert ack.get_type() == "MISSION_ACK" and down.succeeded
+    assert down.items[0].lat_deg == pytest.approx(45.0)
 
 
 def test_upload_ignores_other_systems_and_other_mission_types() -> None:
@@ -187,12 +210,17 @@ def test_upload_request_beyond_count_is_a_protocol_error() -> None:
 def test_every_ack_error_is_a_typed_rejection(result: int) -> None:
     up = UploadTransfer(items(3), CONFIG, mav=GCS)
     up.start(0.0)
-    up.on_message(from_vehicle("mission_request_int", 255, 190, 0, 0), 0.1)
+    if result != mavlink.MAV_MISSION_INVALID_SEQUENCE:  # not fatal while sending: see below
+        up.on_message(from_vehicle("mission_request_int", 255, 190, 0, 0), 0.1)
     up.on_message(from_vehicle("mission_ack", 255, 190, result, 0), 0.2)
     assert isinstance(up.error, TransferRejectedError)
     assert up.error.result == result
     assert up.error.result_name == mavlink.enums["MAV_MISSION_RESULT"][result].name
-    assert MISSION_RESULT_TEXT[result] in str(up.error)
+    if result == mavlink.MAV_MISSION_DENIED:
+        assert isinstance(up.error, VehicleBusyError)
+        assert "another ground station is uploading to the vehicle" in str(up.error)
+    else:
+        assert MISSION_RESULT_TEXT[result] in str(up.error)
     down = DownloadTransfer(CONFIG, mav=GCS)
     down.start(0.0)
     down.on_message(from_vehicle("mission_ack", 255, 190, result, 0), 0.1)
@@ -347,3 +375,62 @@ def test_property_transfer_succeeds_exactly_or_fails_typed(
     else:
         assert isinstance(up.error, TransferError)
         assert stored == kept or stored_matches(stored, sent)
+
+
+def test_invalid_sequence_while_sending_is_not_fatal() -> None:
+    """ArduPilot answers a duplicated item with INVALID_SEQUENCE and keeps requesting."""
+    sent = items(3)
+    up = UploadTransfer(sent, CONFIG, mav=GCS)
+    up.start(0.0)
+    up.on_message(from_vehicle("mission_request", 255, 190, 0, 0), 0.1)
+    up.on_message(from_vehicle("mission_request", 255, 190, 1, 0), 0.2)
+    assert up.on_message(from_vehicle("mission_ack", 255, 190, 13, 0), 0.25) == []
+    assert not up.done
+    (item,) = up.on_message(from_vehicle("mission_request", 255, 190, 2, 0), 0.3)
+    assert item.get_type() == "MISSION_ITEM_INT" and item.seq == 2
+    up.on_message(from_vehicle("mission_ack", 255, 190, 0, 0), 0.4)
+    assert up.succeeded
+
+
+def test_a_vehicle_that_rerequests_forever_hits_the_overall_deadline() -> None:
+    """Requests keep coming (so no retry timer ever fires): the deadline still ends it."""
+    config = TransferConfig()
+    up = UploadTransfer(items(4), config, mav=GCS)
+    up.start(0.0)
+    budget = config.budget_s(4)
+    assert budget == pytest.approx(12.0)  # 10 s + 0.5 s per item
+    t = 0.0
+    while not up.done:
+        t += 0.1
+        up.on_message(from_vehicle("mission_request", 255, 190, int(t * 10) % 2, 0), t)
+        out = up.on_tick(t)
+    assert t == pytest.approx(budget, abs=0.11)
+    assert isinstance(up.error, TransferTimeoutError)
+    assert "did not finish within 12 s" in str(up.error)
+    assert [m.get_type() for m in out] == ["MISSION_ACK"]  # the vehicle is told: cancelled
+    assert out[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+
+
+def test_a_dripping_download_ends_at_the_capped_deadline() -> None:
+    """A vehicle claiming 65535 items and sending one every 200 ms is cut off at 300 s."""
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    down.start(0.0)
+    (req,) = down.on_message(from_vehicle("mission_count", 255, 190, 65535, 0), 0.0)
+    t = 0.0
+    while not down.done:
+        t += 0.2
+        seq = len(down.received)
+        item = items(2)[1].to_mavlink(VEHICLE, seq=seq, target_system=255, target_component=190)
+        down.on_message(wire(item, VEHICLE), t)
+        down.on_tick(t)
+    assert t == pytest.approx(300.0, abs=0.21)
+    assert isinstance(down.error, TransferTimeoutError)
+    assert "65535 items" in str(down.error) and "did not finish within 300 s" in str(down.error)
+
+
+def test_denied_download_names_the_other_ground_station() -> None:
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    down.start(0.0)
+    down.on_message(from_vehicle("mission_ack", 255, 190, mavlink.MAV_MISSION_DENIED, 0), 0.1)
+    assert isinstance(down.error, VehicleBusyError)
+    assert "receiving a mission from another ground station" in str(down.error)
