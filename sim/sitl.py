@@ -1,10 +1,13 @@
 """The simulator as a MAVLink 2 autopilot on a pymavlink connection (the only I/O in sim/).
 
-`Sitl(autopilot, url)` owns one pymavlink connection (`udpin:H:P`, `udpout:H:P`, `tcpin:H:P`,
-`tcp:H:P`) and runs the loop: answer every received message through `Autopilot.handle`, advance
-simulated time `speedup` times faster than the wall clock in `tick_s` steps (as fast as the flight
-model allows, never faster than asked) and send the telemetry that fell due. With a signing key
-it signs what it sends and drops every unsigned or wrongly signed message.
+`Sitl(autopilot, url)` owns one link (sim.sitl_link: `udpin:H:P`, `udpout:H:P`, `tcpin:H:P`,
+`tcp:H:P`, several ground stations at once) and runs the loop: answer every received message
+through `Autopilot.handle` (the answers go to the ground station that asked; STATUSTEXT to all),
+advance simulated time `speedup` times faster than the wall clock in `tick_s` steps (as fast as
+the flight model allows, never faster than asked) and send the telemetry that fell due to every
+ground station. A loop that falls more than a second behind forgets the backlog instead of
+flooding the link with stale telemetry. With a signing key it signs what it sends and drops
+every unsigned or wrongly signed message.
 
 `build_autopilot(...)` assembles the vehicle: home, terrain from a DEM (planner.terrain), the
 flight model (sim.vehicle's 6-DoF Vehicle when available, else the kinematic stand-in) and wind.
@@ -21,15 +24,15 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from planner.geo import GeoOrigin
 from planner.terrain import Terrain
 from sim.sitl_autopilot import Autopilot, AutopilotConfig
+from sim.sitl_link import Transport
 from sim.sitl_model import FlightModel, KinematicModel
 
-__all__ = ["Sitl", "build_autopilot"]
+__all__ = ["Sitl", "build_autopilot", "warm_up"]
 
 log = logging.getLogger(__name__)
 
@@ -94,8 +97,18 @@ def build_autopilot(
     return Autopilot(flight, home, config=config, ground_m=ground)
 
 
+def warm_up(autopilot: Autopilot) -> None:
+    """Advance the flight model by one millisecond on the ground: a compiled model (numba)
+    compiles now rather than inside the loop, where the vehicle would fall silent."""
+    autopilot.model.advance(0.001)
+
+
+#: messages every ground station gets even when they answer one (ArduPilot: all channels).
+_TO_ALL = frozenset({"STATUSTEXT", "HEARTBEAT"})
+
+
 class Sitl:
-    """Runs an Autopilot on a MAVLink connection; `start()` in a thread or `run()` in place."""
+    """Runs an Autopilot on a MAVLink link; `start()` in a thread or `run()` in place."""
 
     def __init__(
         self,
@@ -114,27 +127,33 @@ class Sitl:
         self.speedup = speedup
         self.tick_s = tick_s
         self.max_step_s = max_step_s
+        self.signing_key = signing_key
         cfg = autopilot.config
-        self.conn: Any = mavutil.mavlink_connection(
-            url, source_system=cfg.system_id, source_component=cfg.component_id,
-            dialect="ardupilotmega", input=url.startswith(("udpin", "tcpin")),
-        )  # fmt: skip
-        # mavutil picks the MAVLink 1 dialect unless an environment variable is set; speak 2.
-        self.conn.mav = mavlink2.MAVLink(
-            self.conn, srcSystem=cfg.system_id, srcComponent=cfg.component_id
-        )
-        self.conn.mav.robust_parsing = True
-        self.conn.WIRE_PROTOCOL_VERSION = "2.0"
-        self.conn.first_byte = False
-        self.ap.mav = self.conn.mav
-        self.ap.server.mav = self.conn.mav
-        if signing_key is not None:
-            self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None)
+        self.mav: Any = self._new_mav(sign=True)
+        self.link = Transport(url, lambda: self._new_mav(sign=False))
+        self.ap.mav = self.mav
+        self.ap.server.mav = self.mav
+        self.ap.params.mav = self.mav
+        self._sysid, self._compid = cfg.system_id, cfg.component_id
         self.stop_event = threading.Event()
         self.rejected = 0
         self.received = 0
         self.sent = 0
+        self.skipped_s = 0.0  # simulated seconds of backlog forgotten because the loop lagged
         self._thread: threading.Thread | None = None
+
+    def _new_mav(self, *, sign: bool) -> Any:
+        """A MAVLink 2 packer (sign=True: signs what it packs) or a per-peer parser."""
+        cfg = self.ap.config
+        mav = mavlink2.MAVLink(None, srcSystem=cfg.system_id, srcComponent=cfg.component_id)
+        mav.robust_parsing = True
+        if self.signing_key is not None:
+            mav.signing.secret_key = self.signing_key
+            mav.signing.sign_outgoing = sign
+            mav.signing.allow_unsigned_callback = None
+            mav.signing.link_id = 0
+            mav.signing.timestamp = int((max(time.time(), 1420070400) - 1420070400) * 1e5)
+        return mav
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> Sitl:
@@ -145,16 +164,14 @@ class Sitl:
         return self
 
     def warm_up(self) -> None:
-        """Advance the flight model by one millisecond on the ground: a compiled model (numba)
-        compiles now rather than inside the loop, where the vehicle would fall silent."""
-        self.ap.model.advance(0.001)
+        warm_up(self.ap)
 
     def stop(self, timeout_s: float = 5.0) -> None:
         self.stop_event.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
         with contextlib.suppress(OSError):
-            self.conn.close()
+            self.link.close()
 
     def __enter__(self) -> Sitl:
         return self.start()
@@ -163,39 +180,47 @@ class Sitl:
         self.stop()
 
     # -- loop ---------------------------------------------------------------------------------
-    def _send(self, msgs: list[Any]) -> None:
+    def _pack(self, msg: Any) -> bytes:
+        buf = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.sent += 1
+        return buf
+
+    def _send(self, msgs: list[Any], peer: object = None) -> None:
+        """Send to `peer` (None: every ground station); STATUSTEXT always to all."""
+        if not msgs:
+            return
+        everyone = self.link.peers()
         for msg in msgs:
+            to_all = peer is None or msg.get_type() in _TO_ALL
+            targets = everyone if to_all else [peer]
+            if not targets:
+                continue
             try:
-                self.conn.mav.send(msg)
-                self.sent += 1
-            except OSError as exc:  # no peer yet / peer gone: keep flying
-                log.debug("send failed: %s", exc)
+                self.link.broadcast(self._pack(msg), targets)
+            except Exception:  # an unpackable message must never take the vehicle down
+                log.exception("cannot send %s", msg.get_type())
+
+    def _send_params(self) -> None:
+        for msg, requester in self.ap.params.due(time.monotonic()):
+            self._send([msg], requester)
 
     def _receive(self, timeout_s: float) -> int:
         """Handle every message waiting (blocking up to `timeout_s` for the first)."""
         handled = 0
-        block = timeout_s > 0.0
-        while True:
-            try:
-                if block:
-                    msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
-                    block = False
-                else:
-                    msg = self.conn.recv_msg()
-            except OSError as exc:
-                log.debug("receive failed: %s", exc)
-                return handled
-            if msg is None:
-                return handled
+        for msg, peer in self.link.receive(timeout_s):
             if msg.get_type() == "BAD_DATA":
                 self.rejected += 1
                 continue
             self.received += 1
             handled += 1
+            self.ap.params.requester = peer
             try:
-                self._send(self.ap.handle(msg, time.monotonic()))
+                self._send(self.ap.handle(msg, time.monotonic()), peer)
             except Exception:  # a malformed message must never take the vehicle down
                 log.exception("error handling %s", msg.get_type())
+        self._send_params()
+        return handled
 
     def run(self, until: Callable[[Autopilot], bool] | None = None) -> None:
         """Run until `stop()` (or until `until(autopilot)` is True)."""
@@ -206,6 +231,12 @@ class Sitl:
                 return
             now = time.monotonic()
             lag_s = sim0 + (now - wall0) * self.speedup - self.ap.t_s
+            if lag_s > max(1.0 * self.speedup, 4.0 * self.tick_s):
+                # more than a second of wall time behind (a pause, a slow model): forget the
+                # backlog rather than replay it as a burst of stale telemetry
+                self.skipped_s += lag_s - self.tick_s
+                wall0, sim0 = now, self.ap.t_s - self.tick_s
+                lag_s = self.tick_s
             if lag_s < self.tick_s:
                 self._receive(min((self.tick_s - lag_s) / self.speedup, 0.02))
                 continue
