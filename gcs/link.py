@@ -7,6 +7,21 @@ for an autopilot HEARTBEAT (sending our own GCS heartbeat, so a `udpin` vehicle 
 we are) and `run(transfer)` drives a gcs.transfer state machine
 until it ends. `upload(url, mission)` uploads and then verifies by downloading back;
 `download(url)` returns the vehicle's Mission.
+
+At connect `wait_vehicle` asks for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE 148, then also the
+older MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES 520; about 1 s each, two rounds) and keeps the
+capabilities and firmware version in VehicleInfo. The mission transfers answer with
+MISSION_ITEM_INT when the vehicle has MAV_PROTOCOL_CAPABILITY_MISSION_INT. A vehicle that never
+answers is assumed to have MISSION_INT when its heartbeat came over MAVLink 2 from ArduPilot or
+PX4 (both have had it for years; QGroundControl assumes nothing then and falls back to the
+float32 MISSION_ITEM, which moves positions by up to ~0.4 m); otherwise it gets legacy items.
+
+Errors say what was seen: no heartbeat at all (check the cable/radio), a heartbeat in
+MAV_STATE_BOOT ("vehicle found but still booting"), signed traffic while we have no key ("give
+--signing-key") or traffic signed with another key. A failed upload downloads what the vehicle
+now holds (bounded) and says it: a partial mission (ArduPilot writes items as they arrive,
+MissionItemProtocol::handle_mission_item), its old mission, or none. Verification compares what
+the firmware stores (gcs.verify).
 """
 
 from __future__ import annotations
@@ -15,15 +30,23 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.connection import Connection, parse_connection
-from gcs.errors import LinkError, TransferError, TransferTimeoutError, VerifyError
+from gcs.errors import (
+    LinkError,
+    TransferCancelledError,
+    TransferError,
+    TransferTimeoutError,
+    VehicleBusyError,
+    VerifyError,
+)
 from gcs.mission import Mission, MissionItem, mission_from_wire
+from gcs.params import ParamConfig, check_mission_params, encoding_for
 from gcs.transfer import (
     ClearTransfer,
     DownloadTransfer,
@@ -31,6 +54,7 @@ from gcs.transfer import (
     UploadTransfer,
     firmware_from_heartbeat,
 )
+from gcs.verify import count_matching, verify_mission
 
 __all__ = [
     "Link",
@@ -55,6 +79,13 @@ GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER
 _MAV_TYPE_GCS = 6
 _MAV_AUTOPILOT_INVALID = 8
+_MAV_STATE_BOOT = 1
+_CAP_MISSION_INT = int(mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+_IFLAG_SIGNED = int(mavlink2.MAVLINK_IFLAG_SIGNED)
+_SIGNING_HINT = "the vehicle requires MAVLink 2 signing: give --signing-key"
+_WRONG_KEY_HINT = (
+    "the vehicle's messages are signed with another key than ours: check --signing-key"
+)
 
 
 def parse_signing_key(key_hex: str) -> bytes:
@@ -77,6 +108,9 @@ class Timing:
     item_timeout_s: float = 0.25
     retries: int = 5
     attempts: int = 3  # whole transfers tried when one times out (downloads resume)
+    deadline_base_s: float = 10.0  # overall deadline of one transfer: base + per item, capped
+    deadline_per_item_s: float = 0.5
+    deadline_max_s: float = 300.0
 
     def __post_init__(self) -> None:
         if self.ack_timeout_s <= 0 or self.item_timeout_s <= 0 or self.retries < 0:
@@ -93,6 +127,25 @@ class VehicleInfo:
     component_id: int
     firmware: str  # "ardupilot" | "px4" | "generic"
     vehicle_type: int  # MAV_TYPE
+    capabilities: int = 0  # MAV_PROTOCOL_CAPABILITY bits from AUTOPILOT_VERSION
+    flight_sw_version: int = 0  # AUTOPILOT_VERSION.flight_sw_version (0: unknown)
+    version_known: bool = False  # AUTOPILOT_VERSION arrived
+    mavlink2: bool = True  # the heartbeat came as a MAVLink 2 frame
+
+    @property
+    def mission_int(self) -> bool:
+        """Whether to send MISSION_ITEM_INT: advertised, or assumed (see the module notes)."""
+        if self.version_known:
+            return bool(self.capabilities & _CAP_MISSION_INT)
+        return self.mavlink2 and self.firmware in ("ardupilot", "px4")
+
+    @property
+    def version_text(self) -> str:
+        """ "4.5.7" from flight_sw_version (major, minor, patch bytes), "" when unknown."""
+        v = self.flight_sw_version
+        if not v:
+            return ""
+        return f"{(v >> 24) & 0xFF}.{(v >> 16) & 0xFF}.{(v >> 8) & 0xFF}"
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -105,6 +158,7 @@ class UploadResult:
     upload_s: float
     verify_s: float
     attempts: int
+    params_set: tuple[str, ...] = ()  # one line per vehicle parameter changed for the mission
 
 
 class Link:
@@ -128,8 +182,11 @@ class Link:
             raise LinkError(f"cannot open {url!r}: {exc.name} is not installed") from exc
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
+        self.signing = signing_key is not None
         self.vehicle: VehicleInfo | None = None
         self._last_heartbeat_s = 0.0
+        self.signed_seen = False  # a received message carried a MAVLink 2 signature
+        self.bad_signature_seen = False  # a message was dropped for a signature we cannot check
 
     def __enter__(self) -> Link:
         return self
@@ -170,7 +227,12 @@ class Link:
             if msg is None:
                 return None
             if msg.get_type() != "BAD_DATA":
+                header = getattr(msg, "_header", None)
+                if header is not None and int(header.incompat_flags) & _IFLAG_SIGNED:
+                    self.signed_seen = True
                 return msg
+            if "signature" in str(getattr(msg, "reason", "")).lower():
+                self.bad_signature_seen = True
             if time.monotonic() >= end:
                 return None
 
@@ -182,9 +244,12 @@ class Link:
         self._last_heartbeat_s = now
         self.send(self.mav.heartbeat_encode(_MAV_TYPE_GCS, _MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
-    def wait_vehicle(self, timeout_s: float = 10.0) -> VehicleInfo:
-        """Wait for an autopilot's HEARTBEAT; LinkError when none arrives in `timeout_s`."""
+    def wait_vehicle(self, timeout_s: float = 10.0, *, identify: bool = True) -> VehicleInfo:
+        """Wait for an autopilot's HEARTBEAT that is not MAV_STATE_BOOT, then (with `identify`)
+        ask for AUTOPILOT_VERSION. LinkError when none arrives in `timeout_s`, saying whether a
+        booting vehicle, signed traffic or nothing at all was seen."""
         end = time.monotonic() + timeout_s
+        booting = False
         while (left := end - time.monotonic()) > 0.0:
             self.heartbeat()
             msg = self.recv(min(left, 0.5))
@@ -192,17 +257,77 @@ class Link:
                 continue
             if msg.type == _MAV_TYPE_GCS or msg.autopilot == _MAV_AUTOPILOT_INVALID:
                 continue
+            if int(msg.system_status) == _MAV_STATE_BOOT:
+                if not booting:
+                    log.info("vehicle %d is booting; waiting", msg.get_srcSystem())
+                booting = True
+                continue
+            header = getattr(msg, "_header", None)
             self.vehicle = VehicleInfo(
                 system_id=msg.get_srcSystem(),
                 component_id=msg.get_srcComponent(),
                 firmware=firmware_from_heartbeat(msg),
                 vehicle_type=int(msg.type),
+                mavlink2=header is None or bytes(getattr(msg, "_msgbuf", b"\xfd")[:1]) == b"\xfd",
             )
+            if identify:
+                self.vehicle = self._identify(self.vehicle)
             log.info("vehicle %s on %s", self.vehicle, self.url)
             return self.vehicle
+        if booting:
+            raise LinkError(
+                f"vehicle found but still booting on {self.url} (heartbeat MAV_STATE_BOOT for "
+                f"{timeout_s:g} s): wait until it is ready, or give a longer --timeout"
+            )
+        if self.bad_signature_seen:
+            raise LinkError(f"{_WRONG_KEY_HINT} (on {self.url}, nothing valid in {timeout_s:g} s)")
         raise LinkError(
             f"no vehicle heartbeat on {self.url} within {timeout_s:g} s: "
             "check the connection string, the cable/radio and that the vehicle is powered"
+        )
+
+    def _identify(self, vehicle: VehicleInfo, *, wait_s: float = 1.0) -> VehicleInfo:
+        """AUTOPILOT_VERSION: REQUEST_MESSAGE(148) then also REQUEST_AUTOPILOT_CAPABILITIES."""
+        target = (vehicle.system_id, vehicle.component_id)
+        for round_ in range(2):
+            self.send(self.mav.command_long_encode(*target, 512, 0, 148, 0, 0, 0, 0, 0, 0))
+            if round_:
+                self.send(self.mav.command_long_encode(*target, 520, 0, 1, 0, 0, 0, 0, 0, 0))
+            end = time.monotonic() + wait_s
+            while (left := end - time.monotonic()) > 0.0:
+                self.heartbeat()
+                msg = self.recv(min(left, 0.2))
+                if msg is None or msg.get_type() != "AUTOPILOT_VERSION":
+                    continue
+                if msg.get_srcSystem() != vehicle.system_id:
+                    continue
+                return replace(
+                    vehicle,
+                    capabilities=int(msg.capabilities),
+                    flight_sw_version=int(msg.flight_sw_version),
+                    version_known=True,
+                )
+        if self.silence_hint():
+            raise LinkError(f"{self.silence_hint()} (heartbeats arrive, requests get no answer)")
+        log.info("no AUTOPILOT_VERSION from vehicle %d; capabilities assumed", vehicle.system_id)
+        return vehicle
+
+    def silence_hint(self) -> str:
+        """Why a vehicle whose heartbeat arrives may not answer: signing ("" if nothing seen)."""
+        if self.signed_seen and not self.signing:
+            return _SIGNING_HINT
+        if self.bad_signature_seen:
+            return _WRONG_KEY_HINT
+        return ""
+
+    def param_config(self) -> ParamConfig:
+        """Addressing and value encoding of parameter requests to this vehicle."""
+        if self.vehicle is None:
+            raise LinkError("no vehicle yet: call wait_vehicle() first")
+        return ParamConfig(
+            target_system=self.vehicle.system_id,
+            target_component=self.vehicle.component_id,
+            encoding=encoding_for(self.vehicle.capabilities, self.vehicle.firmware),
         )
 
     def run(
@@ -241,6 +366,10 @@ class Link:
             ack_timeout_s=timing.ack_timeout_s,
             item_timeout_s=timing.item_timeout_s,
             retries=timing.retries,
+            mission_int=self.vehicle.mission_int,
+            deadline_base_s=timing.deadline_base_s,
+            deadline_per_item_s=timing.deadline_per_item_s,
+            deadline_max_s=timing.deadline_max_s,
         )
 
 
@@ -282,7 +411,7 @@ def _download_list(
             link.run(transfer, cancel=cancel)
             return transfer.items
         except TransferTimeoutError:
-            if attempt == attempts:
+            if attempt == attempts or transfer.deadline_passed:
                 raise
             known = dict(transfer.received)
             log.info("download attempt %d timed out; resuming with %d items", attempt, len(known))
@@ -352,14 +481,24 @@ def upload_mission(
     verify: bool = True,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
+    set_params: bool = False,
+    check_params: bool = True,
 ) -> UploadResult:
     """Upload `mission` (fence and rally when present) and verify it by downloading back.
 
     The wire layout follows the vehicle's firmware, not the file's: ArduPilot gets the home at
-    seq 0. Raises TransferRejectedError / TransferTimeoutError / VerifyError.
+    seq 0. With `check_params` the parameters the mission needs are checked first (a refill
+    mission on ArduCopter needs MIS_OPTIONS ContinueAfterLand; `set_params` sets it). Raises
+    MissionParamsError / TransferRejectedError / TransferTimeoutError / VerifyError; a failed
+    transfer's message ends with what the vehicle now holds.
     """
     vehicle = link.vehicle or link.wait_vehicle()
     timing = timing or Timing()
+    notes: tuple[str, ...] = ()
+    if check_params:
+        notes = check_mission_params(
+            link, mission, firmware=vehicle.firmware, set_params=set_params
+        )
     lists = [(0, _wire(mission, vehicle.firmware))]
     lists += [(t, items) for t, items in ((1, mission.fence), (2, mission.rally)) if items]
     started = time.monotonic()
@@ -372,15 +511,20 @@ def upload_mission(
             try:
                 link.run(transfer, cancel=cancel)
                 break
-            except TransferTimeoutError:
-                if attempt == timing.attempts:
-                    raise
-                log.info("upload attempt %d timed out; starting again", attempt)
+            except TransferTimeoutError as exc:
+                if attempt < timing.attempts and not transfer.deadline_passed:
+                    log.info("upload attempt %d timed out; starting again", attempt)
+                    continue
+                raise _explained(link, exc, mission, mission_type, timing) from None
+            except (TransferCancelledError, VehicleBusyError):
+                raise  # the operator's choice / another ground station's upload: not ours
+            except TransferError as exc:
+                raise _explained(link, exc, mission, mission_type, timing) from None
     uploaded = time.monotonic()
     if not verify:
         return UploadResult(
             vehicle=vehicle, wire_items=len(lists[0][1]), downloaded=mission,
-            upload_s=uploaded - started, verify_s=0.0, attempts=attempt,
+            upload_s=uploaded - started, verify_s=0.0, attempts=attempt, params_set=notes,
         )  # fmt: skip
     back = download_mission(
         link,
@@ -389,27 +533,80 @@ def upload_mission(
         cancel=cancel,
         fence_and_rally=bool(mission.fence or mission.rally),
     )
-    _verify(mission, back)
+    try:
+        verify_mission(mission, back, firmware=vehicle.firmware)
+    except VerifyError as exc:
+        exc.args = (f"{exc}; {_holding(mission.items, back.items, vehicle.firmware)}",)
+        raise
     return UploadResult(
         vehicle=vehicle, wire_items=len(lists[0][1]), downloaded=back,
         upload_s=uploaded - started, verify_s=time.monotonic() - uploaded, attempts=attempt,
+        params_set=notes,
     )  # fmt: skip
 
 
-def _verify(sent: Mission, back: Mission) -> None:
-    for name in ("items", "fence", "rally"):
-        a, b = getattr(sent, name), getattr(back, name)
-        if len(a) != len(b):
-            raise VerifyError(
-                f"the vehicle holds {len(b)} {name} after the upload, {len(a)} were sent"
-            )
-        for seq, (x, y) in enumerate(zip(a, b, strict=True)):
-            if not x.matches(y):
-                raise VerifyError(
-                    f"{name} item {seq} differs on the vehicle: sent command {x.command} at "
-                    f"{x.lat_deg:.7f},{x.lon_deg:.7f},{x.alt_m:.2f}; vehicle has command "
-                    f"{y.command} at {y.lat_deg:.7f},{y.lon_deg:.7f},{y.alt_m:.2f}"
-                )
+_LIST_NAMES = {0: "mission", 1: "fence", 2: "rally points"}
+
+
+def _holding(
+    sent: tuple[MissionItem, ...],
+    back: tuple[MissionItem, ...],
+    firmware: str,
+    mission_type: int = 0,
+) -> str:
+    """What the vehicle holds compared with what was sent, in one clause."""
+    name = _LIST_NAMES[mission_type]
+    first = 1 if firmware == "ardupilot" and mission_type == 0 else 0
+    k = count_matching(sent, back, firmware=firmware, mission_type=mission_type, first_seq=first)
+    n, m = len(sent), len(back)
+    if m == 0:
+        return f"the vehicle holds no {name}"
+    if k == n == m:
+        return f"the vehicle holds the whole new {name} nevertheless (verified by download)"
+    if k > 0:
+        return f"the vehicle holds a partial {name} ({k} of {n} items match): do not fly it"
+    cut = (
+        " (cut to the new item count if it was longer)"
+        if firmware == "ardupilot" and m == n
+        else ""
+    )
+    return f"the vehicle kept its old {name} ({m} items{cut})"
+
+
+def _explained(
+    link: Link, error: TransferError, mission: Mission, mission_type: int, timing: Timing
+) -> TransferError:
+    """`error` with what the vehicle now holds (a bounded download) and any signing hint."""
+    hint = link.silence_hint()
+    vehicle = link.vehicle
+    assert vehicle is not None
+    held = _vehicle_holds(link, mission, mission_type, timing)
+    text = "; ".join(part for part in (str(error), hint, held) if part)
+    error.args = (text,)
+    return error
+
+
+def _vehicle_holds(link: Link, mission: Mission, mission_type: int, timing: Timing) -> str:
+    """Download the list that failed (waiting out a vehicle still receiving, which answers
+    DENIED: ArduPilot for up to 8 s) and say what it holds."""
+    vehicle = link.vehicle
+    assert vehicle is not None
+    quick = replace(timing, attempts=1, deadline_max_s=min(timing.deadline_max_s, 60.0))
+    end = time.monotonic() + 12.0
+    while True:
+        try:
+            items = _download_list(link, mission_type, timing=quick, progress=None, cancel=None)
+            break
+        except VehicleBusyError:
+            if time.monotonic() >= end:
+                return "what the vehicle holds is unknown: it is still receiving a mission"
+            time.sleep(0.5)
+        except TransferError as exc:
+            return f"what the vehicle holds is unknown (download failed: {exc})"
+    sent = {0: mission.items, 1: mission.fence, 2: mission.rally}[mission_type]
+    if mission_type == 0 and vehicle.firmware == "ardupilot":
+        items = items[1:]  # seq 0 is home
+    return _holding(sent, tuple(items), vehicle.firmware, mission_type)
 
 
 def upload(
@@ -421,11 +618,16 @@ def upload(
     timing: Timing | None = None,
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
+    set_params: bool = False,
+    check_params: bool = True,
 ) -> UploadResult:
     """Open `url`, wait for the vehicle (`timeout_s`), upload `mission` and verify it."""
     with Link(url, signing_key=signing_key) as link:
         link.wait_vehicle(timeout_s)
-        return upload_mission(link, mission, timing=timing, progress=progress, cancel=cancel)
+        return upload_mission(
+            link, mission, timing=timing, progress=progress, cancel=cancel,
+            set_params=set_params, check_params=check_params,
+        )  # fmt: skip
 
 
 def download(

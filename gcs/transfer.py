@@ -173,6 +173,7 @@ class _Transfer:
         self._started_s = 0.0
         self._overall_s = math.inf
         self._retries_left = config.retries
+        self.deadline_passed = False  # the overall deadline ended it (retrying will not help)
         self.error: TransferError | None = None
         self.progress: Callable[[int, int], None] | None = None
 
@@ -235,6 +236,7 @@ class _Transfer:
         if self.done:
             return []
         if now_s >= self._overall_s:
+            self.deadline_passed = True
             budget = self._overall_s - self._started_s
             self._finish(
                 TransferTimeoutError(

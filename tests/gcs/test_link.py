@@ -87,8 +87,11 @@ def test_verify_catches_a_vehicle_that_changes_items() -> None:
             return original(server, msg, partner, mtype, now_s)
 
         sitl.ap.server._handlers = {**sitl.ap.server._handlers, "MISSION_ITEM_INT": corrupt}
-        with pytest.raises(VerifyError, match="item 2 differs"):
+        with pytest.raises(VerifyError) as info:
             upload_mission(link, survey(8))
+        text = str(info.value)
+        assert "item 3 (NAV_WAYPOINT) altitude: sent 10.00 m, vehicle has 11.00 m" in text
+        assert "partial mission (7 of 8 items match): do not fly it" in str(info.value)
 
 
 def test_signing_sitl_refuses_unsigned_and_accepts_signed() -> None:
