@@ -1,201 +1,306 @@
-"""The vehicle side of the mission protocol, driven message by message with fake time."""
+"""The ArduPilot-flavoured vehicle side of the mission protocol, message by message, fake time.
+
+Each test pins one behaviour of ArduPilot's MissionItemProtocol / AP_Mission that a ground
+station can observe (see sim/mission_ardupilot.py for the source functions).
+"""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from mission_wire import (
+    OTHER_GCS,
+    VEHICLE,
+    R,
+    ack,
+    clear,
+    count,
+    float_item,
+    item,
+    of_type,
+    one,
+    request,
+    request_int,
+    request_list,
+)
 
 from sim.mission_server import FENCE, MISSION, RALLY, MissionServer
 
-GCS = mavlink.MAVLink(None, 255, 190)
-VEHICLE = mavlink.MAVLink(None, 1, 1)
-R = mavlink
+HOME = (45.5, 7.25, 250.004)
 
 
-def wire(msg: object, sender: mavlink.MAVLink = GCS) -> object:
-    parser = mavlink.MAVLink(None)
-    return parser.parse_char(bytearray(msg.pack(sender)))  # type: ignore[attr-defined]
-
-
-def item(
-    seq: int, *, command: int = 16, frame: int = 3, mission_type: int = 0, **kw: float
-) -> object:
-    fields = {"p1": 0.0, "x": 450000000 + seq * 100, "y": 76000000, "z": 10.0} | kw
-    return wire(
-        GCS.mission_item_int_encode(
-            1, 1, seq, frame, command, 0, 1, fields["p1"], 0.0, 0.0, math.nan,
-            int(fields["x"]), int(fields["y"]), fields["z"], mission_type,
-        )
-    )  # fmt: skip
-
-
-def count(n: int, mission_type: int = 0) -> object:
-    return wire(GCS.mission_count_encode(1, 1, n, mission_type))
-
-
-def only(msgs: list[object]) -> object:
-    assert len(msgs) == 1, msgs
-    return msgs[0]
-
-
-def upload(server: MissionServer, n: int, mission_type: int = 0, command: int = 16) -> object:
-    req = only(server.handle(count(n, mission_type), 0.0))
+def upload(server: MissionServer, n: int, *, t: float = 0.0, x0: int = 450_000_000,
+           mission_type: int = 0, command: int = 16) -> list[object]:  # fmt: skip
+    """Upload n items answering every request at once; returns the last answer."""
+    out = server.handle(count(n, mission_type), t)
     for seq in range(n):
-        assert req.get_type() == "MISSION_REQUEST_INT" and req.seq == seq
-        req = only(server.handle(item(seq, command=command, mission_type=mission_type), 0.0))
-    return req
+        req = one(out, "MISSION_REQUEST")
+        assert req.seq == seq
+        out = server.handle(
+            item(seq, x=x0 + seq, mission_type=mission_type, command=command), t
+        )
+    return out
 
 
-def test_upload_download_and_opaque_id() -> None:
+def xs(server: MissionServer, mission_type: int = MISSION) -> list[int]:
+    return [i.x for i in server.lists[mission_type]]
+
+
+def test_upload_is_driven_with_legacy_requests_and_acknowledged() -> None:
     changes: list[int] = []
     server = MissionServer(mav=VEHICLE, on_change=changes.append)
     assert server.opaque_id() == 0
-    ack = upload(server, 4)
-    assert ack.get_type() == "MISSION_ACK" and ack.type == R.MAV_MISSION_ACCEPTED
-    assert ack.target_system == 255 and ack.target_component == 190
-    assert len(server.lists[MISSION]) == 4 and changes == [MISSION]
-    first_id = server.opaque_id()
-    assert first_id != 0
-    (cnt,) = server.handle(wire(GCS.mission_request_list_encode(1, 1, 0)), 0.0)
-    assert cnt.get_type() == "MISSION_COUNT" and cnt.count == 4
-    (it,) = server.handle(wire(GCS.mission_request_int_encode(1, 1, 2, 0)), 0.0)
-    assert it.get_type() == "MISSION_ITEM_INT" and it.seq == 2 and it.x == 450000200
-    (legacy,) = server.handle(wire(GCS.mission_request_encode(1, 1, 3, 0)), 0.0)
-    assert legacy.get_type() == "MISSION_ITEM" and math.isclose(legacy.x, 45.00003, abs_tol=1e-6)
-    upload(server, 5)
-    assert server.opaque_id() != first_id
+    out = upload(server, 4)
+    done = one(out, "MISSION_ACK")
+    assert done.type == R.MAV_MISSION_ACCEPTED
+    assert (done.target_system, done.target_component) == (255, 190)
+    assert one(out, "STATUSTEXT").text == "Flight plan received"
+    assert of_type(out, "MISSION_REQUEST_INT") == []
+    assert xs(server) == [450_000_000, 450_000_001, 450_000_002, 450_000_003]
+    assert changes == [MISSION]
+    first = server.opaque_id()
+    upload(server, 4, x0=460_000_000)
+    assert server.opaque_id() not in (0, first)
 
 
-def test_home_at_seq_0_is_the_current_home() -> None:
-    server = MissionServer(mav=VEHICLE, home=lambda: (45.5, 7.25, 250.0))
-    upload(server, 3)
-    (it,) = server.handle(wire(GCS.mission_request_int_encode(1, 1, 0, 0)), 0.0)
-    assert (it.x, it.y, it.frame) == (455000000, 72500000, 0)
-    assert it.z == pytest.approx(250.0)
+def test_re_request_after_one_second_and_cancel_after_eight_seconds_of_silence() -> None:
+    server = MissionServer(mav=VEHICLE)
+    server.handle(count(3), 0.0)
+    assert server.tick(0.9) == []
+    assert one(server.tick(1.01), "MISSION_REQUEST").seq == 0
+    assert server.tick(1.5) == []
+    assert one(server.tick(2.02), "MISSION_REQUEST").seq == 0
+    assert one(server.handle(item(0), 3.0), "MISSION_REQUEST").seq == 1
+    assert one(server.tick(4.01), "MISSION_REQUEST").seq == 1  # 1 s after the last request
+    ticks = [m for t in np.arange(4.1, 11.0, 0.1) for m in server.tick(float(t))]
+    assert of_type(ticks, "MISSION_ACK") == [] and server.uploading  # 8 s from the last item
+    out = server.tick(11.01)
+    cancelled = one(out, "MISSION_ACK")
+    assert cancelled.type == R.MAV_MISSION_OPERATION_CANCELLED
+    assert (cancelled.target_system, cancelled.target_component) == (255, 190)
+    assert one(out, "STATUSTEXT").text == "Mission upload timeout"
+    assert not server.uploading and server.tick(30.0) == []
 
 
-def test_re_requests_lost_items_then_gives_up() -> None:
-    server = MissionServer(mav=VEHICLE, retries=3)
-    server.handle(count(2), 0.0)
-    assert server.tick(0.2) == []
-    for k in range(3):
-        (req,) = server.tick(0.25 * (k + 1) + 0.01)
-        assert req.get_type() == "MISSION_REQUEST_INT" and req.seq == 0
-    (ack,) = server.tick(2.0)
-    assert ack.type == R.MAV_MISSION_OPERATION_CANCELLED
-    assert not server.uploading and server.lists[MISSION] == ()
+def test_a_second_uploader_is_denied_and_the_first_upload_goes_on() -> None:
+    server = MissionServer(mav=VEHICLE)
+    server.handle(count(3), 0.0)
+    denied = one(server.handle(count(2, sender=OTHER_GCS), 0.1), "MISSION_ACK")
+    assert denied.type == R.MAV_MISSION_DENIED and denied.target_system == 250
+    assert one(server.handle(item(0), 0.2), "MISSION_REQUEST").seq == 1
+    other = one(server.handle(item(1, sender=OTHER_GCS), 0.3), "MISSION_ACK")
+    assert other.type == R.MAV_MISSION_DENIED and server.uploading
+    # the same ground station may start again
+    assert one(server.handle(count(2), 0.4), "MISSION_REQUEST").seq == 0
+    server.handle(item(0), 0.5)
+    assert one(server.handle(item(1), 0.6), "MISSION_ACK").type == R.MAV_MISSION_ACCEPTED
+    assert len(server.lists[MISSION]) == 2
 
 
-def test_duplicates_are_ignored_and_out_of_sequence_is_an_error() -> None:
+def test_downloads_of_the_list_being_received_are_denied() -> None:
+    server = MissionServer(mav=VEHICLE, home=lambda: HOME)
+    upload(server, 2, mission_type=RALLY, command=5100)
+    server.handle(count(3), 0.0)
+    for msg in (request_list(), request_int(0), request(0)):
+        assert one(server.handle(msg, 0.1), "MISSION_ACK").type == R.MAV_MISSION_DENIED
+    assert one(server.handle(request_list(RALLY), 0.1), "MISSION_COUNT").count == 2
+    assert server.uploading
+
+
+def test_a_wrong_sequence_number_is_answered_but_does_not_end_the_upload() -> None:
     server = MissionServer(mav=VEHICLE)
     server.handle(count(3), 0.0)
     server.handle(item(0), 0.0)
-    assert server.handle(item(0), 0.0) == []  # duplicate
-    assert server.handle(count(3), 0.0) == []  # a repeated count of the same transfer
-    (ack,) = server.handle(item(2), 0.0)
-    assert ack.type == R.MAV_MISSION_INVALID_SEQUENCE
-    assert not server.uploading
+    assert server.handle(item(0), 0.1)[0].type == R.MAV_MISSION_INVALID_SEQUENCE  # a duplicate
+    assert one(server.handle(item(2), 0.2), "MISSION_ACK").type == R.MAV_MISSION_INVALID_SEQUENCE
+    assert server.uploading
+    assert one(server.handle(item(1), 0.3), "MISSION_REQUEST").seq == 2
+    assert one(server.handle(item(2), 0.4), "MISSION_ACK").type == R.MAV_MISSION_ACCEPTED
 
 
-def test_failed_upload_keeps_the_previous_mission() -> None:
+def test_a_cut_off_upload_leaves_k_new_items_then_the_old_ones_up_to_the_new_count() -> None:
+    changes: list[int] = []
+    server = MissionServer(mav=VEHICLE, on_change=changes.append)
+    upload(server, 6, x0=400_000_000)
+    changes.clear()
+    server.handle(count(5), 0.0)  # truncates to 5
+    for seq in range(3):
+        server.handle(item(seq, x=410_000_000 + seq), 0.1)
+    assert one(server.tick(8.2), "MISSION_ACK").type == R.MAV_MISSION_OPERATION_CANCELLED
+    assert xs(server) == [410_000_000, 410_000_001, 410_000_002, 400_000_003, 400_000_004]
+    assert changes == [MISSION]
+    server.handle(count(2), 10.0)  # a shorter one cut off after its first item
+    server.handle(item(0, x=420_000_000), 10.0)
+    server.tick(20.0)
+    assert xs(server) == [420_000_000, 410_000_001]
+
+
+def test_a_refused_item_ends_the_upload_and_keeps_what_was_written() -> None:
     server = MissionServer(mav=VEHICLE)
-    upload(server, 3)
-    before = server.lists[MISSION]
-    server.handle(count(2), 0.0)
-    server.handle(item(0), 0.0)
-    (ack,) = server.handle(item(1, command=31000), 0.0)
-    assert ack.type == R.MAV_MISSION_UNSUPPORTED
-    assert server.lists[MISSION] == before
+    upload(server, 4, x0=400_000_000)
+    server.handle(count(4), 0.0)
+    server.handle(item(0, x=410_000_000), 0.0)
+    server.handle(item(1, x=410_000_001), 0.0)
+    refused = one(server.handle(item(2, command=31000, p=(0, 0, 0, 0)), 0.0), "MISSION_ACK")
+    assert refused.type == R.MAV_MISSION_UNSUPPORTED and not server.uploading
+    assert xs(server) == [410_000_000, 410_000_001, 400_000_002, 400_000_003]
+    late = one(server.handle(item(3), 0.1), "MISSION_ACK")  # nothing is being received now
+    assert late.type == R.MAV_MISSION_ERROR
 
 
 @pytest.mark.parametrize(
     ("kwargs", "result"),
     [
         ({"frame": 7}, R.MAV_MISSION_UNSUPPORTED_FRAME),
-        ({"command": 84}, R.MAV_MISSION_UNSUPPORTED),
-        ({"x": 950000000}, R.MAV_MISSION_INVALID_PARAM5_X),
-        ({"y": -1900000000}, R.MAV_MISSION_INVALID_PARAM6_Y),
+        ({"command": 31000, "p": (0.0, 0.0, 0.0, 0.0)}, R.MAV_MISSION_UNSUPPORTED),
+        ({"command": 31000}, R.MAV_MISSION_INVALID_PARAM4),  # params are checked first
+        ({"x": 950_000_000}, R.MAV_MISSION_INVALID_PARAM5_X),
+        ({"y": -1_900_000_000}, R.MAV_MISSION_INVALID_PARAM6_Y),
         ({"z": math.nan}, R.MAV_MISSION_INVALID_PARAM7),
-        ({"p1": -3.0}, R.MAV_MISSION_INVALID_PARAM1),
+        ({"z": 90_000.0}, R.MAV_MISSION_INVALID_PARAM7),
+        ({"p": (math.nan, 0.0, 0.0, 0.0)}, R.MAV_MISSION_INVALID_PARAM1),
+        ({"p": (0.0, 0.0, 0.0, math.inf)}, R.MAV_MISSION_INVALID_PARAM4),
+        ({"command": 178, "p": (1.0, 5.0, 0.0, math.nan)}, R.MAV_MISSION_INVALID_PARAM4),
+        ({"command": 177, "p": (0.0, 1.0, 0.0, 0.0)}, R.MAV_MISSION_ERROR),  # DO_JUMP to 0
     ],
 )
-def test_item_errors(kwargs: dict[str, float], result: int) -> None:
+def test_item_checks(kwargs: dict[str, object], result: int) -> None:
     server = MissionServer(mav=VEHICLE)
     server.handle(count(3), 0.0)
     server.handle(item(0), 0.0)
-    (ack,) = server.handle(item(1, **kwargs), 0.0)  # type: ignore[arg-type]
-    assert ack.get_type() == "MISSION_ACK" and ack.type == result
+    refused = one(server.handle(item(1, **kwargs), 0.0), "MISSION_ACK")  # type: ignore[arg-type]
+    assert refused.type == result and not server.uploading
 
 
-def test_no_space() -> None:
-    server = MissionServer(mav=VEHICLE, capacity=10)
-    (ack,) = server.handle(count(11), 0.0)
-    assert ack.type == R.MAV_MISSION_NO_SPACE
+def test_items_come_back_in_ap_missions_stored_form() -> None:
+    server = MissionServer(mav=VEHICLE, home=lambda: HOME)
+    sent = [
+        item(0, frame=0, z=99.0),
+        item(1, command=22, frame=6, p=(15.0, 0.0, 0.0, math.nan), z=10.057),
+        item(2, frame=5, p=(2.7, 3.0, 1.5, 90.0), z=312.349),
+        item(3, frame=11, p=(0.0, 0.0, 0.0, 0.0), z=-2.4),
+        item(4, command=178, frame=3, p=(1.0, 8.5, 40.0, 0.0), x=451_000_000, z=33.0),
+        item(5, command=216, frame=2, p=(1.0, 7.0, 0.0, 0.0), x=0, y=0, z=0.0),
+        item(6, command=183, frame=0, p=(9.7, 1900.6, 3.0, 0.0), z=4.0),
+        item(7, command=19, frame=3, p=(30.9, 1.0, -5.0, 1.0)),
+        item(8, command=21, frame=3, p=(0.0, 0.0, 0.0, math.nan), x=0, y=0, z=0.0),
+        item(9, command=20, frame=3, p=(0.0, 0.0, 0.0, 0.0), z=30.0),
+    ]
+    server.handle(count(len(sent)), 0.0)
+    for msg in sent:
+        server.handle(msg, 0.0)
+    back = [one(server.handle(request_int(seq), 1.0), "MISSION_ITEM_INT") for seq in range(10)]
+    got = [(m.frame, m.command, m.param1, m.param2, m.param3, m.param4, m.x, m.y) for m in back]
+    assert got[0] == (0, 16, 0, 0, 0, 0, 455_000_000, 72_500_000)  # home, not what was sent
+    assert back[0].z == pytest.approx(250.0, abs=1e-4)  # home altitude in whole cm
+    assert got[1][:6] == (3, 22, 15.0, 0, 0, 0)  # frame 6 -> 3, takeoff pitch kept
+    assert back[1].z == pytest.approx(10.05, abs=1e-5)  # 1005.7 cm truncated to 1005
+    assert got[2][:6] == (0, 16, 2.0, 0, 0, 0)  # hold as whole seconds; radius, pass, yaw dropped
+    assert back[2].z == pytest.approx(312.34, abs=1e-4)
+    assert got[3][0] == 10 and back[3].z == pytest.approx(-2.4, abs=1e-5)  # frame 11 -> 10
+    assert got[4] == (0, 178, 1.0, 8.5, 40.0, 0, 0, 0) and back[4].z == 0  # a DO item: no position
+    assert got[5] == (0, 216, 1.0, 0, 0, 0, 0, 0)
+    assert got[6][:4] == (0, 183, 9.0, 1900.0)  # servo channel uint8, PWM uint16
+    assert got[7][:6] == (3, 19, 30.0, 0, -1.0, 1.0)  # loiter time s, direction, xtrack
+    assert got[8][:6] == (3, 21, 0, 0, 0, 1.0)
+    assert got[9] == (0, 20, 0, 0, 0, 0, 0, 0)
+    assert [m.autocontinue for m in back] == [1] * 10
 
 
-def test_fence_rally_and_clear() -> None:
-    server = MissionServer(mav=VEHICLE)
-    upload(server, 3)
-    assert upload(server, 4, FENCE, command=5003).type == 0
-    assert upload(server, 2, RALLY, command=5100).type == 0
-    assert [len(server.lists[t]) for t in (MISSION, FENCE, RALLY)] == [3, 4, 2]
-    (bad,) = server.handle(count(2, FENCE), 0.0)
-    (ack,) = server.handle(item(0, command=16, mission_type=FENCE), 0.0)
-    assert ack.type == R.MAV_MISSION_UNSUPPORTED
-    (ack,) = server.handle(wire(GCS.mission_clear_all_encode(1, 1, FENCE)), 0.0)
-    assert ack.type == 0 and ack.mission_type == FENCE
-    assert [len(server.lists[t]) for t in (MISSION, FENCE, RALLY)] == [3, 0, 2]
-    server.handle(wire(GCS.mission_clear_all_encode(1, 1, 255)), 0.0)
-    assert all(len(server.lists[t]) == 0 for t in (MISSION, FENCE, RALLY))
-    (ack,) = server.handle(count(1, 7), 0.0)
-    assert ack.type == R.MAV_MISSION_UNSUPPORTED
-
-
-def test_download_requests_beyond_count_are_refused() -> None:
-    server = MissionServer(mav=VEHICLE)
-    upload(server, 2)
-    (ack,) = server.handle(wire(GCS.mission_request_int_encode(1, 1, 2, 0)), 0.0)
-    assert ack.get_type() == "MISSION_ACK" and ack.type == R.MAV_MISSION_INVALID_SEQUENCE
-
-
-def test_lost_final_ack_is_resent_on_a_repeated_last_item() -> None:
-    server = MissionServer(mav=VEHICLE)
-    upload(server, 2)
-    (ack,) = server.handle(item(1), 1.0)
-    assert ack.get_type() == "MISSION_ACK" and ack.type == 0
-    assert server.handle(item(1), 30.0) == []  # long after: no longer a retry
-
-
-def test_ground_station_cancel_ends_the_upload() -> None:
-    server = MissionServer(mav=VEHICLE)
-    server.handle(count(3), 0.0)
-    server.handle(wire(GCS.mission_ack_encode(1, 1, R.MAV_MISSION_OPERATION_CANCELLED, 0)), 0.0)
-    assert not server.uploading and server.tick(5.0) == []
-
-
-def test_count_zero_clears() -> None:
-    server = MissionServer(mav=VEHICLE)
-    upload(server, 2)
-    (ack,) = server.handle(count(0), 0.0)
-    assert ack.type == 0 and server.lists[MISSION] == ()
-
-
-def test_legacy_mission_item_upload() -> None:
+def test_legacy_download_and_upload_use_float32_degrees() -> None:
     server = MissionServer(mav=VEHICLE)
     server.handle(count(1), 0.0)
-    msg = wire(GCS.mission_item_encode(1, 1, 0, 3, 16, 0, 1, 0, 0, 0, 0, 45.1, 7.2, 12.0, 0))
-    (ack,) = server.handle(msg, 0.0)
-    assert ack.type == 0
-    assert abs(server.lists[MISSION][0].x - 451000000) <= 40  # float32 degrees: ~0.4 m
+    done = one(server.handle(float_item(0, 45.1234567, 7.7654321), 0.0), "MISSION_ACK")
+    assert done.type == 0
+    stored = server.lists[MISSION][0]
+    expected = int(np.float32(np.float32(45.1234567) * np.float32(1e7)))
+    assert stored.x == expected and abs(stored.x - 451_234_567) <= 40
+    legacy = one(server.handle(request(0), 1.0), "MISSION_ITEM")
+    assert legacy.x == pytest.approx(float(np.float32(expected) * np.float32(1e-7)), abs=1e-9)
+    bad = one(server.handle(float_item(0, 95.0, 7.0), 1.0), "MISSION_ACK")
+    assert bad.type == R.MAV_MISSION_INVALID_PARAM5_X
 
 
-def test_empty_mission_list_still_serves_home() -> None:
-    server = MissionServer(mav=VEHICLE, home=lambda: (45.0, 7.0, 100.0))
-    (cnt,) = server.handle(wire(GCS.mission_request_list_encode(1, 1, 0)), 0.0)
-    assert cnt.count == 1
-    (it,) = server.handle(wire(GCS.mission_request_int_encode(1, 1, 0, 0)), 0.0)
-    assert it.get_type() == "MISSION_ITEM_INT" and it.x == 450000000
-    (fence,) = server.handle(wire(GCS.mission_request_list_encode(1, 1, FENCE)), 0.0)
-    assert fence.count == 0
+def test_download_counts_home_and_refuses_beyond_the_list() -> None:
+    server = MissionServer(mav=VEHICLE, home=lambda: HOME)
+    assert one(server.handle(request_list(), 0.0), "MISSION_COUNT").count == 1  # just home
+    assert one(server.handle(request_int(0), 0.0), "MISSION_ITEM_INT").x == 455_000_000
+    upload(server, 3)
+    out = server.handle(request_int(3), 0.0)
+    assert one(out, "MISSION_COUNT").count == 3  # Waypoints::get_item tells the real size
+    assert one(out, "MISSION_ACK").type == R.MAV_MISSION_ERROR
+    assert one(server.handle(request_list(FENCE), 0.0), "MISSION_COUNT").count == 0
+    assert one(server.handle(request_int(0, FENCE), 0.0), "MISSION_ACK").type == (
+        R.MAV_MISSION_INVALID_SEQUENCE
+    )
+
+
+def test_a_ground_station_ack_does_not_stop_an_upload() -> None:
+    server = MissionServer(mav=VEHICLE)
+    server.handle(count(3), 0.0)
+    assert server.handle(ack(R.MAV_MISSION_OPERATION_CANCELLED), 0.1) == []
+    assert server.uploading and one(server.tick(1.1), "MISSION_REQUEST").seq == 0
+
+
+def test_no_space_count_zero_and_clear() -> None:
+    server = MissionServer(mav=VEHICLE, capacity=10)
+    assert one(server.handle(count(11), 0.0), "MISSION_ACK").type == R.MAV_MISSION_NO_SPACE
+    upload(server, 3)
+    assert one(server.handle(count(0), 0.0), "MISSION_ACK").type == 0
+    assert server.lists[MISSION] == ()
+    upload(server, 3)
+    upload(server, 2, mission_type=RALLY, command=5100)
+    server.handle(count(2), 1.0)  # truncates the mission to 2 at once
+    assert one(server.handle(clear(), 1.0), "MISSION_ACK").type == R.MAV_MISSION_ERROR  # receiving
+    assert one(server.handle(clear(RALLY), 1.0), "MISSION_ACK").type == 0
+    assert len(server.lists[MISSION]) == 2 and server.lists[RALLY] == ()
+    server.tick(10.0)
+    assert one(server.handle(clear(255), 10.0), "MISSION_ACK").type == 0
+    assert all(server.lists[t] == () for t in (MISSION, FENCE, RALLY))
+    assert one(server.handle(count(1, 7), 0.0), "MISSION_ACK").type == R.MAV_MISSION_UNSUPPORTED
+
+
+def test_fence_is_staged_checked_and_echoed_in_frame_0() -> None:
+    server = MissionServer(mav=VEHICLE)
+    poly = [item(s, command=5001, frame=6, mission_type=FENCE, p=(4.0, 0, 0, 0)) for s in range(4)]
+    circle = item(4, command=5004, frame=3, mission_type=FENCE, p=(25.5, 0, 0, 0), z=40.0)
+    server.handle(count(5, FENCE), 0.0)
+    for msg in [*poly, circle]:
+        out = server.handle(msg, 0.0)
+    assert one(out, "MISSION_ACK").type == 0
+    back = [one(server.handle(request_int(s, FENCE), 0.0), "MISSION_ITEM_INT") for s in range(5)]
+    assert [(m.frame, m.command, m.param1, m.z) for m in back[3:]] == [
+        (0, 5001, 4.0, 0.0), (0, 5004, 25.5, 0.0)
+    ]  # fmt: skip
+    before = server.lists[FENCE]
+    server.handle(count(3, FENCE), 1.0)  # cut off: the stored fence is not touched
+    server.handle(poly[0], 1.0)
+    server.tick(10.0)
+    assert server.lists[FENCE] == before
+    server.handle(count(3, FENCE), 11.0)  # a polygon of 4 with only 3 vertices
+    for msg in poly[:3]:
+        out = server.handle(msg, 11.0)
+    assert one(out, "MISSION_ACK").type == R.MAV_MISSION_ERROR and server.lists[FENCE] == before
+
+
+def test_rally_points_keep_whole_metres_in_frame_3() -> None:
+    server = MissionServer(mav=VEHICLE)
+    server.handle(count(2, RALLY), 0.0)
+    server.handle(item(0, command=5100, frame=6, mission_type=RALLY, z=52.7), 0.0)
+    amsl = item(1, command=5100, frame=0, mission_type=RALLY)
+    wrong = one(server.handle(amsl, 0.0), "MISSION_ACK")
+    assert wrong.type == R.MAV_MISSION_UNSUPPORTED_FRAME
+    back = one(server.handle(request_int(0, RALLY), 0.0), "MISSION_ITEM_INT")
+    assert (back.frame, back.command, back.z, back.x) == (3, 5100, 52.0, 450_000_000)
+
+
+def test_mission_and_fence_uploads_run_side_by_side_and_guided_items_are_not_stored() -> None:
+    server = MissionServer(mav=VEHICLE)
+    server.handle(count(2), 0.0)
+    assert one(server.handle(count(3, FENCE), 0.0), "MISSION_REQUEST").mission_type == FENCE
+    assert server.handle(item(0, current=2), 0.0) == []  # a guided goto: not a mission item
+    assert one(server.handle(item(0), 0.1), "MISSION_REQUEST").seq == 1
+    assert {m.mission_type for m in server.tick(1.2)} == {MISSION, FENCE}
+

@@ -56,9 +56,9 @@ class Harness:
             else:
                 lat, lon, _ = enu_to_geodetic(HOME, np.array([e, n, 0.0]))
                 x, y = round(float(lat) * 1e7), round(float(lon) * 1e7)
-            self.send(
+            self.send(  # param4 0, not NaN: ArduPilot refuses NaN there on DO items
                 GCS.mission_item_int_encode(
-                    1, 1, seq, frame, cmd, 0, 1, p1, p2, 0.0, math.nan, x, y, alt, 0
+                    1, 1, seq, frame, cmd, 0, 1, p1, p2, 0.0, 0.0, x, y, alt, 0
                 )
             )
         acks = [m for m in self.out if m.get_type() == "MISSION_ACK"]
