@@ -30,6 +30,7 @@ from planner.atomic import write_text_atomic
 from planner.errors import OutputFileError
 
 __all__ = [
+    "mission_text",
     "plan_to_json",
     "read_mission",
     "read_plan",
@@ -568,6 +569,20 @@ WRITERS: dict[str, Callable[[Mission, str | os.PathLike[str]], Path]] = {
     ".txt": write_wpl,
     ".wpl": write_wpl,
 }
+
+
+def mission_text(mission: Mission, path: str | os.PathLike[str]) -> tuple[str, str]:
+    """(text, newline) of `mission` in the format `path`'s suffix asks for, for writers that
+    put several files in place together (planner.atomic.atomic_paths)."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in WRITERS:
+        raise MissionFileError(path, "unknown mission file type: use .plan or .waypoints")
+    try:
+        if WRITERS[suffix] is write_plan:
+            return plan_to_json(mission), "\n"
+        return wpl_to_text(mission), ""
+    except (GcsError, ValueError) as exc:
+        raise MissionFileError(path, f"cannot write this mission: {exc}") from None
 
 
 def write_mission(mission: Mission, path: str | os.PathLike[str]) -> Path:

@@ -15,10 +15,15 @@ from pathlib import Path
 
 from gcs.errors import GcsError
 from gcs.mission_io import WRITERS
-from planner.atomic import check_output
+from planner.atomic import check_distinct, check_output
 from planner.errors import OutputFileError
 
-__all__ = ["MISSION_SUFFIXES", "check_output_file", "check_output_folder"]
+__all__ = [
+    "MISSION_SUFFIXES",
+    "check_distinct_outputs",
+    "check_output_file",
+    "check_output_folder",
+]
 
 #: the mission file types gcs.mission_io.write_mission writes, by suffix
 MISSION_SUFFIXES = tuple(WRITERS)
@@ -57,3 +62,14 @@ def check_output_folder(path: str | os.PathLike[str]) -> Path:
     if not os.access(existing, os.W_OK | os.X_OK):
         raise _problem(target, f"the folder {existing} is not writable")
     return target
+
+
+def check_distinct_outputs(
+    inputs: Iterable[tuple[str, str | os.PathLike[str] | None]],
+    outputs: Iterable[tuple[str, str | os.PathLike[str] | None]],
+) -> None:
+    """Refuse an output that resolves to an input or to another output (GcsError naming it)."""
+    try:
+        check_distinct(inputs, outputs)
+    except OutputFileError as exc:
+        raise _problem(Path(exc.path), exc.problem) from None

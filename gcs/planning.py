@@ -7,7 +7,9 @@ the mission file(s) and the JSON report, every file atomically.
 from __future__ import annotations
 
 import dataclasses
+import glob
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -16,8 +18,8 @@ import numpy as np
 
 from gcs.mission import Mission
 from gcs.mission_build import MissionLeg, build_coverage_mission, build_mission
-from gcs.mission_io import write_mission
-from planner.atomic import check_output, write_text_atomic
+from gcs.mission_io import mission_text
+from planner.atomic import atomic_paths, check_distinct, check_output
 from planner.errors import PlanningError, TargetError, TerrainError
 from planner.geo import GeoOrigin, geodetic_to_enu
 from planner.obstacles import Obstacles, read_obstacles
@@ -81,6 +83,8 @@ class PlanResult:
     usable_wh: float = 0.0
     mission_paths: tuple[Path, ...] = ()
     report_path: Path | None = None
+    plot_path: Path | None = None
+    removed_paths: tuple[Path, ...] = ()
     report: dict[str, Any] = field(default_factory=dict)
 
 
@@ -382,15 +386,46 @@ def battery_summary(result: PlanResult) -> dict[str, Any]:
     }
 
 
-def plan_files(request: PlanRequest, *, output: Path, report: Path | None = None) -> PlanResult:
-    """Plan and write the mission file(s) (mission-K.plan per drone when K > 1) and report."""
+def stale_missions(output: Path, drones: int) -> tuple[Path, ...]:
+    """Numbered siblings of `output` (`mission-K.plan`) that a plan for `drones` drones does not
+    write: left from an earlier plan with more drones, they would be flown by mistake."""
+    keep = set(mission_paths(output, drones))
+    pattern = re.compile(rf"{re.escape(output.stem)}-([0-9]+){re.escape(output.suffix)}")
+    folder = output.parent if str(output.parent) else Path(".")
+    found: dict[int, Path] = {}
+    for path in folder.glob(f"{glob.escape(output.stem)}-*{glob.escape(output.suffix)}"):
+        match = pattern.fullmatch(path.name)
+        if match and path not in keep and path.is_file() and not path.is_symlink():
+            found[int(match.group(1))] = path
+    return tuple(found[k] for k in sorted(found))
+
+
+def plan_files(
+    request: PlanRequest, *, output: Path, report: Path | None = None, plot: Path | None = None
+) -> PlanResult:
+    """Plan and write the mission file(s) (mission-K.plan per drone when K > 1), the report and
+    the route figure, all or nothing: numbered missions of an earlier plan with more drones are
+    removed in the same step (`PlanResult.removed_paths`)."""
     if output.suffix.lower() not in (".plan", ".waypoints", ".txt"):
         raise PlanningError(f"{output}: mission file must end in .plan, .waypoints or .txt")
-    for path in (*mission_paths(output, max(1, request.drones)), report):
+    inputs = [
+        ("DEM (--dem)", request.dem),
+        ("targets file (--targets)", request.targets),
+        ("field file (--field)", request.field),
+        ("obstacles file (--obstacles)", request.obstacles),
+    ]
+    outputs: list[tuple[str, Path | None]] = [
+        (f"mission {k}", path)
+        for k, path in enumerate(mission_paths(output, max(1, request.drones)), start=1)
+    ]
+    outputs += [("report (--report)", report), ("figure (--plot)", plot)]
+    check_distinct(inputs, outputs)
+    for _, path in outputs:
         if path is not None:
             check_output(path)
     result = plan(request)
     paths = mission_paths(output, len(result.missions))
+    stale = stale_missions(output, len(result.missions))
     data = plan_report(
         result.route,
         result.missions,
@@ -400,18 +435,28 @@ def plan_files(request: PlanRequest, *, output: Path, report: Path | None = None
         battery_summary(result),
         result.flight_time_s,
     )
-    written: list[Path] = []
-    try:
-        for mission, path in zip(result.missions, paths, strict=True):
-            write_mission(mission, path)
-            written.append(path)
+    finals = [*paths, *(p for p in (report, plot) if p is not None)]
+    with atomic_paths(finals, remove=stale) as tmps:
+        for mission, path, tmp in zip(result.missions, paths, tmps, strict=False):
+            text, newline = mission_text(mission, path)
+            with tmp.open("w", encoding="utf-8", newline=newline) as fh:
+                fh.write(text)
+        rest = iter(tmps[len(paths) :])
         if report is not None:
-            write_text_atomic(report, json.dumps(data, indent=2) + "\n")
-    except BaseException:
-        for path in written:  # all or nothing: no mission without its siblings and report
-            path.unlink(missing_ok=True)
-        raise
-    return dataclasses.replace(result, mission_paths=paths, report_path=report, report=data)
+            next(rest).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+        if plot is not None:
+            from gcs.plots import plot_route
+
+            inputs_ = result.inputs
+            plot_route(result.route, inputs_.terrain, inputs_.obstacles, next(rest))
+    return dataclasses.replace(
+        result,
+        mission_paths=paths,
+        report_path=report,
+        plot_path=plot,
+        removed_paths=stale,
+        report=data,
+    )
 
 
 def _count(n: int, plural: str) -> str:
@@ -441,3 +486,7 @@ def print_summary(result: PlanResult, out: TextIO) -> None:
         out.write(f"  wrote {path}\n")
     if result.report_path is not None:
         out.write(f"  wrote {result.report_path}\n")
+    if result.plot_path is not None:
+        out.write(f"  wrote {result.plot_path}\n")
+    for path in result.removed_paths:
+        out.write(f"  removed {path} (left from an earlier plan with more drones)\n")

@@ -205,11 +205,8 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
 def run(args: argparse.Namespace) -> int:
     from gcs.planning import plan_files, print_summary
 
-    result = plan_files(request_from_args(args), output=args.output, report=args.report)
+    result = plan_files(
+        request_from_args(args), output=args.output, report=args.report, plot=args.plot
+    )
     print_summary(result, sys.stdout)
-    if args.plot is not None:
-        from gcs.plots import plot_route
-
-        inputs = result.inputs
-        print(f"  wrote {plot_route(result.route, inputs.terrain, inputs.obstacles, args.plot)}")
     return 0

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any
 
 from gcs.commands._args import non_negative_float, parse_wind, positive_float
 from gcs.errors import MissionFileError
 from gcs.mission_io import read_mission
-from gcs.outputs import check_output_file, check_output_folder
+from gcs.outputs import check_distinct_outputs, check_output_file, check_output_folder
 from gcs.validate import ValidationLimits, validate_mission, write_report
 
 
@@ -49,6 +50,15 @@ def run(args: argparse.Namespace) -> int:
     if not mission.items:
         raise MissionFileError(args.mission, "the mission has no items: nothing to fly")
     # the outputs are checked before the flight, not after minutes of it
+    inputs = [
+        ("mission file", args.mission),
+        ("DEM (--dem)", args.dem),
+        ("obstacles file (--obstacles)", args.obstacles),
+    ]
+    outputs = [("report (--report)", args.report)]
+    if args.plots:
+        outputs.append(("figure (--plots)", Path(args.plots) / "flight.png"))
+    check_distinct_outputs(inputs, outputs)
     if args.report:
         check_output_file(args.report)
     if args.plots:
