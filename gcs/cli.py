@@ -17,7 +17,7 @@ from typing import NoReturn
 from gcs.errors import GcsError
 from planner.errors import PlanningError
 
-COMMANDS = ("demo", "plan", "validate", "sim", "upload", "download", "tui")
+COMMANDS = ("demo", "plan", "validate", "sim", "upload", "download", "param", "tui")
 
 
 class OneLineParser(argparse.ArgumentParser):

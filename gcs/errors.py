@@ -45,6 +45,11 @@ class VehicleBusyError(TransferRejectedError):
     """MISSION_ACK DENIED: another ground station is uploading to the vehicle."""
 
 
+class TransferUnconfirmedError(TransferError):
+    """Every item was sent but the vehicle's final MISSION_ACK ACCEPTED never arrived (it answered
+    a repeated last item with an error instead): only a download can tell whether it is stored."""
+
+
 class TransferCancelledError(TransferError):
     """The transfer was cancelled by the operator."""
 

@@ -42,6 +42,7 @@ from gcs.errors import (
     TransferCancelledError,
     TransferError,
     TransferTimeoutError,
+    TransferUnconfirmedError,
     VehicleBusyError,
     VerifyError,
 )
@@ -516,6 +517,11 @@ def upload_mission(
                     log.info("upload attempt %d timed out; starting again", attempt)
                     continue
                 raise _explained(link, exc, mission, mission_type, timing) from None
+            except TransferUnconfirmedError as exc:
+                if not verify:
+                    raise _explained(link, exc, mission, mission_type, timing) from None
+                log.info("%s: the verification download decides", exc)
+                break
             except (TransferCancelledError, VehicleBusyError):
                 raise  # the operator's choice / another ground station's upload: not ours
             except TransferError as exc:

@@ -41,6 +41,7 @@ from gcs.errors import (
     TransferError,
     TransferRejectedError,
     TransferTimeoutError,
+    TransferUnconfirmedError,
     VehicleBusyError,
 )
 from gcs.mission import MissionItem
@@ -61,6 +62,7 @@ ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
 CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
 DENIED = int(mavlink.MAV_MISSION_DENIED)
 INVALID_SEQUENCE = int(mavlink.MAV_MISSION_INVALID_SEQUENCE)
+GENERIC_ERROR = int(mavlink.MAV_MISSION_ERROR)
 MISSION_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 #: What each MAV_MISSION_RESULT means to a field operator.
@@ -287,6 +289,10 @@ class UploadTransfer(_Transfer):
         self._legacy = False  # the vehicle asks with the legacy MISSION_REQUEST
         self._requests = 0
 
+    @property
+    def _last_sent(self) -> bool:
+        return bool(self.items) and self._highest_requested == len(self.items) - 1
+
     def start(self, now_s: float) -> list[Any]:
         self._phase = _Phase.WAIT_REQUEST
         self._begin(now_s, len(self.items))
@@ -374,6 +380,17 @@ class UploadTransfer(_Transfer):
             # ArduPilot's answer to an item it already has (a duplicate on the radio): the upload
             # goes on with its next request; the retries and the deadline still bound it.
             log.debug("MISSION_ACK INVALID_SEQUENCE during the upload: not fatal, waiting")
+            return []
+        if result == GENERIC_ERROR and self._last_sent:
+            # ArduPilot answers MISSION_ERROR to an item that comes after it completed (our
+            # repeat of the last item when its ACCEPTED was lost): stored or not, a download
+            # decides (MissionItemProtocol: not receiving any more).
+            self._finish(
+                TransferUnconfirmedError(
+                    f"all {len(self.items)} items were sent but the vehicle's final "
+                    "acknowledgement was lost (it then answered MISSION_ERROR)"
+                )
+            )
             return []
         if result != ACCEPTED:
             self._finish(rejection_error(result))

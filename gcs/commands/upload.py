@@ -1,6 +1,9 @@
-"""`gcs upload MISSION.plan --connect URL [--signing-key HEX] [--timeout S]`.
+"""`gcs upload MISSION.plan --connect URL [--signing-key HEX] [--timeout S] [--set-params]`.
 
-Exit 0 only when the vehicle accepted the mission and the mission downloaded back matches it.
+Exit 0 only when the vehicle accepted the mission and the mission downloaded back holds what the
+firmware stores for it (gcs.verify). A mission that lands to refill and continues needs
+ArduCopter's MIS_OPTIONS bit 2 (ContinueAfterLand): without it the upload is refused with one
+line saying so; `--set-params` sets it (read back) and says so.
 """
 
 from __future__ import annotations
@@ -32,6 +35,12 @@ def register(subparsers: Any) -> None:
         default=10.0,
         help="seconds to wait for the vehicle (default 10)",
     )
+    parser.add_argument(
+        "--set-params",
+        action="store_true",
+        help="set the vehicle parameters the mission needs (ArduCopter MIS_OPTIONS bit 2 for "
+        "refill landings) instead of refusing the upload",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -44,11 +53,15 @@ def run(args: argparse.Namespace) -> int:
     key = parse_signing_key(args.signing_key) if args.signing_key else None
     with transfer_progress(not args.no_progress) as progress:
         result = upload(
-            args.connect, mission, signing_key=key, timeout_s=args.timeout, progress=progress
-        )
+            args.connect, mission, signing_key=key, timeout_s=args.timeout, progress=progress,
+            set_params=args.set_params,
+        )  # fmt: skip
+    for note in result.params_set:
+        print(note, file=sys.stdout)
+    version = f" {result.vehicle.version_text}" if result.vehicle.version_text else ""
     print(
         f"uploaded {len(mission.items)} items ({result.wire_items} on the wire, "
-        f"{result.vehicle.firmware} vehicle {result.vehicle.system_id}) in "
+        f"{result.vehicle.firmware}{version} vehicle {result.vehicle.system_id}) in "
         f"{result.upload_s:.2f} s; verified by download in {result.verify_s:.2f} s",
         file=sys.stdout,
     )

@@ -26,6 +26,7 @@ from gcs.link import (
 )
 from gcs.mission import Mission, MissionItem
 from gcs.mission_io import read_plan, write_plan
+from gcs.verify import verify_mission
 
 KEY_HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
 
@@ -44,7 +45,7 @@ def test_upload_verify_download_over_udp() -> None:
         assert stages["upload"] == (41, 41) and stages["verify"] == (41, 41)
         assert len(sitl.ap.server.lists[0]) == 41
         back = download(f"udpout:127.0.0.1:{port}")
-    assert back.matches(mission)
+    verify_mission(mission, back, firmware="ardupilot")  # raises on any difference
     assert back.home_lat_deg == pytest.approx(45.0) and back.firmware == "ardupilot"
 
 
@@ -59,7 +60,9 @@ def test_sitl_sending_to_a_listening_gcs_and_tcp() -> None:
         assert len(upload(f"tcp:127.0.0.1:{tport}", survey(12)).downloaded.items) == 12
 
 
-def test_rejected_upload_is_typed_and_keeps_the_old_mission() -> None:
+def test_rejected_upload_is_typed_and_says_the_vehicle_holds_a_partial_mission() -> None:
+    """ArduPilot truncates to the new count and writes items as they arrive: an item it refuses
+    leaves the first items new and the rest old, and the error says so."""
     port = free_udp_port()
     bad = Mission(
         items=(MissionItem.takeoff(10.0), MissionItem(command=31000, lat_deg=45.0, lon_deg=7.6)),
@@ -71,8 +74,12 @@ def test_rejected_upload_is_typed_and_keeps_the_old_mission() -> None:
         with pytest.raises(TransferRejectedError) as info:
             upload_mission(link, bad)
         assert info.value.result_name == "MAV_MISSION_UNSUPPORTED"
-        assert len(sitl.ap.server.lists[0]) == 9
-        assert download_mission(link).matches(survey(8))
+        assert len(sitl.ap.server.lists[0]) == 3  # home, the new takeoff, an old item
+        text = str(info.value)
+        assert "a command is not supported" in text
+        assert text.endswith(
+            "the vehicle holds a partial mission (1 of 2 items match): do not fly it"
+        )
 
 
 def test_verify_catches_a_vehicle_that_changes_items() -> None:
@@ -139,7 +146,7 @@ def test_cli_upload_download_and_nobody_answering(tmp_path, capsys) -> None:  # 
         assert main(["upload", str(plan), "--connect", url, "--no-progress"]) == 0
         out = tmp_path / "back.plan"
         assert main(["download", "--connect", url, "-o", str(out), "--no-progress"]) == 0
-    assert read_plan(out).matches(read_plan(plan))
+    verify_mission(read_plan(plan), read_plan(out), firmware="ardupilot")
     dead = free_udp_port()
     started = time.monotonic()
     code = main(["upload", str(plan), "--connect", f"udpout:127.0.0.1:{dead}", "--timeout", "1"])
@@ -201,7 +208,9 @@ def test_empty_vehicle_downloads_as_an_empty_mission_and_cancel_stops_an_upload(
         with pytest.raises(TransferCancelledError):
             upload_mission(link, survey(50), cancel=cancel)
         time.sleep(0.1)
-        assert not sitl.ap.server.uploading and sitl.ap.server.lists[0] == ()
+        # ArduPilot ignores a ground station's MISSION_ACK during an upload (it times out after
+        # 8 s); nothing was written, as the cancel came before the first item
+        assert sitl.ap.server.lists[0] == ()
 
 
 def test_serial_link_through_a_pseudo_terminal() -> None:
@@ -236,4 +245,4 @@ def test_serial_link_through_a_pseudo_terminal() -> None:
             thread.join(2.0)
             os.close(master)
             os.close(slave)
-    assert result.downloaded.matches(survey(12))
+    verify_mission(survey(12), result.downloaded, firmware="ardupilot")

@@ -15,6 +15,7 @@ from gcs.errors import (
     TransferError,
     TransferRejectedError,
     TransferTimeoutError,
+    TransferUnconfirmedError,
     VehicleBusyError,
 )
 from gcs.mission import MissionItem
@@ -26,6 +27,7 @@ from gcs.transfer import (
     UploadTransfer,
     firmware_from_heartbeat,
 )
+from gcs.verify import item_differences
 from sim.mission_server import MissionServer
 
 GCS = mavlink.MAVLink(None, 255, 190)
@@ -46,6 +48,16 @@ def items(n: int) -> list[MissionItem]:
     for i in range(1, n):
         out.append(MissionItem.waypoint(45.0 + i * 1e-5, 7.6 + i * 2e-5, 10.0 + i % 7, hold_s=1.0))
     return out
+
+
+def same(
+    sent: list[MissionItem], got: tuple[MissionItem, ...], firmware: str = "ardupilot"
+) -> bool:
+    """Every item of `got` is what `firmware` stores for the item sent (verification by meaning)."""
+    if len(sent) != len(got):
+        return False
+    pairs = enumerate(zip(sent, got, strict=True))
+    return not any(item_differences(a, b, firmware=firmware, seq=i) for i, (a, b) in pairs)
 
 
 def from_vehicle(make: str, *args: object) -> object:
@@ -107,7 +119,7 @@ def test_upload_then_download_round_trip() -> None:
     assert down.succeeded, down.error
     got = down.items
     assert len(got) == 20
-    assert all(a.matches(b) for a, b in zip(sent[1:], got[1:], strict=True))
+    assert same(sent[1:], got[1:])
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -116,11 +128,13 @@ def test_lossy_duplicating_reordering_channel_never_corrupts(seed: int) -> None:
     sent = items(60)
     up = UploadTransfer(sent, TransferConfig(retries=40), mav=GCS)
     run_pair(up, server, loss=0.2, dup=0.2, seed=seed)
-    assert up.succeeded, up.error
+    # the final ACCEPTED may be lost: ArduPilot then answers our repeated last item with
+    # MISSION_ERROR, and only the download below can tell (as gcs.link's verification does)
+    assert up.succeeded or isinstance(up.error, TransferUnconfirmedError), up.error
     down = DownloadTransfer(TransferConfig(retries=40), mav=GCS)
     run_pair(down, server, loss=0.2, dup=0.2, seed=seed + 100)
     assert down.succeeded, down.error
-    assert all(a.matches(b) for a, b in zip(sent[1:], down.items[1:], strict=True))
+    assert same(sent[1:], down.items[1:])
 
 
 def test_upload_resends_count_until_the_first_request_then_times_out() -> None:
@@ -335,17 +349,15 @@ def test_config_is_validated() -> None:
         TransferConfig(item_timeout_s=0.0)
 
 
-def stored_matches(stored: tuple[object, ...], sent: list[MissionItem]) -> bool:
-    if len(stored) != len(sent):
-        return False
-    for s, item in zip(stored, sent, strict=True):
+def stored_matches(stored: tuple[object, ...], sent: list[MissionItem], firmware: str) -> bool:
+    back = []
+    for s in stored:
         msg = VEHICLE.mission_item_int_encode(
             0, 0, s.seq, s.frame, s.command, 0, int(s.autocontinue), s.param1,  # type: ignore[attr-defined]
             s.param2, s.param3, s.param4, s.x, s.y, s.z, 0,  # type: ignore[attr-defined]
         )  # fmt: skip
-        if not MissionItem.from_mavlink(msg).matches(item):
-            return False
-    return True
+        back.append(MissionItem.from_mavlink(msg))
+    return same(sent, tuple(back), firmware)
 
 
 @settings(max_examples=25, deadline=None)
@@ -358,10 +370,11 @@ def stored_matches(stored: tuple[object, ...], sent: list[MissionItem]) -> bool:
 def test_property_transfer_succeeds_exactly_or_fails_typed(
     n: int, loss: float, dup: float, seed: int
 ) -> None:
-    """Over any lossy, duplicating, reordering channel an upload either stores exactly the
-    mission or ends with a TransferError, and the vehicle then holds the old mission or
-    (when only the final acknowledgement was lost) exactly the new one, never a mix."""
-    server = MissionServer(mav=VEHICLE, retries=8)
+    """Over any lossy, duplicating, reordering channel an upload to a PX4-like vehicle (which
+    switches lists only once complete) either stores exactly the mission or ends with a
+    TransferError, and the vehicle then holds the old mission or (when only the final
+    acknowledgement was lost) exactly the new one, never a mix."""
+    server = MissionServer(mav=VEHICLE, flavour="px4")
     before = items(3)
     run_pair(UploadTransfer(before, CONFIG, mav=GCS), server)
     kept = server.lists[0]
@@ -371,10 +384,10 @@ def test_property_transfer_succeeds_exactly_or_fails_typed(
     assert up.done
     stored = server.lists[0]
     if up.succeeded:
-        assert stored_matches(stored, sent)
+        assert stored_matches(stored, sent, "px4")
     else:
         assert isinstance(up.error, TransferError)
-        assert stored == kept or stored_matches(stored, sent)
+        assert stored == kept or stored_matches(stored, sent, "px4")
 
 
 def test_invalid_sequence_while_sending_is_not_fatal() -> None:
