@@ -1,14 +1,17 @@
 """The SITL autopilot logic: an ArduCopter-like MAVLink 2 vehicle with no I/O inside.
 
-`Autopilot.handle(msg, wall_s)` answers one received message (commands, modes, the mission
-protocol via sim.mission_server); `Autopilot.step(dt_s, wall_s)` advances the flight model by
-`dt_s` of simulated time, runs the mode / mission executor and returns the telemetry that fell
-due. Timestamps (`time_boot_ms`, `time_usec`) are simulated time, so they stay consistent at
-any speed-up; the mission protocol's retry timers run on the wall clock the ground station uses.
+`Autopilot.handle(msg, wall_s)` answers one received message (commands and modes via
+sim.sitl_commands, parameters via sim.sitl_params, the mission protocol via sim.mission_server);
+`Autopilot.step(dt_s, wall_s)` advances the flight model by `dt_s` of simulated time, runs the
+mode / mission executor (sim.sitl_flight) and returns the telemetry that fell due. Timestamps
+(`time_boot_ms`, `time_usec`) are simulated time, so they stay consistent at any speed-up; the
+mission protocol's retry timers run on the wall clock the ground station uses.
 
-Modes are ArduCopter's custom modes (STABILIZE 0, AUTO 3, GUIDED 4, RTL 6, LAND 9). The mission
-list follows ArduPilot: seq 0 is home and the mission starts at seq 1. Positions use the ENU
-frame of planner.geo anchored at home (origin altitude = ground AMSL at home).
+Modes are ArduCopter's custom modes (sim.sitl_modes). The mission list follows ArduPilot: seq 0
+is home and the mission starts at seq 1. Positions use the ENU frame of planner.geo anchored at
+`origin` (the EKF origin: where the vehicle booted, altitude = ground AMSL there); `home` starts
+there, moves to where the vehicle arms (unless a DO_SET_HOME locked it) and is the RTL target
+and the datum of relative altitudes, as in ArduCopter.
 """
 
 from __future__ import annotations
@@ -17,15 +20,17 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.geo import GeoOrigin
-from sim.mission_server import MISSION, MissionServer, StoredItem
-from sim.sitl_flight import FlightExecutor
+from sim.mission_server import MISSION, MissionServer
+from sim.sitl_commands import SET_MODE_MSG_ID as SET_MODE_ACK
+from sim.sitl_commands import CommandHandler
 from sim.sitl_model import FlightModel
+from sim.sitl_modes import Mode
 from sim.sitl_params import ParamStore, config_params
 from sim.sitl_telemetry import Telemetry
 
@@ -33,40 +38,35 @@ __all__ = ["Autopilot", "AutopilotConfig", "Mode"]
 
 log = logging.getLogger(__name__)
 
-
-class Mode:
-    STABILIZE = 0
-    AUTO = 3
-    GUIDED = 4
-    RTL = 6
-    LAND = 9
-    ALL = frozenset({0, 3, 4, 6, 9})
-    NAMES: ClassVar[dict[int, str]] = {0: "STABILIZE", 3: "AUTO", 4: "GUIDED", 6: "RTL", 9: "LAND"}
-
-
 R = mavlink  # short alias for enum constants
-# pymavlink's enums are untyped (Any): the MAV_RESULT values the command handlers return, as int.
-_ACCEPTED = int(R.MAV_RESULT_ACCEPTED)
-_DENIED = int(R.MAV_RESULT_DENIED)
-_UNSUPPORTED = int(R.MAV_RESULT_UNSUPPORTED)
-_FORCE = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (ArduPilot)
+_GUIDED_ITEM_FLAGS = (2, 3)  # MISSION_ITEM.current: guided goto, change altitude
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class AutopilotConfig:
-    """Vehicle parameters the autopilot uses (metres, seconds, m/s)."""
+    """Vehicle parameters the autopilot uses (metres, seconds, m/s).
+
+    Where ArduCopter has a parameter for a value (WPNAV_SPEED, WPNAV_RADIUS, RTL_ALT,
+    MIS_OPTIONS, AUTO_OPTIONS) the value here is its default and the parameter, once set over
+    the PARAM protocol, wins. `mission_options` is MIS_OPTIONS: 0 as on ArduCopter (a mission
+    NAV_LAND disarms); 4 (ContinueAfterLand) lets refill landings go on with the next takeoff.
+    `auto_options` is AUTO_OPTIONS; bit 0 lets the vehicle arm in AUTO. ArduCopter's default
+    is 0; here it is 1 until every ground-station path arms in GUIDED and then switches to AUTO.
+    """
 
     system_id: int = 1
     component_id: int = 1
     cruise_speed_m_s: float = 5.0
-    acceptance_m: float = 1.0  # WPNAV_RADIUS-like default when an item's param2 is 0
+    acceptance_m: float = 1.0  # WPNAV_RADIUS
     takeoff_tolerance_m: float = 0.5
     rtl_alt_m: float = 15.0
     min_battery_pct: float = 20.0
     spray_servo: int = 9
     spray_relay: int = 0
     spray_rate_l_s: float = 0.05
-    refill_wait_s: float = 20.0  # on the ground at a mid-mission NAV_LAND: refill, swap battery
+    refill_wait_s: float = 20.0  # on the ground at a ContinueAfterLand NAV_LAND: refill
+    mission_options: int = 0  # MIS_OPTIONS
+    auto_options: int = 1  # AUTO_OPTIONS
     mission_capacity: int = 1000
     mission_item_timeout_s: float = 0.25  # re-request a lost item after this (wall clock)
     mission_retries: int = 20
@@ -76,13 +76,16 @@ class AutopilotConfig:
             raise ValueError("system/component id out of range")
         if self.cruise_speed_m_s <= 0.0 or self.acceptance_m <= 0.0:
             raise ValueError("cruise speed and acceptance radius must be > 0")
+        if not (0 <= self.mission_options < 2**15 and 0 <= self.auto_options < 2**31):
+            raise ValueError("mission/auto options out of range")
 
 
-class Autopilot(FlightExecutor):
+class Autopilot(CommandHandler):
     """The vehicle: flight model + modes + mission executor + telemetry, fed with messages.
 
     `ground_m(x, y)` is the terrain height (ENU up) for frame-10 items and AGL; `home` is the
-    home's geodetic position, its `alt_m` the ground AMSL there.
+    geodetic position the vehicle boots at (the EKF origin and first home), its `alt_m` the
+    ground AMSL there.
     """
 
     def __init__(
@@ -95,7 +98,10 @@ class Autopilot(FlightExecutor):
         mav: Any | None = None,
     ) -> None:
         self.model = model
+        self.origin = home
         self.home = home
+        self.home_enu = np.zeros(3)
+        self.home_locked = False
         self.config = config or AutopilotConfig()
         self.ground_m = ground_m
         self.mav = mav or mavlink.MAVLink(None, self.config.system_id, self.config.component_id)
@@ -110,6 +116,8 @@ class Autopilot(FlightExecutor):
             on_change=self._mission_changed,
         )
         self.params = ParamStore(overrides=config_params(self.config), mav=self.mav)
+        if self.config.mission_options:
+            self.params.set_internal("MIS_OPTIONS", float(self.config.mission_options))
         self.telemetry = Telemetry(self)
         self.current_seq = 1
         self.mission_state = R.MISSION_STATE_NO_MISSION
@@ -121,13 +129,22 @@ class Autopilot(FlightExecutor):
         self._target_enu: np.ndarray | None = None
         self._rtl_phase = ""
         self._clock_s = float(model.t_s)
+        self._armed = bool(model.armed)
+        self._idle_since_s: float | None = None
+        self._yaw_hold_deg: float | None = None
         self.failure: str | None = None  # why the flight model stopped (crash, flyaway, nan)
+
+    def param(self, name: str, default: float) -> float:
+        """Parameter `name` in ArduPilot units (`default` when the store does not have it)."""
+        if name in self.params:
+            return float(self.params.get(name))
+        return default
 
     # -- time and frames ---------------------------------------------------------------------
     def position_geodetic(self) -> tuple[float, float, float]:
         """(lat_deg, lon_deg, alt_m AMSL) of the vehicle.
 
-        Local-radii approximation at home (meridional and normal WGS84 radii, with the Earth's
+        Local-radii approximation at the origin (meridional and normal WGS84 radii, with the Earth's
         curvature drop in altitude): within 1.5 cm of planner.geo's exact pipeline at 300 m from
         home and 8 cm at 1 km, and ~10x cheaper, which matters at 200x real time.
         """
@@ -135,7 +152,7 @@ class Autopilot(FlightExecutor):
         m_r, n_r, lat0, lon0 = self._radii
         lat = lat0 + n / m_r
         lon = lon0 + e / (n_r * math.cos(lat0 + 0.5 * n / m_r))
-        alt = self.home.alt_m + u + (e * e / (2.0 * n_r) + n * n / (2.0 * m_r))
+        alt = self.origin.alt_m + u + (e * e / (2.0 * n_r) + n * n / (2.0 * m_r))
         return math.degrees(lat), math.degrees(lon), alt
 
     @property
@@ -144,9 +161,9 @@ class Autopilot(FlightExecutor):
         if cached is None:
             a, f = 6378137.0, 1.0 / 298.257223563
             e2 = f * (2.0 - f)
-            lat0 = math.radians(self.home.lat_deg)
+            lat0 = math.radians(self.origin.lat_deg)
             w = math.sqrt(1.0 - e2 * math.sin(lat0) ** 2)
-            cached = (a * (1.0 - e2) / w**3, a / w, lat0, math.radians(self.home.lon_deg))
+            cached = (a * (1.0 - e2) / w**3, a / w, lat0, math.radians(self.origin.lon_deg))
             self.__dict__["_radii_cache"] = cached
         return cached
 
@@ -163,7 +180,9 @@ class Autopilot(FlightExecutor):
         if target not in (None, 0, self.config.system_id):
             return []
         try:
-            if kind.startswith("MISSION_") and kind != "MISSION_SET_CURRENT":
+            if kind in ("MISSION_ITEM", "MISSION_ITEM_INT") and _guided_item(msg):
+                out = self.guided_mission_item(msg)
+            elif kind.startswith("MISSION_") and kind != "MISSION_SET_CURRENT":
                 out = self.server.handle(msg, wall_s)
             elif kind.startswith("PARAM_"):
                 out = self.params.handle(msg, wall_s)
@@ -172,12 +191,13 @@ class Autopilot(FlightExecutor):
             elif kind in ("COMMAND_LONG", "COMMAND_INT"):
                 out = self._command(msg)
             elif kind == "SET_MODE":
-                self._set_mode(int(msg.custom_mode))
-                out = []
+                result = self._set_mode_common(int(msg.base_mode), float(msg.custom_mode))
+                out = [self.ack(msg, SET_MODE_ACK, result)]
             elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
-                if int(msg.type_mask) & 0b111 != 0b111:  # position not ignored
+                if int(msg.type_mask) & 0b111 != 0b111 and self.mode == Mode.GUIDED:
                     self._guided_goto(int(msg.lat_int), int(msg.lon_int), float(msg.alt),
-                                      int(msg.coordinate_frame), change_mode=False)  # fmt: skip
+                                      int(msg.coordinate_frame), change_mode=False,
+                                      denied=0)  # fmt: skip
                 out = []
             elif kind == "MISSION_SET_CURRENT":
                 self._set_current(int(msg.seq))
@@ -210,184 +230,6 @@ class Autopilot(FlightExecutor):
         self.statustext(f"Vehicle lost: {self.failure}", R.MAV_SEVERITY_EMERGENCY)
         self.telemetry.mission_current_now()
 
-    # -- commands -----------------------------------------------------------------------------
-    def _ack(self, command: int, result: int) -> Any:
-        return self.mav.command_ack_encode(command, result, 0, 0, 0, 0)
-
-    def _command(self, msg: Any) -> list[Any]:
-        cmd = int(msg.command)
-        p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
-        p7 = float(msg.z) if msg.get_type() == "COMMAND_INT" else float(msg.param7)
-        handlers: dict[int, Callable[[list[float], float], int]] = {
-            R.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm,
-            R.MAV_CMD_DO_SET_MODE: lambda p, _z: self._set_mode(int(p[1])),
-            R.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
-            R.MAV_CMD_MISSION_START: self._cmd_mission_start,
-            R.MAV_CMD_DO_SET_MISSION_CURRENT: lambda p, _z: self._set_current(int(p[0])),
-            R.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p, _z: self._set_mode(Mode.RTL),
-            R.MAV_CMD_NAV_LAND: lambda p, _z: self._set_mode(Mode.LAND),
-            R.MAV_CMD_DO_CHANGE_SPEED: self._cmd_change_speed,
-            R.MAV_CMD_DO_REPOSITION: lambda p, z: self._cmd_reposition(msg, p, z),
-            R.MAV_CMD_SET_MESSAGE_INTERVAL: self.telemetry.set_interval,
-            R.MAV_CMD_REQUEST_MESSAGE: self.telemetry.request,
-            R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p, _z: self.telemetry.request(
-                [148.0, 0, 0, 0], 0.0
-            ),
-        }
-        handler = handlers.get(cmd)
-        if handler is None:
-            return [self._ack(cmd, _UNSUPPORTED)]
-        if any(math.isinf(v) for v in (*p, p7)):
-            return [self._ack(cmd, _DENIED)]
-        try:
-            result = handler(p, p7)
-        except (ValueError, OverflowError) as exc:  # e.g. NaN where a number is needed
-            log.info("command %d refused: %s", cmd, exc)
-            result = _DENIED
-        return [self._ack(cmd, result)]
-
-    def _cmd_arm(self, p: list[float], _z: float) -> int:
-        if p[0] == 1.0:
-            return self._arm(force=p[1] == _FORCE)
-        if p[0] == 0.0:
-            if not self.model.armed:
-                return _ACCEPTED
-            if not self.model.landed and p[1] != _FORCE:
-                self.statustext("Disarm refused: vehicle is flying", R.MAV_SEVERITY_WARNING)
-                return _DENIED
-            self._disarm("disarmed by command")
-            return _ACCEPTED
-        return _DENIED
-
-    def prearm_failure(self) -> str | None:
-        """Why the vehicle may not arm now (None when it may)."""
-        if self.model.armed:
-            return "already armed"
-        if self.failure is not None:
-            return f"vehicle lost ({self.failure}): restart the simulator"
-        if self.mode not in (Mode.STABILIZE, Mode.GUIDED, Mode.AUTO):
-            return f"mode {Mode.NAMES[self.mode]} not armable"
-        if self.model.battery_pct < self.config.min_battery_pct:
-            return f"battery {self.model.battery_pct:.0f}% below {self.config.min_battery_pct:.0f}%"
-        if not self.model.landed:
-            return "not on the ground"
-        if self.mode == Mode.AUTO and len(self.server.lists[MISSION]) <= 1:
-            return "AUTO mode without a mission"
-        return None
-
-    def _arm(self, *, force: bool = False) -> int:
-        """Arm after the pre-arm checks (`force`, param2 = 21196 as in ArduPilot, skips the
-        battery and mission checks but never arms a lost vehicle or one in the air)."""
-        problem = self.prearm_failure()
-        if force and problem is not None and (problem.startswith("battery") or "AUTO" in problem):
-            problem = None
-        if problem is not None:
-            self.statustext(f"PreArm: {problem}", R.MAV_SEVERITY_CRITICAL)
-            return _DENIED if problem != "already armed" else _ACCEPTED
-        self.model.arm()
-        self.statustext("Arming motors")
-        if self.mode == Mode.AUTO:
-            self._start_item()
-        else:
-            self._hold_here()
-        return _ACCEPTED
-
-    def _disarm(self, why: str) -> None:
-        self.model.disarm()
-        self.statustext(f"Disarming motors ({why})")
-
-    def _cmd_takeoff(self, _p: list[float], alt_m: float) -> int:
-        if self.mode != Mode.GUIDED or not self.model.armed or not math.isfinite(alt_m):
-            return _DENIED
-        if alt_m <= 0.0:
-            return _DENIED
-        pos = np.asarray(self.model.pos_enu, dtype=float)
-        self._goto(np.array([pos[0], pos[1], alt_m]))
-        self.statustext(f"Takeoff to {alt_m:.1f} m")
-        return _ACCEPTED
-
-    def _cmd_mission_start(self, p: list[float], _z: float) -> int:
-        items = self.server.lists[MISSION]
-        if len(items) <= 1:
-            self.statustext("Mission start refused: no mission", R.MAV_SEVERITY_WARNING)
-            return _DENIED
-        first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 1 else 1
-        if first >= len(items):
-            return _DENIED
-        self.current_seq = first
-        self.mode = Mode.AUTO
-        if self.model.armed:
-            self._start_item()
-        return _ACCEPTED
-
-    def _cmd_reposition(self, msg: Any, p: list[float], alt: float) -> int:
-        """DO_REPOSITION: fly to a point in GUIDED (param1 speed, x/y or param5/6 lat/lon)."""
-        if msg.get_type() == "COMMAND_INT":
-            x, y, frame = int(msg.x), int(msg.y), int(msg.frame)
-        else:
-            x, y, frame = round(msg.param5 * 1e7), round(msg.param6 * 1e7), 6
-        if math.isfinite(p[0]) and p[0] > 0.0:
-            self.speed_m_s = p[0]
-        return self._guided_goto(x, y, alt, frame, change_mode=True)
-
-    def _guided_goto(self, x: int, y: int, alt_m: float, frame: int, *, change_mode: bool) -> int:
-        """Fly to lat/lon (x, y: degrees * 1e7) at `alt_m` in MAV_FRAME `frame` in GUIDED."""
-        if not self.model.armed or self.model.landed or not math.isfinite(alt_m):
-            return _DENIED
-        if not (-900_000_000 <= x <= 900_000_000 and -1_800_000_000 <= y <= 1_800_000_000):
-            return _DENIED
-        kind = {5: 0, 6: 3, 11: 10}.get(frame, frame)
-        target = self.item_enu(
-            StoredItem(seq=0, frame=kind, command=16, autocontinue=True, param1=0.0,
-                       param2=0.0, param3=0.0, param4=0.0, x=x, y=y, z=alt_m)
-        )  # fmt: skip
-        if target is None:
-            return _DENIED
-        if self.mode != Mode.GUIDED:
-            if not change_mode:
-                return _DENIED
-            self._set_mode(Mode.GUIDED)
-        self._goto(target)
-        return _ACCEPTED
-
-    def _cmd_change_speed(self, p: list[float], _z: float) -> int:
-        if not math.isfinite(p[1]) or p[1] <= 0.0:
-            return _DENIED
-        self.speed_m_s = p[1]
-        if self._target_enu is not None and self.model.armed:
-            self._goto(self._target_enu)
-        return _ACCEPTED
-
-    def _set_mode(self, custom_mode: int) -> int:
-        if custom_mode not in Mode.ALL:
-            return _UNSUPPORTED
-        if custom_mode == self.mode:
-            return _ACCEPTED
-        self.mode = custom_mode
-        self.statustext(f"Mode {Mode.NAMES[custom_mode]}")
-        if not self.model.armed:
-            return _ACCEPTED
-        if custom_mode == Mode.AUTO:
-            self._start_item()
-        elif custom_mode == Mode.RTL:
-            self._rtl_phase = "climb"
-            self._item_phase = "idle"
-        elif custom_mode == Mode.LAND:
-            self.model.land()
-        else:
-            self._hold_here()
-        return _ACCEPTED
-
-    def _set_current(self, seq: int) -> int:
-        items = self.server.lists[MISSION]
-        if not 1 <= seq < len(items):
-            return _DENIED
-        self.current_seq = seq
-        self.telemetry.mission_current_now()
-        if self.mode == Mode.AUTO and self.model.armed:
-            self._start_item()
-        return _ACCEPTED
-
     def _mission_changed(self, mission_type: int) -> None:
         if mission_type != MISSION:
             return
@@ -397,3 +239,8 @@ class Autopilot(FlightExecutor):
         self.reached.clear()
         self._item_phase = "idle"
         self.telemetry.mission_current_now()
+
+
+def _guided_item(msg: Any) -> bool:
+    """A MISSION_ITEM(_INT) that is a guided command, not part of an upload."""
+    return int(msg.current) in _GUIDED_ITEM_FLAGS and int(getattr(msg, "mission_type", 0)) == 0

@@ -104,6 +104,9 @@ class KinematicModel:
         self._speed_m_s = 5.0
         self._landing = False
         self._yaw_rad = 0.0
+        self._yaw_turn_rad = 0.0  # left of a commanded turn (turn_yaw), signed
+        self._yaw_rate_rad_s = 0.0
+        self._yaw_fixed = False  # heading commanded: no longer along the track
         self.pos_enu[2] = max(self.pos_enu[2], self.ground_at(self.pos_enu))
 
     @property
@@ -132,8 +135,17 @@ class KinematicModel:
         self._target = np.asarray(pos_enu, dtype=float).copy()
         self._speed_m_s = max(float(speed_m_s), 0.1)
         self._landing = False
+        self._yaw_turn_rad = 0.0
+        self._yaw_fixed = yaw_deg is not None and math.isfinite(yaw_deg)
         if yaw_deg is not None and math.isfinite(yaw_deg):
             self._yaw_rad = math.radians(yaw_deg)
+
+    def turn_yaw(self, offset_deg: float, rate_deg_s: float) -> None:
+        """Turn the heading by `offset_deg` (positive clockwise) at `rate_deg_s`, then hold it
+        (until the next position target without a heading)."""
+        self._yaw_turn_rad = math.radians(offset_deg)
+        self._yaw_rate_rad_s = math.radians(max(rate_deg_s, 1.0))
+        self._yaw_fixed = True
 
     def land(self) -> None:
         """Descend to the ground below the current horizontal target, then stop."""
@@ -183,7 +195,7 @@ class KinematicModel:
             self.vel_enu[2] = max(self.vel_enu[2], 0.0)
             if self._landing or want[2] <= 0.0:
                 self.vel_enu[:] = 0.0
-        self.landed = self.pos_enu[2] <= ground + 0.05 and self.vel_enu[2] <= 0.0
+        self.landed = self.pos_enu[2] <= ground + 0.05 and self.vel_enu[2] < 0.1
         speed = float(np.linalg.norm(self.vel_enu))
         power_w = self.hover_power_w * (1.0 + 0.01 * speed * speed) if not self.landed else 30.0
         self.energy_used_wh += power_w * dt / 3600.0
@@ -191,8 +203,13 @@ class KinematicModel:
             self.tank_l = max(0.0, self.tank_l - self.rate_l_s * dt)
             if self.tank_l <= 0.0:
                 self.spraying = False
-        # attitude: tilt with acceleration, yaw along the track (NED heading)
-        if speed > 0.5:
+        # attitude: tilt with acceleration, yaw along the track (NED heading) unless commanded
+        if self._yaw_turn_rad != 0.0:
+            turn = math.copysign(min(abs(self._yaw_turn_rad), self._yaw_rate_rad_s * dt),
+                                 self._yaw_turn_rad)  # fmt: skip
+            self._yaw_rad = (self._yaw_rad + turn) % (2.0 * math.pi)
+            self._yaw_turn_rad -= turn
+        elif speed > 0.5 and not self._yaw_fixed:
             self._yaw_rad = math.atan2(self.vel_enu[0], self.vel_enu[1])
         acc = change / dt
         forward = acc[0] * math.sin(self._yaw_rad) + acc[1] * math.cos(self._yaw_rad)

@@ -91,31 +91,33 @@ def test_kinematic_model_is_a_flight_model() -> None:
 def test_prearm_checks_refuse_arming() -> None:
     h = Harness()
     h.ap.mode = Mode.RTL
-    assert h.command(400, 1.0) == R.MAV_RESULT_DENIED
+    assert h.command(400, 1.0) == R.MAV_RESULT_FAILED  # RTL does not allow arming
     assert any("PreArm" in m.text for m in h.of_type("STATUSTEXT"))
+    assert h.command(400, 1.0, 2989.0) == R.MAV_RESULT_FAILED  # not even forced
     h.ap.mode = Mode.AUTO
-    assert h.command(400, 1.0) == R.MAV_RESULT_DENIED  # AUTO without a mission
+    assert h.command(400, 1.0) == R.MAV_RESULT_FAILED  # AUTO without a mission
     h.ap.model.energy_used_wh = 0.9 * h.ap.model.capacity_wh  # type: ignore[attr-defined]
     h.ap.mode = Mode.GUIDED
-    assert h.command(400, 1.0) == R.MAV_RESULT_DENIED  # low battery
+    assert h.command(400, 1.0) == R.MAV_RESULT_FAILED  # low battery
     assert not h.ap.model.armed
-    assert h.command(400, 1.0, 21196.0) == R.MAV_RESULT_ACCEPTED  # forced, as in ArduPilot
+    assert h.command(400, 1.0, 2989.0) == R.MAV_RESULT_ACCEPTED  # forced (magic_force_arm_value)
     assert h.ap.model.armed
 
 
 def test_guided_takeoff_land_and_disarm_rules() -> None:
     h = Harness()
-    assert h.command(22, 0, 0, 0, 0, 0, 0, 10.0) == R.MAV_RESULT_DENIED  # not armed
+    assert h.command(22, 0, 0, 0, 0, 0, 0, 10.0) == R.MAV_RESULT_FAILED  # not armed
     assert h.command(176, 1.0, 4.0) == R.MAV_RESULT_ACCEPTED
-    assert h.command(176, 1.0, 17.0) == R.MAV_RESULT_UNSUPPORTED
+    assert h.command(176, 1.0, 12.0) == R.MAV_RESULT_FAILED  # no such mode here
+    assert h.command(176, 0.0, 4.0) == R.MAV_RESULT_DENIED  # base mode without custom flag
     assert h.command(400, 1.0) == R.MAV_RESULT_ACCEPTED
     assert h.command(22, 0, 0, 0, 0, 0, 0, 10.0) == R.MAV_RESULT_ACCEPTED
     h.fly(15.0)
     assert h.ap.model.pos_enu[2] == pytest.approx(10.0, abs=0.3)
-    assert h.command(400, 0.0) == R.MAV_RESULT_DENIED  # flying
+    assert h.command(400, 0.0) == R.MAV_RESULT_FAILED  # flying
     assert h.command(21) == R.MAV_RESULT_ACCEPTED
     assert h.ap.mode == Mode.LAND
-    h.fly(20.0, until=lambda ap: not ap.model.armed)
+    h.fly(40.0, until=lambda ap: not ap.model.armed)
     assert not h.ap.model.armed and h.ap.model.landed
 
 
@@ -169,7 +171,12 @@ def test_set_mission_current_and_mission_start() -> None:
     assert h.ap.current_seq == 6
     h.ap.mode = Mode.GUIDED
     h.command(400, 1.0)
-    assert h.command(300, 1.0, 0.0) == R.MAV_RESULT_ACCEPTED
+    assert h.command(300, 1.0, 0.0) == R.MAV_RESULT_DENIED  # first item not supported
+    # on the ground AUTO resumes at the current item, and item 6 is not a takeoff
+    assert h.command(300) == R.MAV_RESULT_FAILED
+    assert any("Missing Takeoff" in m.text for m in h.of_type("STATUSTEXT"))
+    assert h.command(224, 1.0) == R.MAV_RESULT_ACCEPTED
+    assert h.command(300) == R.MAV_RESULT_ACCEPTED
     assert h.ap.mode == Mode.AUTO and h.ap.current_seq == 1
 
 
@@ -287,4 +294,5 @@ def test_servo_and_relay_switch_the_pump(on: tuple[int, ...], off: tuple[int, ..
     assert tank0 - h.ap.model.tank_l == pytest.approx(
         h.ap.config.spray_rate_l_s * 0.02 * sum(sprayed), rel=0.1
     )
-    assert h.ap.reached == [1, 2, 3, 4, 5]  # NAV_LAND reached on touchdown
+    # ArduCopter's verify_land disarms at touchdown and never completes the last NAV_LAND
+    assert h.ap.reached == [1, 2, 3, 4] and not h.ap.model.armed
