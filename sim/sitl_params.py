@@ -317,6 +317,7 @@ class ParamStore:
         self._index = {s.name: i for i, s in enumerate(self.specs)}
         self._values = [convert(s.default, s.type) for s in self.specs]
         self._callbacks: dict[str, list[Callable[[str, float], None]]] = {}
+        self._bound: dict[str, Callable[[], float]] = {}
         self.mav = mav or mavlink.MAVLink(None, 1, 1)
         self.banner = tuple(banner)
         self.requester: object = None
@@ -345,9 +346,20 @@ class ParamStore:
     def get(self, name: str) -> float:
         """The stored value (a float even for integer types, as on the wire)."""
         try:
-            return self._values[self._index[name]]
+            i = self._index[name]
         except KeyError:
             raise ParamError(f"no parameter {name!r}") from None
+        source = self._bound.get(name)
+        if source is not None:
+            return convert(float(source()), self.specs[i].type)
+        return self._values[i]
+
+    def bind(self, name: str, source: Callable[[], float]) -> None:
+        """Make a read-only parameter show a live vehicle value (MIS_TOTAL: the mission's item
+        count, as AP_Mission keeps it)."""
+        if not self.spec(name).read_only:
+            raise ParamError(f"only a read-only parameter can follow the vehicle: {name}")
+        self._bound[name] = source
 
     def set(self, name: str, value: float) -> float:
         """Store `value` as a ground station's PARAM_SET would; return what was stored.

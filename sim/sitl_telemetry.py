@@ -105,11 +105,18 @@ class Telemetry:
             for name in STREAMS:
                 if f"SR0_{name}" in params:
                     params.on_change(f"SR0_{name}", self._stream_param_changed)
+            self._bind_totals(params)
             capacity_mah = self._capacity_mah()
             if capacity_mah is not None and "BATT_CAPACITY" in params:
                 params.set_internal("BATT_CAPACITY", round(capacity_mah))
         for name in STREAMS:
             self._apply_stream(name)
+
+    def _bind_totals(self, params: Any) -> None:
+        """MIS_TOTAL (items incl. home, AP_Mission::num_commands), FENCE_TOTAL, RALLY_TOTAL."""
+        for name, kind in (("MIS_TOTAL", 0), ("FENCE_TOTAL", 1), ("RALLY_TOTAL", 2)):
+            if name in params and params.spec(name).read_only:
+                params.bind(name, lambda k=kind: float(len(self.ap.server.lists.get(k, ()))))
 
     # -- scheduling ---------------------------------------------------------------------------
     def stream_rate_hz(self, name: str) -> float:

@@ -1,7 +1,8 @@
 """`gcs sim --dem DEM --home LAT,LON --connect URL [--speedup X] [--wind SPEED,FROM_DEG]`.
 
-A standalone SITL vehicle (ArduCopter-like, sysid 1) that QGroundControl, MAVProxy or MAVSDK
-can fly; runs until interrupted.
+A standalone SITL vehicle (ArduCopter 4.5-like, sysid 1) that QGroundControl, MAVProxy, DroneKit
+or MAVSDK can fly, several at once; runs until interrupted. The flight model is compiled before
+the link opens, so the vehicle never heartbeats before it can fly.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import argparse
 import logging
 import signal
 import sys
+import time
 from typing import Any
 
 from gcs.commands._args import parse_lat_lon, parse_wind, positive_float
@@ -42,7 +44,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.sitl import Sitl, build_autopilot
+    from sim.sitl import Sitl, build_autopilot, warm_up
 
     home = parse_lat_lon(args.home)
     wind = parse_wind(args.wind) if args.wind else None
@@ -51,14 +53,21 @@ def run(args: argparse.Namespace) -> int:
     if endpoint.scheme == "serial":
         raise LinkError(f"connection {args.connect!r}: the simulator talks over UDP or TCP only")
     autopilot = build_autopilot(home_lat_lon=home, dem_path=args.dem, wind=wind, model=args.model)
+    model_name = type(autopilot.model).__name__
+    if model_name != "KinematicModel":
+        print("compiling flight model (first run only)...", file=sys.stderr, flush=True)
+    t0 = time.monotonic()
+    warm_up(autopilot)  # before the socket opens: no heartbeat until the vehicle can fly
+    log.info("flight model ready in %.1f s", time.monotonic() - t0)
     try:
         sitl = Sitl(autopilot, endpoint.pymavlink, speedup=args.speedup, signing_key=key)
     except (OSError, ValueError) as exc:
         raise LinkError(f"cannot open {args.connect!r}: {exc}") from exc
     print(
         f"SITL vehicle 1/1 at {home[0]:.7f},{home[1]:.7f} (ground {autopilot.home.alt_m:.1f} m "
-        f"AMSL) on {args.connect}, x{args.speedup:g}, model {type(autopilot.model).__name__}",
+        f"AMSL) on {args.connect}, x{args.speedup:g}, model {model_name}: ready",
         file=sys.stderr,
+        flush=True,
     )
     if args.duration is not None:
         signal.signal(signal.SIGALRM, lambda *_: sitl.stop_event.set())

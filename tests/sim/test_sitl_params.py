@@ -150,3 +150,23 @@ def test_config_params_map_the_autopilot_config() -> None:
     assert store.get("SYSID_THISMAV") == 7.0
     assert store.get("WPNAV_SPEED") == 650.0 and store.get("RTL_ALT") == 2500.0
     assert store.get("SERVO9_FUNCTION") == 22.0  # SprayerPump on the configured servo
+
+
+def test_bound_read_only_parameters_follow_the_vehicle() -> None:
+    store = ParamStore()
+    items = [1, 2, 3]
+    store.bind("MIS_TOTAL", lambda: float(len(items)))
+    assert store.get("MIS_TOTAL") == 3.0
+    items.append(4)
+    [value] = store.handle(_read("MIS_TOTAL"), 0.0)
+    assert value.param_value == 4.0
+    with pytest.raises(ParamError, match="read-only"):
+        store.bind("WPNAV_SPEED", lambda: 1.0)
+
+
+def test_autopilot_mis_total_counts_the_stored_mission_with_home() -> None:
+    from sim.sitl import build_autopilot
+
+    ap = build_autopilot(home_lat_lon=(45.0, 7.6), model="kinematic")
+    assert ap.params.get("MIS_TOTAL") == float(len(ap.server.lists[0]))
+    assert ap.params.get("BATT_CAPACITY") > 1000  # from the airframe's battery energy
