@@ -12,6 +12,7 @@ from sitl_helpers import free_udp_port, running_sitl, survey
 
 from gcs.link import Link, Timing, upload_mission
 from gcs.mission import Mission
+from gcs.verify import verify_mission
 from sim.sitl_autopilot import AutopilotConfig
 
 LOSSY = Impairment(drop=0.2, duplicate=0.05, reorder=0.05)
@@ -36,12 +37,12 @@ def lossy_upload(
         link.wait_vehicle(10.0)
         result = upload_mission(link, mission, timing=timing)
         stored = sitl.ap.server.lists[0]
-    assert result.downloaded.matches(mission)
+    verify_mission(mission, result.downloaded, firmware="ardupilot")  # as ArduPilot stores it
     assert proxy.stats["dropped"] > 0.5 * imp.drop * (proxy.stats["up"] + proxy.stats["down"])
     # what the vehicle stores is the mission, item by item, never a mix
     assert len(stored) == len(mission.items) + 1
     for seq, (sent, kept) in enumerate(zip(mission.items, stored[1:], strict=True), start=1):
-        assert (kept.seq, kept.command, kept.frame) == (seq, sent.command, sent.frame)
+        assert (kept.seq, kept.command) == (seq, sent.command)  # frames: verify_mission
         assert kept.x == (round(sent.lat_deg * 1e7) if sent.has_position else 0)
 
 
