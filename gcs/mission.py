@@ -26,11 +26,13 @@ from gcs.errors import MissionError
 
 __all__ = [
     "FIRMWARES",
+    "NEEDS_POSITION",
     "MavCmd",
     "MavFrame",
     "Mission",
     "MissionItem",
     "SprayAction",
+    "command_name",
     "mission_from_wire",
     "spray_items",
 ]
@@ -81,6 +83,20 @@ class MavFrame(IntEnum):
 
 
 FIRMWARES = ("ardupilot", "px4", "generic")
+
+#: commands that fly to (or mark) a place: without latitude, longitude and altitude they mean
+#: "the equator" on the wire, never what the operator wanted
+NEEDS_POSITION = frozenset({16, 17, 18, 19, 31, 82, 5001, 5002, 5003, 5004, 5100})
+
+
+def command_name(command: int) -> str:
+    """ "NAV_WAYPOINT" for 16, "MAV_CMD 31000" for a command this tool has no name for."""
+    try:
+        return MavCmd(command).name
+    except ValueError:
+        return f"MAV_CMD {command}"
+
+
 SprayAction = Literal["sprayer", "servo", "relay"]
 
 #: MAV_MISSION_TYPE values.
@@ -466,6 +482,26 @@ class Mission:
             if speed < 0.0:
                 raise MissionError(f"mission {name} {speed} is negative")
             object.__setattr__(self, name, speed)
+        self._check_positions()
+
+    def _check_positions(self) -> None:
+        for name, items in (("item", self.items), ("fence item", self.fence),
+                            ("rally point", self.rally)):  # fmt: skip
+            for k, item in enumerate(items, start=1):
+                if item.command in NEEDS_POSITION and not item.has_position:
+                    raise MissionError(
+                        f"{name} {k} ({command_name(item.command)}) has no position (latitude or"
+                        " longitude missing): a vehicle would fly it to 0, 0"
+                    )
+
+    def missing_altitudes(self) -> list[int]:
+        """1-based numbers of positioned items whose altitude is unknown (NaN: QGC's
+        terrain-calculated mode before QGC computed it); such a mission cannot be flown."""
+        return [
+            k
+            for k, item in enumerate(self.items, start=1)
+            if item.command in NEEDS_POSITION and not math.isfinite(item.alt_m)
+        ]
 
     def home_item(self) -> MissionItem:
         """The home as a NAV_WAYPOINT in frame 0 (AMSL), as ArduPilot stores it at seq 0."""

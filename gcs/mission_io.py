@@ -28,6 +28,7 @@ from gcs.errors import GcsError, MissionError, MissionFileError
 from gcs.mission import MavCmd, MavFrame, Mission, MissionItem
 from planner.atomic import write_text_atomic
 from planner.errors import OutputFileError
+from planner.json_text import JsonTextError, parse_json
 
 __all__ = [
     "mission_text",
@@ -97,8 +98,17 @@ def _num(value: Any, what: str, path: Path) -> float:
     if value is None:
         return math.nan
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise MissionFileError(path, f"{what} is not a number: {value!r}")
-    return float(value)
+        raise MissionFileError(path, f"{what} is not a number: {_short(value)}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise MissionFileError(path, f"{what} is far too large: {_short(value)}") from None
+
+
+def _short(value: Any) -> str:
+    """repr of a value from a file, cut so that an error stays one readable line."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:37]}..."
 
 
 def _int(value: Any, what: str, path: Path) -> int:
@@ -108,7 +118,7 @@ def _int(value: Any, what: str, path: Path) -> int:
         or not math.isfinite(value)
         or value != int(value)
     ):
-        raise MissionFileError(path, f"{what} is not an integer: {value!r}")
+        raise MissionFileError(path, f"{what} is not an integer: {_short(value)}")
     return int(value)
 
 
@@ -227,9 +237,10 @@ def _fence_items(raw: Any, path: Path) -> tuple[MissionItem, ...]:
             )
     for k, circ in enumerate(circles):
         body = circ.get("circle") if isinstance(circ, dict) else None
-        if not isinstance(body, dict) or not isinstance(body.get("center"), list):
-            raise MissionFileError(path, f"geoFence circle {k + 1} has no 'circle' center")
-        center = body["center"]
+        center = body.get("center") if isinstance(body, dict) else None
+        if not isinstance(center, list) or len(center) < 2:
+            raise MissionFileError(path, f"geoFence circle {k + 1} has no [lat, lon] center")
+        assert isinstance(body, dict)
         command = (
             MavCmd.NAV_FENCE_CIRCLE_INCLUSION
             if circ.get("inclusion", True)
@@ -271,22 +282,20 @@ def _rally_items(raw: Any, path: Path) -> tuple[MissionItem, ...]:
     return tuple(items)
 
 
-def _checked_item(path: Path, **fields: Any) -> MissionItem:
+def _checked_item(path: Path, *, where: str = "", **fields: Any) -> MissionItem:
     try:
         return MissionItem(**fields)
     except MissionError as exc:
-        raise MissionFileError(path, str(exc)) from None
+        raise MissionFileError(path, f"{where}: {exc}" if where else str(exc)) from None
 
 
 def read_plan_text(text: str, path: str | os.PathLike[str] = "<plan>") -> Mission:
     """Parse the JSON text of a QGroundControl .plan (`path` only names it in errors)."""
     where = Path(path)
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise MissionFileError(
-            where, f"not JSON ({exc.msg} at line {exc.lineno} column {exc.colno})"
-        ) from None
+        doc = parse_json(text)
+    except JsonTextError as exc:
+        raise MissionFileError(where, str(exc)) from None
     if not isinstance(doc, dict):
         raise MissionFileError(where, "a .plan must be a JSON object")
     if doc.get("fileType") != "Plan":
@@ -490,6 +499,7 @@ def _parse_wpl_row(fields: list[str], lineno: int, path: Path) -> MissionItem:
     p1, p2, p3, p4, lat, lon, alt = numbers
     return _checked_item(
         path,
+        where=f"line {lineno}",
         command=command,
         frame=frame,
         param1=p1,
@@ -525,6 +535,12 @@ def read_wpl_text(
             raise MissionFileError(
                 where, f"line {lineno} has {len(fields)} columns, a WPL row needs 12"
             )
+        if fields[0] != str(len(rows)):
+            raise MissionFileError(
+                where,
+                f"line {lineno}: row index {_short(fields[0])} where {len(rows)} is next "
+                "(rows are numbered 0, 1, 2 ... in order: the vehicle flies them in file order)",
+            )
         rows.append(_parse_wpl_row(fields, lineno, where))
     if not rows:
         raise MissionFileError(where, "has no home row (row 0)")
@@ -538,7 +554,7 @@ def read_wpl_text(
             firmware=firmware,
         )
     except MissionError as exc:
-        raise MissionFileError(where, f"home row: {exc}") from None
+        raise MissionFileError(where, str(exc)) from None
 
 
 def read_wpl(path: str | os.PathLike[str], *, firmware: str = "ardupilot") -> Mission:
@@ -558,8 +574,17 @@ def write_wpl(mission: Mission, path: str | os.PathLike[str]) -> Path:
 def read_mission(path: str | os.PathLike[str]) -> Mission:
     """Read a .plan or a WPL file, recognised by its content."""
     text = _read_text(path)
-    if text.lstrip().startswith("QGC WPL"):
+    start = text.lstrip()
+    if start.startswith("QGC WPL"):
         return read_wpl_text(text, path)
+    if start[:1].isdigit():  # WPL rows without their header line
+        raise MissionFileError(
+            path, f"looks like waypoint rows but the first line is not the '{WPL_HEADER}' header"
+        )
+    if not start.startswith(("{", "[")):
+        raise MissionFileError(
+            path, f"neither a QGC .plan (JSON) nor a '{WPL_HEADER}' waypoint file"
+        )
     return read_plan_text(text, path)
 
 

@@ -20,7 +20,7 @@ from gcs.mission import Mission
 from gcs.mission_build import MissionLeg, build_coverage_mission, build_mission
 from gcs.mission_io import mission_text
 from planner.atomic import atomic_paths, check_distinct, check_output
-from planner.errors import PlanningError, TargetError, TerrainError
+from planner.errors import CapacityError, PlanningError, TargetError, TerrainError
 from planner.geo import GeoOrigin, geodetic_to_enu
 from planner.obstacles import Obstacles, read_obstacles
 from planner.route import Route, RouteOptions, RouteSortie, plan_route
@@ -302,6 +302,22 @@ def coverage_mission(route: Route, request: PlanRequest, terrain: Terrain) -> Mi
     )
 
 
+def _check_tank(targets: Targets, tank_l: float | None) -> None:
+    """A plant whose dose exceeds the tank can never be sprayed: say so before the battery is
+    fitted (whose messages would blame the battery)."""
+    if tank_l is None or len(targets) == 0:
+        return
+    over = [i for i in np.argsort(-targets.dose_l) if targets.dose_l[i] > tank_l + 1e-9]
+    if over:
+        first = int(over[0])
+        names = ", ".join(targets.ids[int(i)] for i in over[:5])
+        more = f" and {len(over) - 5} more" if len(over) > 5 else ""
+        raise CapacityError(
+            f"the {tank_l:g} L tank holds less than one dose: {names}{more} need up to "
+            f"{targets.dose_l[first]:g} L each; use a bigger --tank or smaller doses"
+        )
+
+
 def plan(request: PlanRequest) -> PlanResult:
     """Plan without writing anything; every sortie is checked against the airframe's battery
     with the simulator's energy model (gcs.energy_budget)."""
@@ -348,6 +364,7 @@ def plan(request: PlanRequest) -> PlanResult:
         )
     targets = inputs.targets
     assert targets is not None
+    _check_tank(targets, loaded)
     route, energy, times = fit_battery(
         lambda limit: plan_route(
             inputs.terrain,

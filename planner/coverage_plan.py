@@ -195,7 +195,10 @@ def read_field_lon_lat(path: str | Path) -> FloatArray:
                 except (TypeError, ValueError, IndexError) as exc:
                     label = feature_label(feature, index)
                     raise InputFileError(file, f"{label}: malformed polygon") from exc
-                return to_lon_lat(ring, crs_name)
+                try:
+                    return to_lon_lat(ring, crs_name)
+                except ValueError as exc:
+                    raise InputFileError(file, f"{feature_label(feature, index)}: {exc}") from None
     raise InputFileError(file, "no Polygon feature: the field boundary must be a polygon")
 
 

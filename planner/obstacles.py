@@ -157,16 +157,31 @@ class Obstacles:
 
 
 def _number(
-    props: dict[str, Any], keys: tuple[str, ...], default: float | None, label: str, path: Path
+    props: dict[str, Any],
+    keys: tuple[str, ...],
+    default: float | None,
+    label: str,
+    path: Path,
+    *,
+    limits: tuple[float, float] = (0.0, 500.0),
 ) -> float:
+    """The first of `keys` in `props` as a number within `limits` (metres), else `default`."""
     for key in keys:
         if key in props and props[key] is not None:
+            raw = props[key]
             try:
-                value = float(props[key])
-            except (TypeError, ValueError) as exc:
+                if isinstance(raw, bool):
+                    raise TypeError
+                value = float(raw)
+            except (TypeError, ValueError, OverflowError):
                 raise ObstacleError(
-                    f"{path}: {label}: {key} {props[key]!r} is not a number"
-                ) from exc
+                    f"{path}: {label}: {key} {str(raw)[:40]!r} is not a number"
+                ) from None
+            low, high = limits
+            if not low <= value <= high:  # NaN fails too
+                raise ObstacleError(
+                    f"{path}: {label}: {key} {value:g} is outside {low:g}..{high:g} m"
+                )
             return value
     if default is None:
         raise ObstacleError(f"{path}: {label}: no {keys[0]} property")
@@ -191,13 +206,13 @@ def read_obstacles(
             raise ObstacleError(f"{file}: {label} has no geometry")
         assert isinstance(geometry, dict)
         props = feature.get("properties") or {}
-        raw_kind = str(props.get("kind", props.get("type", "other"))).lower()
+        raw_kind = str(props.get("kind", props.get("type", "other")))[:40].lower()
         kind = _KIND_ALIASES.get(raw_kind, raw_kind)
         if kind not in KINDS:
             log.warning("%s: %s has unknown kind %r: treated as 'other'", file, label, raw_kind)
             kind = "other"
         fallback = DEFAULT_HEIGHT_M.get(kind, default_height_m)
-        height = _number(props, ("height_m", "height"), fallback, label, file)
+        height = _number(props, ("height_m", "height"), fallback, label, file, limits=(0.0, 300.0))
         try:
             parts = list(iter_parts(geometry))
         except ValueError as exc:
@@ -215,12 +230,16 @@ def read_obstacles(
                     raise ValueError("bad coordinates")
             except (ValueError, TypeError, IndexError) as exc:
                 raise ObstacleError(f"{file}: {label}: malformed coordinates") from exc
-            lonlat = to_lon_lat(pts, crs_name)
+            try:
+                lonlat = to_lon_lat(pts, crs_name)
+            except ValueError as exc:
+                raise ObstacleError(f"{file}: {label}: {exc}") from None
             enu = geodetic_to_enu(origin, lonlat[:, 1], lonlat[:, 0], origin.alt_m)[:, :2]
             if simple == "Point":
                 radius = _number(
-                    props, ("radius_m", "radius"), DEFAULT_RADIUS_M.get(kind, 0.5), label, file
-                )
+                    props, ("radius_m", "radius"), DEFAULT_RADIUS_M.get(kind, 0.5), label, file,
+                    limits=(0.01, 500.0),
+                )  # fmt: skip
                 items.append(
                     Obstacle(
                         kind=kind, name=name, height_m=height, point_enu=enu[0], radius_m=radius
@@ -228,8 +247,9 @@ def read_obstacles(
                 )
             elif simple == "LineString":
                 width = _number(
-                    props, ("width_m", "width"), DEFAULT_WIDTH_M.get(kind, 0.5), label, file
-                )
+                    props, ("width_m", "width"), DEFAULT_WIDTH_M.get(kind, 0.5), label, file,
+                    limits=(0.01, 500.0),
+                )  # fmt: skip
                 items.append(
                     Obstacle(kind=kind, name=name, height_m=height, line_enu=enu, width_m=width)
                 )

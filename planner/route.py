@@ -25,9 +25,10 @@ from planner.paths import flyable_path, polyline_length
 from planner.sorties import SortieProblem, solve_sorties
 from planner.targets import Targets
 from planner.terrain import Terrain
-from planner.voxels import VoxelGrid, voxelize
+from planner.voxels import CEILING_AGL_M, VoxelGrid, voxelize
 
 CLIMB_RATE_M_S = 1.5
+MAX_SPEED_M_S = 20.0  # ArduCopter's WPNAV_SPEED range ends at 2000 cm/s
 DETOUR_FRACTION = 1e-3  # a leg counts as detoured when it is 0.1 % longer than straight
 _GRID_MARGIN_M = 12.0
 
@@ -65,6 +66,17 @@ class RouteOptions:
         for name, ok in checks.items():
             if not ok:
                 raise PlanningError(f"{name} must be positive (clearance may be 0)")
+        if self.spray_height_m + self.clearance_m >= CEILING_AGL_M:
+            raise PlanningError(
+                f"spray height {self.spray_height_m:g} m (+ {self.clearance_m:g} m clearance) "
+                f"reaches the {CEILING_AGL_M:g} m ceiling above ground the planner keeps to "
+                "(the usual legal limit): spray from a few metres above the plants"
+            )
+        if self.speed_m_s > MAX_SPEED_M_S:
+            raise PlanningError(
+                f"speed {self.speed_m_s:g} m/s is above {MAX_SPEED_M_S:g} m/s, the fastest "
+                "an ArduCopter mission flies (WPNAV_SPEED at most 2000 cm/s)"
+            )
         if self.clearance_m >= self.spray_height_m:
             raise PlanningError(
                 f"clearance {self.clearance_m} m must be below the spray height "

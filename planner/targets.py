@@ -55,6 +55,15 @@ class TargetSet:
         bad = [self.ids[i] for i in np.nonzero(~np.isfinite(self.lat_deg + self.lon_deg))[0]]
         if bad:
             raise TargetError(f"{self.source}: targets with no valid coordinates: {_names(bad)}")
+        outside = (np.abs(self.lat_deg) > 90.0) | (np.abs(self.lon_deg) > 180.0)
+        bad = [self.ids[i] for i in np.nonzero(outside)[0]]
+        if bad:
+            raise TargetError(
+                f"{self.source}: latitude/longitude outside -90..90 / -180..180 at {_names(bad)}"
+            )
+        bad = [self.ids[i] for i in np.nonzero(np.isinf(self.dose_l))[0]]
+        if bad:
+            raise TargetError(f"{self.source}: infinite dose at {_names(bad)}")
         bad = [self.ids[i] for i in np.nonzero(self.dose_l < 0)[0]]
         if bad:
             raise TargetError(f"{self.source}: negative dose at {_names(bad)}")
@@ -103,6 +112,19 @@ def _pick(header: list[str], names: tuple[str, ...]) -> int | None:
         if name in lowered:
             return lowered.index(name)
     return None
+
+
+def _dose(raw: object, file: Path, where: str) -> float:
+    """A dose in litres from a CSV cell or a GeoJSON property: a finite number."""
+    try:
+        if isinstance(raw, bool):
+            raise TypeError
+        value = float(raw)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        raise InputFileError(file, f"{where}: dose {str(raw)[:40]!r} is not a number") from None
+    if not math.isfinite(value):
+        raise InputFileError(file, f"{where}: dose {str(raw)[:40]!r} is not a finite number")
+    return value
 
 
 def _read_csv(file: Path, crs: str | None) -> TargetSet:
@@ -156,12 +178,7 @@ def _read_csv(file: Path, crs: str | None) -> TargetSet:
         except (ValueError, IndexError):
             pass  # NaN: reported by TargetSet with the id
         if dose_c is not None and dose_c < len(row) and row[dose_c].strip():
-            try:
-                dose[k] = float(row[dose_c])
-            except ValueError as exc:
-                raise InputFileError(
-                    file, f"line {line}: dose {row[dose_c]!r} is not a number"
-                ) from exc
+            dose[k] = _dose(row[dose_c], file, f"line {line}")
     if geodetic:
         lat, lon = a, b
     else:
@@ -199,10 +216,13 @@ def _read_geojson(file: Path) -> TargetSet:
                 coords.append([float(point[0]), float(point[1])])
             except (TypeError, ValueError, IndexError):
                 coords.append([math.nan, math.nan])
-            dose.append(float(value) if value is not None else math.nan)
+            dose.append(_dose(value, file, label) if value is not None else math.nan)
     if not coords:
         raise InputFileError(file, "no point features")
-    lonlat = to_lon_lat(np.asarray(coords), crs_name)
+    try:  # points outside the globe are named by id in TargetSet
+        lonlat = to_lon_lat(np.asarray(coords), crs_name, check=False)
+    except ValueError as exc:
+        raise InputFileError(file, str(exc)) from None
     return TargetSet(
         ids=tuple(ids),
         lat_deg=lonlat[:, 1].copy(),

@@ -42,6 +42,7 @@ log = logging.getLogger(__name__)
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
 MAX_CELLS = 200_000_000  # 200 MB per bool grid; two grids are kept
+CEILING_AGL_M = 120.0  # the highest the planner flies above the ground (the usual legal limit)
 LABEL_MAX_CELLS = 40_000_000  # free-region labels (4 bytes a cell) up to this size
 
 
@@ -232,7 +233,7 @@ def voxelize(
     voxel_m: float = 0.5,
     clearance_h_m: float = 1.0,
     clearance_v_m: float = 1.0,
-    ceiling_agl_m: float = 120.0,
+    ceiling_agl_m: float = CEILING_AGL_M,
     area_enu: tuple[float, float, float, float] | None = None,
     top_m: float | None = None,
 ) -> VoxelGrid:
@@ -260,6 +261,14 @@ def voxelize(
     while True:
         nx = max(1, math.ceil((xmax - xmin) / voxel_m))
         ny = max(1, math.ceil((ymax - ymin) / voxel_m))
+        if nx * ny * 2 > MAX_CELLS:  # too many columns already: coarsen before allocating them
+            coarser = voxel_m * math.sqrt(nx * ny * 2 / MAX_CELLS) * 1.01
+            log.warning(
+                "%d x %d columns at %.3g m are too many; coarsening voxels to %.2f m",
+                nx, ny, voxel_m, coarser,
+            )  # fmt: skip
+            voxel_m = coarser
+            continue
         gmax, gmin = _column_ground_max(terrain, xmin, ymin, nx, ny, voxel_m)
         if np.isnan(gmax).all():
             raise TerrainError(f"the planning area {(xmin, ymin, xmax, ymax)} has no terrain data")

@@ -82,11 +82,20 @@ def parse_lat_lon(text: str) -> tuple[float, float]:
     return lat, lon
 
 
+#: the strongest wind the simulator is asked to model (a sprayer stops well before 10 m/s)
+MAX_WIND_M_S = 40.0
+
+
 def parse_wind(text: str) -> object:
     """'5,270' -> a sim.wind.ConstantWind of 5 m/s blowing from 270 deg (west)."""
     speed_m_s, from_deg = _two_numbers(text, "the wind SPEED,FROM_DEG")
-    if speed_m_s < 0.0:
-        raise GcsError(f"wind speed must be >= 0, got {speed_m_s}")
+    if not 0.0 <= speed_m_s <= MAX_WIND_M_S:
+        raise GcsError(
+            f"wind speed {speed_m_s:g} m/s is outside 0..{MAX_WIND_M_S:g} m/s (no multirotor "
+            "sprays in a gale; crop spraying stops well below 10 m/s)"
+        )
+    if not -360.0 <= from_deg <= 360.0:
+        raise GcsError(f"wind direction {from_deg:g} deg is not a compass bearing (0..360)")
     from sim.wind import ConstantWind
 
     return ConstantWind(speed_m_s=speed_m_s, from_deg=from_deg)

@@ -608,7 +608,7 @@ def test_write_over_a_folder(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("content", "problem"),
     [
-        ("not json at all", "not JSON"),
+        ("not json at all", "neither a QGC .plan"),
         ('{"fileType": "Mission", "version": 1}', "fileType"),
         ('{"fileType": "Plan", "version": 7}', "plan version"),
         ('{"fileType": "Plan", "version": 1, "mission": {"version": 2, "items": 3}}', "list"),

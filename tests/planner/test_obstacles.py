@@ -71,5 +71,5 @@ def test_building_without_height(tmp_path: Path) -> None:
 def test_not_json(tmp_path: Path) -> None:
     path = tmp_path / "x.geojson"
     path.write_text("{oops")
-    with pytest.raises(InputFileError, match="not valid JSON"):
+    with pytest.raises(InputFileError, match="not JSON"):
         read_obstacles(path, ORIGIN)
