@@ -365,7 +365,14 @@ def _altitude_difference(
         ok = _f32(a) == _f32(b)
     if ok:
         return []
-    return [diff("altitude", f"{a:.2f} m", f"{b:.2f} m")]
+    return [diff("altitude", _metres(a), _metres(b))]
+
+
+def _metres(value: float) -> str:
+    if math.isnan(value):
+        return "NaN"
+    text = f"{value:.3f}".rstrip("0")
+    return f"{text}0 m" if text.endswith(".") else f"{text} m"
 
 
 def count_matching(

@@ -97,7 +97,7 @@ def test_verify_catches_a_vehicle_that_changes_items() -> None:
         with pytest.raises(VerifyError) as info:
             upload_mission(link, survey(8))
         text = str(info.value)
-        assert "item 3 (NAV_WAYPOINT) altitude: sent 10.00 m, vehicle has 11.00 m" in text
+        assert "item 3 (NAV_WAYPOINT) altitude: sent 10.0 m, vehicle has 11.0 m" in text
         assert "partial mission (7 of 8 items match): do not fly it" in str(info.value)
 
 
