@@ -12,7 +12,7 @@ __all__ = ["BANNER", "FLIGHT_SW_VERSION", "GIT_HASH", "VERSION", "VERSION_TEXT"]
 
 VERSION = (4, 5, 7)
 FIRMWARE_TYPE_OFFICIAL = 255
-GIT_HASH = "2a3dc4b7"  # the ArduCopter-4.5.7 tag's short hash
+GIT_HASH = "2a3dc4b7"  # 8 hex characters, as ArduPilot reports its git hash (not the real tag's)
 FLIGHT_SW_VERSION = (
     (VERSION[0] << 24) | (VERSION[1] << 16) | (VERSION[2] << 8) | FIRMWARE_TYPE_OFFICIAL
 )

@@ -285,3 +285,34 @@ def test_heartbeat_says_boot_until_ready(booting: bool) -> None:
     expected = R.MAV_STATE_BOOT if booting else R.MAV_STATE_STANDBY
     assert beat.system_status == expected
     assert beat.autopilot == R.MAV_AUTOPILOT_ARDUPILOTMEGA and beat.type == R.MAV_TYPE_QUADROTOR
+
+
+def test_a_udp_peer_that_went_quiet_is_dropped_after_five_seconds() -> None:
+    from sim.sitl_link import PEER_TIMEOUT_S, Transport
+
+    port = _free_port(socket.SOCK_DGRAM)
+    link = Transport(f"udpin:127.0.0.1:{port}", lambda: _parser())
+    gcs = Client(port)
+    try:
+        gcs.hello()
+        got = link.receive(1.0)
+        assert [m.get_type() for m, _ in got] == ["HEARTBEAT"]
+        peer = got[0][1]
+        now = time.monotonic()
+        assert link.peers(now) == [peer]
+        assert link.peers(now + PEER_TIMEOUT_S + 0.5) == []
+        # garbage alone does not make a peer
+        other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        other.sendto(b"\x00garbage\xff" * 4, ("127.0.0.1", port))
+        link.receive(0.5)
+        assert link.peers(now) == [peer]
+        other.close()
+    finally:
+        gcs.close()
+        link.close()
+
+
+def _parser() -> Any:
+    mav = mavlink.MAVLink(None, 1, 1)
+    mav.robust_parsing = True
+    return mav
