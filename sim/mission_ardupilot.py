@@ -79,6 +79,7 @@ class ArduPilotMissionProtocol:
         self.request_interval_s = request_interval_s
         self.upload_timeout_s = upload_timeout_s
         self.receiving: dict[int, _Receiving] = {}
+        self._warned: set[int] = set()  # lists that already warned about the float MISSION_ITEM
 
     @property
     def uploading(self) -> bool:
@@ -118,31 +119,35 @@ class ArduPilotMissionProtocol:
     def on_item(self, msg: Any, partner: tuple[int, int], mtype: int, now_s: float) -> list[Any]:
         if mtype == MISSION and int(msg.current) in (2, 3):
             return []  # a guided goto / altitude change, for the flight logic, not the list
-        wire = WireItem.from_message(msg)
+        received = WireItem.from_message(msg)
         try:
-            wire = ardupilot_to_int(wire)
+            wire = ardupilot_to_int(received)
         except ItemRejected as exc:  # refused before the protocol sees it: the upload goes on
             return [self._ack(partner, mtype, exc.result)]
+        out: list[Any] = []
+        if not received.is_int and mtype not in self._warned:
+            self._warned.add(mtype)  # send_mission_item_warning: once per list
+            out.append(self._text("got MISSION_ITEM; GCS should send MISSION_ITEM_INT", warn=True))
         up = self.receiving.get(mtype)
         if up is None:
-            return [self._ack(partner, mtype, R.MAV_MISSION_ERROR)]
+            return [*out, self._ack(partner, mtype, R.MAV_MISSION_ERROR)]
         if wire.seq != up.request_i:
-            return [self._ack(partner, mtype, R.MAV_MISSION_INVALID_SEQUENCE)]
+            return [*out, self._ack(partner, mtype, R.MAV_MISSION_INVALID_SEQUENCE)]
         if partner != up.partner:
-            return [self._ack(partner, mtype, R.MAV_MISSION_DENIED)]
+            return [*out, self._ack(partner, mtype, R.MAV_MISSION_DENIED)]
         try:
             item = ardupilot_store(wire, mtype)
             self._write(up, item)
         except ItemRejected as exc:
             log.info("mission item %d rejected: %s (result %d)", wire.seq, exc, exc.result)
             self._end(up)
-            return [self._ack(partner, mtype, exc.result)]
+            return [*out, self._ack(partner, mtype, exc.result)]
         up.last_receive_s = now_s
         up.request_i += 1
         if up.request_i <= up.request_last:
             up.last_request_s = now_s
-            return [self._request(up)]
-        return self._complete(up)
+            return [*out, self._request(up)]
+        return [*out, *self._complete(up)]
 
     def _write(self, up: _Receiving, item: StoredItem) -> None:
         """replace_item / append_item (the fence is staged until complete)."""

@@ -212,8 +212,10 @@ def test_items_come_back_in_ap_missions_stored_form() -> None:
 def test_legacy_download_and_upload_use_float32_degrees() -> None:
     server = MissionServer(mav=VEHICLE)
     server.handle(count(1), 0.0)
-    done = one(server.handle(float_item(0, 45.1234567, 7.7654321), 0.0), "MISSION_ACK")
-    assert done.type == 0
+    out = server.handle(float_item(0, 45.1234567, 7.7654321), 0.0)
+    assert one(out, "MISSION_ACK").type == 0
+    texts = [m.text for m in of_type(out, "STATUSTEXT")]
+    assert texts == ["got MISSION_ITEM; GCS should send MISSION_ITEM_INT", "Flight plan received"]
     stored = server.lists[MISSION][0]
     expected = int(np.float32(np.float32(45.1234567) * np.float32(1e7)))
     assert stored.x == expected and abs(stored.x - 451_234_567) <= 40
