@@ -196,13 +196,37 @@ def _bilinear_pixels(data: FloatArray, col: FloatArray, row: FloatArray) -> Floa
     return np.where(inside, z, np.nan)
 
 
+#: heights outside this range (metres AMSL) are voids written as numbers (-9999, 32767 ...):
+#: the Dead Sea shore is at -430 m and Everest at 8849 m
+PLAUSIBLE_HEIGHT_M = (-500.0, 9000.0)
+#: the most DEM cells one read may hold (float64: 8 bytes each, a few copies while cleaning)
+MAX_READ_CELLS = 60_000_000
+_WINDOW_PAD_PX = 16  # around what is needed, so that small holes at its edge are filled alike
+
+
+@dataclass(frozen=True, slots=True, eq=False)  # one object per file version (cached): by id
+class _RasterInfo:
+    """A DEM file's georeferencing and size, read without its pixels."""
+
+    path: Path
+    width: int
+    height: int
+    transform: Any
+    crs: Any
+    z_factor: float
+    max_fill_cells: int
+
+
 @dataclass(frozen=True, slots=True)
 class _Raster:
-    """A DEM band in metres (NaN for nodata, small holes filled) with its georeferencing."""
+    """A window of a DEM band in metres (NaN for nodata, small holes filled): `values` holds
+    rows row0.. and columns col0.. of the file; `transform` is the file's."""
 
     values: FloatArray
     transform: Any
     crs: Any
+    col0: int = 0
+    row0: int = 0
 
 
 def _apply(aff: Any, cols: npt.ArrayLike, rows: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -211,17 +235,21 @@ def _apply(aff: Any, cols: npt.ArrayLike, rows: npt.ArrayLike) -> tuple[FloatArr
     return (aff.a * c + aff.b * r + aff.c, aff.d * c + aff.e * r + aff.f)
 
 
-def _read_raster(path: Path, z_unit: str, max_fill_cells: int) -> _Raster:
+def _raster_info(path: Path, z_unit: str, max_fill_cells: int) -> _RasterInfo:
     if not path.exists():
         raise InputFileError(path, "no such file")
+    if path.is_dir():
+        raise InputFileError(path, "is a folder, not a DEM GeoTIFF")
     st = path.stat()
-    return _read_raster_cached(str(path.resolve()), st.st_mtime_ns, st.st_size, z_unit,
-                               max_fill_cells)
+    return _raster_info_cached(
+        str(path.resolve()), st.st_mtime_ns, st.st_size, z_unit, max_fill_cells
+    )
 
 
-@lru_cache(maxsize=4)
-def _read_raster_cached(path_s: str, _mtime_ns: int, _size: int, z_unit: str,
-                        max_fill_cells: int) -> _Raster:
+@lru_cache(maxsize=8)
+def _raster_info_cached(
+    path_s: str, _mtime_ns: int, _size: int, z_unit: str, max_fill_cells: int
+) -> _RasterInfo:
     import rasterio
     from rasterio.errors import RasterioError
 
@@ -232,24 +260,94 @@ def _read_raster_cached(path_s: str, _mtime_ns: int, _size: int, z_unit: str,
                 raise InputFileError(
                     dem_path, "raster has no CRS, so it cannot be placed on the map"
                 )
-            band = src.read(1, masked=True).astype(np.float64)
-            transform = src.transform
-            crs = src.crs
             band_unit = (src.units[0] or "") if src.units else ""
-            crs_unit = crs.linear_units or ""
+            crs_unit = src.crs.linear_units or ""
+            info = _RasterInfo(
+                path=dem_path, width=src.width, height=src.height, transform=src.transform,
+                crs=src.crs, z_factor=_z_factor(z_unit, band_unit, crs_unit, dem_path),
+                max_fill_cells=max_fill_cells,
+            )  # fmt: skip
     except RasterioError as exc:
         raise InputFileError(dem_path, f"not a readable raster ({exc})") from exc
-    if band.size < 4 or min(band.shape) < 2:
-        raise InputFileError(dem_path, f"raster is too small ({band.shape[1]} x {band.shape[0]})")
-    values = np.ma.filled(band, np.nan)
-    values[~np.isfinite(values)] = np.nan
-    values[np.abs(values) > 1e5] = np.nan  # stray fill values not flagged as nodata
-    if not np.isfinite(values).any():
-        raise InputFileError(dem_path, "raster has no valid elevation at all")
-    values = values * _z_factor(z_unit, band_unit, crs_unit, dem_path)
-    values = _fill_small_holes(values, max_fill_cells)
+    if info.width < 2 or info.height < 2:
+        raise InputFileError(dem_path, f"raster is too small ({info.width} x {info.height})")
+    return info
+
+
+def _pixel_window(
+    info: _RasterInfo, lon: FloatArray, lat: FloatArray
+) -> tuple[int, int, int, int] | None:
+    """(col0, row0, col1, row1) of the file, padded, covering the points; None if none is in."""
+    from pyproj import Transformer
+
+    to_dem = Transformer.from_crs("EPSG:4326", info.crs, always_xy=True)
+    x, y = to_dem.transform(np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64))
+    col, row = _apply(~info.transform, np.asarray(x), np.asarray(y))
+    ok = np.isfinite(col) & np.isfinite(row)
+    if not ok.any():
+        return None
+    pad = _WINDOW_PAD_PX
+    col0 = max(int(math.floor(float(col[ok].min()))) - pad, 0)
+    row0 = max(int(math.floor(float(row[ok].min()))) - pad, 0)
+    col1 = min(int(math.ceil(float(col[ok].max()))) + pad, info.width)
+    row1 = min(int(math.ceil(float(row[ok].max()))) + pad, info.height)
+    if col1 - col0 < 2 or row1 - row0 < 2:
+        return None
+    return col0, row0, col1, row1
+
+
+def _read_window(info: _RasterInfo, window: tuple[int, int, int, int]) -> _Raster:
+    """Read `window` of the DEM, refusing before allocating what would not fit in memory."""
+    col0, row0, col1, row1 = window
+    cells = (col1 - col0) * (row1 - row0)
+    if cells > MAX_READ_CELLS:
+        raise InputFileError(
+            info.path,
+            f"the area needed is {col1 - col0} x {row1 - row0} DEM cells "
+            f"({cells * 8 * 3 / 2**30:.1f} GiB to read): crop the DEM to the field or use a "
+            "coarser one",
+        )
+    return _read_window_cached(info, window)
+
+
+@lru_cache(maxsize=8)
+def _read_window_cached(info: _RasterInfo, window: tuple[int, int, int, int]) -> _Raster:
+    import rasterio
+    from rasterio.errors import RasterioError
+    from rasterio.windows import Window
+
+    col0, row0, col1, row1 = window
+    try:
+        with rasterio.open(info.path) as src:
+            band = src.read(
+                1, window=Window(col0, row0, col1 - col0, row1 - row0), masked=True
+            ).astype(np.float64)
+    except RasterioError as exc:
+        raise InputFileError(info.path, f"not a readable raster ({exc})") from exc
+    values = np.ma.filled(band, np.nan) * info.z_factor
+    low, high = PLAUSIBLE_HEIGHT_M
+    with np.errstate(invalid="ignore"):
+        voids = ~np.isfinite(values) | (values < low) | (values > high)
+    if voids.any() and np.isfinite(values[voids]).any():
+        log.warning(
+            "%s: %d cells with heights outside %g..%g m taken as voids (unflagged nodata)",
+            info.path, int(np.isfinite(values[voids]).sum()), low, high,
+        )  # fmt: skip
+    values[voids] = np.nan
+    values = _fill_small_holes(values, info.max_fill_cells)
     values.setflags(write=False)
-    return _Raster(values=values, transform=transform, crs=crs)
+    return _Raster(values=values, transform=info.transform, crs=info.crs, col0=col0, row0=row0)
+
+
+def _read_raster(path: Path, z_unit: str, max_fill_cells: int) -> _Raster:
+    """The whole DEM (within the memory budget)."""
+    info = _raster_info(path, z_unit, max_fill_cells)
+    return _read_window(info, (0, 0, info.width, info.height))
+
+
+def _read_around(info: _RasterInfo, lon: FloatArray, lat: FloatArray) -> _Raster | None:
+    window = _pixel_window(info, lon, lat)
+    return None if window is None else _read_window(info, window)
 
 
 def _sampler(raster: _Raster) -> Callable[[FloatArray, FloatArray], FloatArray]:
@@ -261,7 +359,9 @@ def _sampler(raster: _Raster) -> Callable[[FloatArray, FloatArray], FloatArray]:
     def sample(lon: FloatArray, lat: FloatArray) -> FloatArray:
         x, y = to_dem.transform(lon, lat)
         col, row = _apply(inverse, np.asarray(x), np.asarray(y))
-        return _bilinear_pixels(raster.values, np.asarray(col) - 0.5, np.asarray(row) - 0.5)
+        col = np.asarray(col) - 0.5 - raster.col0
+        row = np.asarray(row) - 0.5 - raster.row0
+        return _bilinear_pixels(raster.values, col, row)
 
     return sample
 
@@ -269,11 +369,24 @@ def _sampler(raster: _Raster) -> Callable[[FloatArray, FloatArray], FloatArray]:
 def sample_dem(
     path: str | Path, lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, *, z_unit: str = "auto"
 ) -> FloatArray:
-    """DEM height (m, AMSL) at WGS84 points, bilinear; NaN outside the DEM or in holes."""
-    raster = _read_raster(Path(path), z_unit, 64)
+    """DEM height (m, AMSL) at WGS84 points, bilinear; NaN outside the DEM or in holes. Only
+    the part of the DEM around the points is read (points far apart: a window each)."""
+    info = _raster_info(Path(path), z_unit, 64)
     lat = np.asarray(lat_deg, dtype=np.float64)
     lon = np.asarray(lon_deg, dtype=np.float64)
-    return _sampler(raster)(lon.ravel(), lat.ravel()).reshape(lat.shape)
+    flat_lon, flat_lat = lon.ravel(), lat.ravel()
+    out = np.full(flat_lat.shape, np.nan)
+    window = _pixel_window(info, flat_lon, flat_lat)
+    if window is not None:
+        cells = (window[2] - window[0]) * (window[3] - window[1])
+        groups = [np.arange(flat_lat.size)] if cells <= MAX_READ_CELLS // 4 else [
+            np.array([k]) for k in range(flat_lat.size)
+        ]  # fmt: skip
+        for index in groups:
+            raster = _read_around(info, flat_lon[index], flat_lat[index])
+            if raster is not None:
+                out[index] = _sampler(raster)(flat_lon[index], flat_lat[index])
+    return out.reshape(lat.shape)
 
 
 def load_dem(
@@ -297,19 +410,23 @@ def load_dem(
     from pyproj import Transformer
 
     dem_path = Path(path)
-    raster = _read_raster(dem_path, z_unit, max_fill_cells)
-    values, transform, crs = raster.values, raster.transform, raster.crs
+    info = _raster_info(dem_path, z_unit, max_fill_cells)
+    transform, crs = info.transform, info.crs
     to_wgs = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
-    sample = _sampler(raster)
     apply = _apply
 
-    nrows, ncols = values.shape
+    nrows, ncols = info.height, info.width
     if home_lat_lon is None:
         cx, cy = apply(transform, np.array(ncols / 2.0), np.array(nrows / 2.0))
         home_lon, home_lat = to_wgs.transform(cx, cy)
     else:
         home_lat, home_lon = home_lat_lon
-    home_h = float(sample(np.array([home_lon]), np.array([home_lat]))[0])
+    around_home = _read_around(info, np.array([home_lon]), np.array([home_lat]))
+    home_h = (
+        math.nan
+        if around_home is None
+        else float(_sampler(around_home)(np.array([home_lon]), np.array([home_lat]))[0])
+    )
     if not math.isfinite(home_h):
         raise TerrainError(
             f"{dem_path}: no elevation at home {home_lat:.6f}, {home_lon:.6f} "
@@ -382,7 +499,17 @@ def load_dem(
     gx, gy = np.meshgrid(x0 + cell_m * np.arange(nx), y0 + cell_m * np.arange(ny))
     plane = np.stack([gx, gy, np.zeros_like(gx)], axis=-1)
     lat, lon, plane_h = enu_to_geodetic(origin, plane)
-    ground_h = sample(lon.ravel(), lat.ravel()).reshape(gx.shape)
+    # only the part of the DEM under the grid is read: the window around the grid's outline
+    rim = (
+        np.concatenate([lon[0], lon[-1], lon[:, 0], lon[:, -1]]),
+        np.concatenate([lat[0], lat[-1], lat[:, 0], lat[:, -1]]),
+    )
+    raster = _read_around(info, *rim)
+    if raster is None:
+        raise TerrainError(f"{dem_path}: the area needed lies outside the DEM")
+    ground_h = _sampler(raster)(lon.ravel(), lat.ravel()).reshape(gx.shape)
+    if not np.isfinite(ground_h).any():
+        raise InputFileError(dem_path, "raster has no valid elevation in the area needed")
     # ENU up of the ground: its height above the tangent plane, whose own height rises away
     # from home with the Earth's curvature (plane_h - alt ~ d^2 / 2R).
     heights = ground_h - plane_h
