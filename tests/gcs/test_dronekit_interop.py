@@ -67,3 +67,21 @@ def test_connect_to_a_sitl_that_sends_to_dronekit() -> None:
             assert vehicle.is_armable or _until(lambda: vehicle.is_armable)
         finally:
             vehicle.close()
+
+
+def test_two_dronekit_clients_on_one_tcp_listener() -> None:
+    from sitl_helpers import free_tcp_port
+
+    port = free_tcp_port()
+    with running_sitl(f"tcpin:127.0.0.1:{port}") as sitl:
+        first = _connect(f"tcp:127.0.0.1:{port}")
+        second = _connect(f"tcp:127.0.0.1:{port}")
+        try:
+            assert len(sitl.link.peers()) == 2
+            second.parameters["WPNAV_RADIUS"] = 350.0
+            # the PARAM_SET echo reaches the other client too (broadcast, as ArduPilot)
+            assert _until(lambda: first.parameters["WPNAV_RADIUS"] == 350.0)
+            assert first.gps_0.fix_type == 3 and second.gps_0.fix_type == 3
+        finally:
+            first.close()
+            second.close()
