@@ -316,3 +316,38 @@ def _parser() -> Any:
     mav = mavlink.MAVLink(None, 1, 1)
     mav.robust_parsing = True
     return mav
+
+
+def test_udpout_sends_to_its_destination_and_to_anyone_who_speaks() -> None:
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(2.0)
+    port = listener.getsockname()[1]
+    mav = _parser()
+    with sitl_on(f"udpout:127.0.0.1:{port}"):
+        data, sitl_addr = listener.recvfrom(65535)  # the destination gets it unasked
+        assert any(m.get_type() == "HEARTBEAT" for m in mav.parse_buffer(data) or [])
+        other = Client(sitl_addr[1])  # a second ground station writes to the SITL's port
+        other.hello()
+        assert other.wait("HEARTBEAT", 2.5) is not None
+        other.close()
+    listener.close()
+
+
+def test_tcp_client_mode_connects_to_a_ground_station_server() -> None:
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    server.settimeout(3.0)
+    port = server.getsockname()[1]
+    mav = _parser()
+    with sitl_on(f"tcp:127.0.0.1:{port}"):
+        conn, _ = server.accept()
+        conn.settimeout(2.0)
+        kinds: set[str] = set()
+        end = time.monotonic() + 2.0
+        while "HEARTBEAT" not in kinds and time.monotonic() < end:
+            kinds |= {m.get_type() for m in mav.parse_buffer(conn.recv(65535)) or []}
+        assert "HEARTBEAT" in kinds
+        conn.close()
+    server.close()
