@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from planner.errors import CapacityError
+from planner.errors import CapacityError, SortieTimeError
 from planner.route import Route, RouteSortie
 from sim.energy import cruise_power_w, hover_power_w, sortie_energy_wh, sortie_time_s
 from sim.params import AIRFRAMES, Airframe
@@ -111,7 +111,7 @@ def fit_battery(
         limit = min(limit, max_sortie_s)
     try:
         route = plan(limit if replan else max_sortie_s)
-    except CapacityError as exc:
+    except SortieTimeError as exc:
         if not replan or (max_sortie_s is not None and max_sortie_s <= limit):
             raise  # the operator's own time limit, not the battery
         raise CapacityError(

@@ -37,6 +37,11 @@ class CapacityError(PlanningError):
     """A dose above the tank, a sortie that cannot fit the battery, K < 1 drones, ..."""
 
 
+class SortieTimeError(CapacityError):
+    """A target (or a split of them) does not fit the flight-time limit of one sortie: the
+    limit may be the battery's, so the caller may reword it in the battery's terms."""
+
+
 class PathError(PlanningError):
     """Path planning failed: start or goal blocked or outside the grid, target unreachable."""
 

@@ -29,6 +29,9 @@ from planner.voxels import CEILING_AGL_M, VoxelGrid, voxelize
 
 CLIMB_RATE_M_S = 1.5
 MAX_SPEED_M_S = 20.0  # ArduCopter's WPNAV_SPEED range ends at 2000 cm/s
+#: the all-pairs leg cost matrix and its paths take ~1.3 kB per pair (1000 targets: 1.25 GB)
+MAX_TARGETS = 2000
+_BYTES_PER_PAIR = 1300
 DETOUR_FRACTION = 1e-3  # a leg counts as detoured when it is 0.1 % longer than straight
 _GRID_MARGIN_M = 12.0
 
@@ -227,6 +230,11 @@ def plan_route(
     n = len(targets)
     if n < 1:
         raise PlanningError("no targets to plan")
+    if n > MAX_TARGETS:
+        raise CapacityError(
+            f"{n} targets in one plan would need about {n * n * _BYTES_PER_PAIR / 2**30:.0f} GiB "
+            f"for the all-pairs leg costs; plan at most {MAX_TARGETS} at a time (split the field)"
+        )
     home_xy = np.asarray(home_enu, dtype=np.float64).reshape(-1)[:2]
     home_ground = float(terrain.height_at(home_xy))
     if not math.isfinite(home_ground):

@@ -32,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner import tsp
-from planner.errors import CapacityError, TourError
+from planner.errors import CapacityError, SortieTimeError, TourError
 from planner.sorties_check import check_problem
 from planner.sorties_polish import polish as _polish
 from planner.sorties_polish import trip_length as _trip_length
@@ -197,7 +197,7 @@ def solve_sorties(
             if best is None or _key(problem, plan) < _key(problem, best):
                 best = plan
     if best is None:
-        raise CapacityError("no split of the targets fits the tank and the battery")
+        raise SortieTimeError("no split of the targets fits the tank and the battery")
     if use_pyvrp:
         found = pyvrp_trips(problem, warm, seed=seed, time_limit_s=time_limit_s)
         if found is not None and _feasible(problem, found):
@@ -245,7 +245,7 @@ def _split(problem: SortieProblem, seq: IntArray, a: int, b: int) -> list[Trip]:
         problem.speed_m_s,
     )  # fmt: skip
     if not math.isfinite(best[b, 0]):
-        raise CapacityError("no split of the targets fits the tank and the battery")
+        raise SortieTimeError("no split of the targets fits the tank and the battery")
     trips: list[Trip] = []
     j, dep = b, 0
     while j > a:

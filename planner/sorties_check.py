@@ -7,7 +7,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from planner.errors import CapacityError, TourError
+from planner.errors import CapacityError, SortieTimeError, TourError
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -79,7 +79,7 @@ def check_problem(
             raise CapacityError(f"battery flight time must be > 0 s, got {max_sortie_s}")
         need_s = (out + back) / speed_m_s + service
         for i in np.flatnonzero(need_s > max_sortie_s + 1e-9):
-            raise CapacityError(
+            raise SortieTimeError(
                 f"{name(i)} needs {need_s[i]:.1f} s of flight from the nearest depot and back, "
                 f"more than the {max_sortie_s:.1f} s battery"
             )
