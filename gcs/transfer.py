@@ -63,6 +63,7 @@ CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
 DENIED = int(mavlink.MAV_MISSION_DENIED)
 INVALID_SEQUENCE = int(mavlink.MAV_MISSION_INVALID_SEQUENCE)
 GENERIC_ERROR = int(mavlink.MAV_MISSION_ERROR)
+_STALE_ACKS = frozenset({GENERIC_ERROR, INVALID_SEQUENCE, int(CANCELLED)})
 MISSION_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 #: What each MAV_MISSION_RESULT means to a field operator.
@@ -483,7 +484,14 @@ class DownloadTransfer(_Transfer):
             self.received[self._seq] = MissionItem.from_mavlink(msg)
             return self._next(now_s)
         if kind == "MISSION_ACK" and int(msg.type) != ACCEPTED:
-            self._finish(rejection_error(int(msg.type), uploading=False))
+            result = int(msg.type)
+            if self._phase is _Phase.WAIT_COUNT and result in _STALE_ACKS:
+                # an answer to an earlier upload (ArduPilot's MISSION_ERROR to a repeated item,
+                # its OPERATION_CANCELLED when it gives up): MISSION_REQUEST_LIST only ever gets
+                # MISSION_COUNT or DENIED; the retries bound the wait
+                log.debug("ignoring MISSION_ACK %d while waiting for MISSION_COUNT", result)
+                return []
+            self._finish(rejection_error(result, uploading=False))
         return []
 
     def _on_count(self, count: int, now_s: float) -> list[Any]:

@@ -238,6 +238,10 @@ def test_every_ack_error_is_a_typed_rejection(result: int) -> None:
     down = DownloadTransfer(CONFIG, mav=GCS)
     down.start(0.0)
     down.on_message(from_vehicle("mission_ack", 255, 190, result, 0), 0.1)
+    if result in (1, 13, 15):  # answers to an earlier upload: MISSION_REQUEST_LIST never gets them
+        assert not down.done
+        (req,) = down.on_message(from_vehicle("mission_count", 255, 190, 1, 0), 0.2)
+        down.on_message(from_vehicle("mission_ack", 255, 190, result, 0), 0.3)  # now it counts
     assert isinstance(down.error, TransferRejectedError) and down.error.result == result
 
 

@@ -1,0 +1,212 @@
+"""`gcs upload` against vehicles that behave as ArduPilot and PX4 do (the SITL's mission server,
+sim/mission_server.py, in its "ardupilot" and "px4" flavours), over real UDP sockets.
+
+ArduPilot asks with the legacy MISSION_REQUEST, stores items in AP_Mission's form, writes them
+as they arrive (a cut-off upload leaves a partial mission), answers a duplicate with
+INVALID_SEQUENCE and a second uploader with DENIED. PX4 keeps the old list until an upload
+completes and echoes positioned items in the INT frames.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from sitl_helpers import HOME, free_udp_port, running_sitl, survey
+
+from gcs.cli import main
+from gcs.errors import LinkError, TransferError, TransferTimeoutError, VehicleBusyError
+from gcs.link import Link, Timing, parse_signing_key, upload, upload_mission
+from gcs.mission import Mission, MissionItem
+from gcs.mission_io import write_plan
+from gcs.verify import verify_mission
+from sim.mission_server import MissionServer
+from sim.sitl import Sitl
+
+FAST = Timing(ack_timeout_s=0.3, retries=2, attempts=1)
+
+
+def precise_mission(n: int, seed: int = 3) -> Mission:
+    """Waypoints at full 1e-7 degree precision (a float32 MISSION_ITEM would move them)."""
+    rng = np.random.default_rng(seed)
+    items = [MissionItem.takeoff(12.0), MissionItem.sprayer(True)]
+    for _ in range(n):
+        lat = round(HOME[0] + rng.uniform(-1e-3, 1e-3), 7)
+        lon = round(HOME[1] + rng.uniform(-1e-3, 1e-3), 7)
+        items.append(MissionItem.waypoint(lat, lon, round(rng.uniform(8.0, 15.0), 3), hold_s=2.0))
+    items += [MissionItem.sprayer(False), MissionItem.return_to_launch()]
+    return Mission(items=tuple(items), home_lat_deg=HOME[0], home_lon_deg=HOME[1], home_alt_m=0.0)
+
+
+def assert_positions_exact(mission: Mission, stored: tuple[Any, ...]) -> None:
+    """Every positioned item is stored at exactly its 1e-7 degree integers."""
+    positioned = [(i, it) for i, it in enumerate(mission.items) if it.has_position]
+    assert positioned
+    for i, item in positioned:
+        assert (stored[i].x, stored[i].y) == (round(item.lat_deg * 1e7), round(item.lon_deg * 1e7))
+
+
+def test_gcs_upload_on_ardupilot_stores_every_position_to_1e7_deg(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    mission = precise_mission(25)
+    plan = tmp_path / "m.plan"
+    write_plan(mission, plan)
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        code = main(["upload", str(plan), "--connect", f"udpout:127.0.0.1:{port}", "--no-progress"])
+        assert code == 0, capsys.readouterr().err
+        stored = sitl.ap.server.lists[0]
+    out = capsys.readouterr().out
+    assert "ardupilot 4.5.7 vehicle 1" in out and "verified by download" in out
+    assert len(stored) == len(mission.items) + 1  # home at seq 0
+    assert_positions_exact(mission, stored[1:])
+    # and it is stored the AP_Mission way: altitude in cm, hold in whole seconds, DO items frame 0
+    assert stored[3].z == pytest.approx(round(mission.items[2].alt_m * 100) / 100, abs=0.011)
+    assert stored[2].frame == 0 and (stored[2].x, stored[2].y, stored[2].z) == (0, 0, 0.0)
+
+
+@contextmanager
+def px4_sitl(url: str) -> Iterator[Sitl]:
+    """The SITL with PX4's mission protocol and a PX4 heartbeat (the autopilot id decides the
+    ground station's wire layout: no home item at seq 0)."""
+    with running_sitl(url) as sitl:
+        ap = sitl.ap
+        ap.server = MissionServer(mav=ap.mav, flavour="px4")
+        heartbeat = ap.telemetry.heartbeat
+
+        def px4_heartbeat() -> Any:
+            msg = heartbeat()
+            msg.autopilot = mavlink.MAV_AUTOPILOT_PX4
+            return msg
+
+        ap.telemetry.heartbeat = px4_heartbeat  # type: ignore[method-assign]
+        ap.telemetry._builders[0] = px4_heartbeat
+        yield sitl
+
+
+def test_upload_on_px4_stores_every_position_and_verifies() -> None:
+    mission = Mission(
+        items=tuple(i for i in precise_mission(20).items if i.command not in (216,)),
+        home_lat_deg=HOME[0],
+        home_lon_deg=HOME[1],
+        home_alt_m=0.0,
+        firmware="px4",
+    )  # fmt: skip  (PX4 has no DO_SPRAYER)
+    port = free_udp_port()
+    with px4_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        result = upload(f"udpout:127.0.0.1:{port}", mission)
+        stored = sitl.ap.server.lists[0]
+    assert result.vehicle.firmware == "px4" and result.wire_items == len(mission.items)
+    assert len(stored) == len(mission.items)
+    assert_positions_exact(mission, stored)
+    positioned = [i for i, item in enumerate(mission.items) if item.has_position]
+    assert {result.downloaded.items[i].frame for i in positioned} == {6}  # echoed as INT frames
+    verify_mission(mission, result.downloaded, firmware="px4")
+
+
+def test_duplicated_items_get_invalid_sequence_and_the_upload_goes_on() -> None:
+    port = free_udp_port()
+    mission = survey(15)
+    acks: list[int] = []
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl, Link(f"udpout:127.0.0.1:{port}") as link:
+        link.wait_vehicle(5.0)
+        send, recv = link.send, link.recv
+
+        def send_twice(msg: Any) -> None:
+            send(msg)
+            if msg.get_type() == "MISSION_ITEM_INT":
+                send(msg)  # the radio repeats it: ArduPilot answers INVALID_SEQUENCE
+
+        def spy(timeout_s: float) -> Any:
+            msg = recv(timeout_s)
+            if msg is not None and msg.get_type() == "MISSION_ACK":
+                acks.append(int(msg.type))
+            return msg
+
+        link.send, link.recv = send_twice, spy  # type: ignore[method-assign]
+        result = upload_mission(link, mission)
+        stored = sitl.ap.server.lists[0]
+    assert acks.count(int(mavlink.MAV_MISSION_INVALID_SEQUENCE)) >= 10
+    assert len(stored) == 16
+    verify_mission(mission, result.downloaded, firmware="ardupilot")
+
+
+def test_cut_upload_reports_the_partial_mission_the_vehicle_now_holds() -> None:
+    port = free_udp_port()
+    old, new = survey(8, spacing_deg=3e-5), survey(12)
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl, Link(f"udpout:127.0.0.1:{port}") as link:
+        link.wait_vehicle(5.0)
+        upload_mission(link, old)
+        sitl.ap.server._protocol.upload_timeout_s = 1.5  # ArduPilot's is 8 s
+        send = link.send
+
+        def radio_dies_after_item_4(msg: Any) -> None:
+            if msg.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM") and msg.seq > 4:
+                return
+            send(msg)
+
+        link.send = radio_dies_after_item_4  # type: ignore[method-assign]
+        started = time.monotonic()
+        with pytest.raises(TransferTimeoutError) as info:
+            upload_mission(link, new, timing=FAST)
+        link.send = send  # type: ignore[method-assign]
+        took = time.monotonic() - started
+    text = str(info.value)
+    assert "cable" not in text  # a heartbeat did arrive
+    assert text.endswith("the vehicle holds a partial mission (4 of 12 items match): do not fly it")
+    assert took < 10.0
+
+
+def test_second_ground_station_is_denied_with_a_clear_line(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    port = free_udp_port()
+    plan = tmp_path / "m.plan"
+    write_plan(survey(6), plan)
+    url = f"udpout:127.0.0.1:{port}"
+    with running_sitl(f"udpin:127.0.0.1:{port}"), Link(url, source_system=250) as other:
+        other.wait_vehicle(5.0)
+        other.send(other.mav.mission_count_encode(1, 1, 30, 0))  # and never sends an item
+        time.sleep(0.2)
+        with pytest.raises(VehicleBusyError):
+            upload(f"udpout:127.0.0.1:{port}", survey(6))
+        code = main(["upload", str(plan), "--connect", f"udpout:127.0.0.1:{port}", "--no-progress"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("gcs upload: another ground station is uploading to the vehicle")
+
+
+def test_silent_mission_protocol_times_out_without_a_cable_hint() -> None:
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        sitl.ap.server.handle = lambda msg, now_s: []  # type: ignore[method-assign]
+        with pytest.raises(TransferError) as info:
+            upload(f"udpout:127.0.0.1:{port}", survey(5), timing=FAST)
+    text = str(info.value)
+    assert "stopped answering" in text and "cable" not in text
+    assert "what the vehicle holds is unknown" in text
+
+
+def test_booting_vehicle_and_signing_are_named() -> None:
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        sitl.ap.telemetry.booting = True
+        with Link(f"udpout:127.0.0.1:{port}") as link, pytest.raises(LinkError) as info:
+            link.wait_vehicle(1.5)
+        assert "vehicle found but still booting" in str(info.value)
+        threading.Timer(0.8, lambda: setattr(sitl.ap.telemetry, "booting", False)).start()
+        with Link(f"udpout:127.0.0.1:{port}") as link:
+            assert link.wait_vehicle(5.0).version_known  # waits for the boot to end
+    key = parse_signing_key("42" * 32)
+    port = free_udp_port()
+    # the vehicle sends (signed) to a fixed address, as a radio or ArduPilot's udpclient does
+    with running_sitl(f"udpout:127.0.0.1:{port}", signing_key=key):
+        with Link(f"udpin:127.0.0.1:{port}") as link, pytest.raises(LinkError) as info:
+            link.wait_vehicle(5.0)
+        assert "the vehicle requires MAVLink 2 signing: give --signing-key" in str(info.value)
+        with Link(f"udpin:127.0.0.1:{port}", signing_key=key) as link:
+            vehicle = link.wait_vehicle(5.0)
+            assert vehicle.version_known and vehicle.mission_int
