@@ -292,8 +292,10 @@ class Telemetry:
         if check is None:
             return False
         problem = check()
+        if problem is None or problem == "already armed":
+            return False
         # the mode and the mission are checked at arming, not by the pre-arm checks
-        return problem is not None and "mode" not in problem and "AUTO" not in problem
+        return "mode" not in problem.lower()
 
     def sys_status(self) -> Any:
         present, enabled, health = self.sensor_flags()

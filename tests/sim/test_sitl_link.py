@@ -351,3 +351,14 @@ def test_tcp_client_mode_connects_to_a_ground_station_server() -> None:
         assert "HEARTBEAT" in kinds
         conn.close()
     server.close()
+
+
+def test_prearm_health_bit_follows_the_pre_arm_checks_not_the_mode() -> None:
+    ap = build_autopilot(home_lat_lon=HOME, model="kinematic")
+    prearm = R.MAV_SYS_STATUS_PREARM_CHECK
+    assert ap.telemetry.sensor_flags()[2] & prearm
+    ap.mode = 6  # RTL: not armable, but that is the arming check, not a pre-arm failure
+    assert ap.telemetry.sensor_flags()[2] & prearm
+    ap.failure = "crash"
+    _, _, health = ap.telemetry.sensor_flags()
+    assert not health & prearm and not health & R.MAV_SYS_STATUS_AHRS
