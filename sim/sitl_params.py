@@ -11,10 +11,13 @@ AP_Param::cast_to_float does) and answers the protocol as GCS_Param.cpp does:
   (`param_index` = -1, the reply carries -1, as `param_io_timer` does). An unknown name or an
   index out of range gets no answer.
 - PARAM_SET of an unknown name, or with NaN / inf, gets no answer (`handle_param_set` returns);
-  a read-only one gets STATUSTEXT "Param write denied (NAME)" and PARAM_VALUE with the old
-  value; otherwise the value is stored with AP_Param::set_float's conversion (integers: add
-  0.01 away from zero, truncate, clamp to the type's range; REAL32 rounded to float32) and
-  PARAM_VALUE with the stored value (index -1) goes to every ground station.
+  a read-only one (MIS_TOTAL is AP_PARAM_FLAG_INTERNAL_USE_ONLY in AP_Mission; FENCE_TOTAL and
+  RALLY_TOTAL, which ArduPilot lets the legacy FENCE_POINT / RALLY_POINT protocols set, are
+  read-only here because this SITL has no such protocol) gets STATUSTEXT "Param write denied
+  (NAME)" and PARAM_VALUE with the old value; otherwise the value is stored with
+  AP_Param::set_float's conversion (integers: add 0.01 away from zero, truncate, clamp to the
+  type's range; REAL32 rounded to float32) and PARAM_VALUE with the stored value (index -1)
+  goes to every ground station.
 
 Callbacks registered with `on_change(name, callback)` run after a stored change, so parameters
 that mean something in the simulation change it.
@@ -105,7 +108,7 @@ def _streams(prefix: str, rates: Sequence[int]) -> list[ParamSpec]:
 #: libraries' var_info tables), set up as the simulated sprayer: a quad X with SPRAY_ENABLE = 1
 #: and the battery monitor on. Units are ArduPilot's (cm, cm/s, centidegrees, ms, mAh, V).
 COPTER_PARAMS: tuple[ParamSpec, ...] = (
-    _p("FORMAT_VERSION", 120, INT16, read_only=True),
+    _p("FORMAT_VERSION", 120, INT16),
     _p("SYSID_THISMAV", 1, INT16),
     _p("SYSID_MYGCS", 255, INT16),
     _p("SYSID_ENFORCE", 0, INT8),
