@@ -173,10 +173,14 @@ def validate_mission(
     exit_status = "timeout"
     with sitl, Link(f"udpout:127.0.0.1:{port}") as link:
         link.wait_vehicle(60.0)  # the first flight of a session may compile the model
-        upload_mission(
-            link, mission,
+        # a mission that lands to refill and continues needs MIS_OPTIONS bit 2
+        # (ContinueAfterLand), as on ArduCopter: set through the parameter protocol
+        uploaded = upload_mission(
+            link, mission, set_params=True,
             progress=(lambda _s, d, n: progress("upload", d / max(n, 1))) if progress else None,
         )  # fmt: skip
+        for note in uploaded.params_set:
+            log.info("%s", note)
         period_us = 1e6 / telemetry_hz
         _command(link, 511, 33.0, period_us)  # GLOBAL_POSITION_INT
         _command(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
