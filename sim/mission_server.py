@@ -44,11 +44,12 @@ FLAVOURS: dict[str, tuple[float, float]] = {"ardupilot": (1.0, 8.0), "px4": (0.2
 class MissionServer:
     """Mission, fence and rally lists of one vehicle, served over the mission protocol.
 
-    `home` returns the vehicle's current home (lat_deg, lon_deg, alt_m AMSL) for seq 0;
-    `on_change(mission_type)` is called when a stored list changed (at the end of an upload,
-    complete or not, and on clear). `item_timeout_s` and `retries` are accepted for backward
-    compatibility and ignored: the firmware's own timing applies (`request_interval_s`,
-    `upload_timeout_s`, by default those of `flavour`).
+    `home` returns the vehicle's current home (lat_deg, lon_deg, alt_m AMSL) for seq 0 (PX4 has
+    none); `on_change(mission_type)` is called when a stored list changed (at the end of an
+    upload, complete or not, and on clear). `item_timeout_s` is the re-request interval and
+    `upload_timeout_s` the silence after which an upload is dropped; None takes the firmware's
+    own (ArduPilot 1 s / 8 s, PX4 250 ms / 5 s); tests scale them to loopback. `retries` is
+    accepted for backward compatibility and ignored: neither firmware counts retries.
     """
 
     def __init__(
@@ -56,15 +57,14 @@ class MissionServer:
         *,
         mav: Any,
         capacity: int = 1000,
-        item_timeout_s: float = 0.25,
+        item_timeout_s: float | None = None,
         retries: int = 20,
         home: Callable[[], tuple[float, float, float]] | None = None,
         on_change: Callable[[int], None] | None = None,
         flavour: Flavour = "ardupilot",
-        request_interval_s: float | None = None,
         upload_timeout_s: float | None = None,
     ) -> None:
-        del item_timeout_s, retries
+        del retries
         if flavour not in FLAVOURS:
             raise ValueError(f"unknown autopilot flavour {flavour!r} (ardupilot or px4)")
         self.mav = mav
@@ -74,7 +74,7 @@ class MissionServer:
         self.flavour = flavour
         self.lists: dict[int, tuple[StoredItem, ...]] = {MISSION: (), FENCE: (), RALLY: ()}
         interval, timeout = FLAVOURS[flavour]
-        interval = request_interval_s if request_interval_s is not None else interval
+        interval = item_timeout_s if item_timeout_s is not None else interval
         timeout = upload_timeout_s if upload_timeout_s is not None else timeout
         self._protocol: ArduPilotMissionProtocol | PX4MissionProtocol
         if flavour == "ardupilot":

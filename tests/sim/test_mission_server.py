@@ -306,3 +306,12 @@ def test_mission_and_fence_uploads_run_side_by_side_and_guided_items_are_not_sto
     assert one(server.handle(item(0), 0.1), "MISSION_REQUEST").seq == 1
     assert {m.mission_type for m in server.tick(1.2)} == {MISSION, FENCE}
 
+
+
+def test_timing_can_be_scaled_for_loopback_tests() -> None:
+    server = MissionServer(mav=VEHICLE, item_timeout_s=0.04, upload_timeout_s=0.5)
+    server.handle(count(2), 0.0)
+    assert one(server.tick(0.05), "MISSION_REQUEST").seq == 0
+    assert one(server.tick(0.51), "MISSION_ACK").type == R.MAV_MISSION_OPERATION_CANCELLED
+    with pytest.raises(ValueError, match="flavour"):
+        MissionServer(mav=VEHICLE, flavour="inav")  # type: ignore[arg-type]
