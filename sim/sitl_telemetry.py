@@ -341,10 +341,10 @@ class Telemetry:
 
     def global_position_int(self) -> Any:
         lat, lon, alt = self._lat_lon_alt()
-        pos, vel = self.ap.model.pos_enu, self.ap.model.vel_enu
+        vel = self.ap.model.vel_enu
         heading = int((math.degrees(float(self.ap.model.euler_rad[2])) % 360.0) * 100)
         return self.ap.mav.global_position_int_encode(
-            self._boot_ms, lat, lon, int(alt * 1000), int(float(pos[2]) * 1000),
+            self._boot_ms, lat, lon, int(alt * 1000), int(self.ap.relative_alt_m * 1000),
             int(vel[1] * 100), int(vel[0] * 100), int(-vel[2] * 100), heading,
         )  # fmt: skip
 

@@ -86,8 +86,8 @@ class Vehicle:
         assert self.command(176, 1.0, Mode.GUIDED) == R.MAV_RESULT_ACCEPTED
         assert self.command(400, 1.0) == R.MAV_RESULT_ACCEPTED
         assert self.command(22, 0, 0, 0, 0, 0, 0, alt_m) == R.MAV_RESULT_ACCEPTED
-        self.fly(60.0, until=lambda ap: ap.model.pos_enu[2] > alt_m - 0.2)
-        assert self.ap.model.pos_enu[2] == pytest.approx(alt_m, abs=0.3)
+        self.fly(60.0, until=lambda ap: ap.relative_alt_m > alt_m - 0.2)
+        assert self.ap.relative_alt_m == pytest.approx(alt_m, abs=0.3)
 
     def upload(self, rows: list[Row]) -> None:
         """rows: (command, frame, p1, p2, east_m, north_m, alt) with home prepended."""
@@ -450,3 +450,25 @@ def test_arming_in_auto_follows_auto_options() -> None:
     assert v.command(300) == R.MAV_RESULT_ACCEPTED
     v.fly(60.0, until=lambda ap: 2 in ap.reached)
     assert v.ap.reached == [1, 2]
+
+
+def test_relative_altitudes_follow_home_after_re_homing_on_a_hill() -> None:
+    def slope(x_m: float, _y_m: float) -> float:
+        return 0.2 * x_m  # 10 m higher 50 m east
+
+    v = Vehicle(Autopilot(KinematicModel(ground_m=slope), HOME, ground_m=slope))
+    v.take_off(15.0)
+    lat, lon = lat_lon(50.0, 0.0)
+    v.send(GCS.command_int_encode(1, 1, 6, 192, 0, 0, -1, 0, 0, 0,
+                                  round(lat * 1e7), round(lon * 1e7), 15.0))  # fmt: skip
+    v.fly(60.0, until=lambda ap: abs(ap.model.pos_enu[0] - 50.0) < 0.1)
+    v.command(21)
+    v.fly(120.0, until=lambda ap: not ap.model.armed)
+    v.take_off(5.0)  # re-homed at arming: 5 m above the hill, not above the first home
+    assert v.ap.home.alt_m == pytest.approx(HOME.alt_m + 10.0, abs=0.1)
+    assert v.ap.model.pos_enu[2] == pytest.approx(15.0, abs=0.3)
+    v.out.clear()
+    v.fly(1.0)
+    gpi = v.of_type("GLOBAL_POSITION_INT")[-1]
+    assert gpi.relative_alt == pytest.approx(5000, abs=300)  # type: ignore[attr-defined]
+    assert gpi.alt == pytest.approx((HOME.alt_m + 15.0) * 1000, abs=300)  # type: ignore[attr-defined]
