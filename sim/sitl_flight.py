@@ -417,6 +417,7 @@ class FlightExecutor:
         self._rtl_phase = ""
         self._item_phase = "idle"
         self._target_enu = None
-        self.current_seq = 1
+        if self.mission_state != R.MISSION_STATE_COMPLETE:
+            self.current_seq = 1  # (a completed mission keeps reporting its last item)
         self.statustext(f"Disarming motors ({why})")
         self.telemetry.mission_current_now()
