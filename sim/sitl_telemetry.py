@@ -250,8 +250,9 @@ class Telemetry:
     # -- builders -----------------------------------------------------------------------------
     def heartbeat(self) -> Any:
         """ArduCopter's: STABILIZE_ENABLED and MANUAL_INPUT_ENABLED always, GUIDED_ENABLED in
-        the modes that navigate (AUTO, GUIDED, RTL; never AUTO_ENABLED), STANDBY on the
-        ground and ACTIVE in the air (Copter::send_heartbeat / GCS_MAVLINK::send_heartbeat)."""
+        the modes that navigate (AUTO, GUIDED, LOITER, RTL, BRAKE; never AUTO_ENABLED), STANDBY
+        on the ground and ACTIVE in the air (Copter::send_heartbeat / GCS_MAVLINK::send_heartbeat).
+        """
         ap = self.ap
         base = (
             R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | R.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -259,7 +260,7 @@ class Telemetry:
         )  # fmt: skip
         if ap.model.armed:
             base |= R.MAV_MODE_FLAG_SAFETY_ARMED
-        if ap.mode in (3, 4, 6):
+        if ap.mode in (3, 4, 5, 6, 17):  # + LOITER, BRAKE (GCS_MAVLINK_Copter::base_mode)
             base |= R.MAV_MODE_FLAG_GUIDED_ENABLED
         state = R.MAV_STATE_STANDBY if ap.model.landed else R.MAV_STATE_ACTIVE
         if self.booting:
