@@ -23,6 +23,9 @@ value; a vehicle that keeps the old value (a read-only parameter) gives ParamErr
 `check_mission_params` is what `gcs upload` asks before uploading: a mission that lands to
 refill and then continues needs ArduCopter's MIS_OPTIONS bit 2 (ContinueAfterLand,
 AP_MISSION_MASK_CONTINUE_AFTER_LAND in AP_Mission.h); it is read, and set only when asked.
+ArduCopter's ModeAuto::verify_land disarms after a mission landing unless
+`continue_after_land_check_for_takeoff()` holds: the bit set and the next NAV command (DO items
+and NAV_DELAY skipped) a NAV_TAKEOFF; a landing followed by anything else is refused.
 """
 
 from __future__ import annotations
@@ -509,7 +512,25 @@ def list_params(
 # -- what a mission needs ----------------------------------------------------------------------
 
 _NAV_LAND = 21
+_NAV_TAKEOFF = 22
+_NAV_DELAY = 93
 _NAV_LAST = 95  # MAV_CMD_NAV_LAST: commands up to this id are NAV commands
+
+
+def _land_not_followed_by_takeoff(items: Sequence[Any]) -> int | None:
+    """The index of a NAV_LAND whose next NAV command (DO items and NAV_DELAY skipped, as
+    AP_Mission::is_takeoff_next does) exists but is not NAV_TAKEOFF, else None."""
+    for i, item in enumerate(items):
+        if int(item.command) != _NAV_LAND:
+            continue
+        for later in items[i + 1 :]:
+            command = int(later.command)
+            if command > _NAV_LAST or command == _NAV_DELAY:
+                continue
+            if command != _NAV_TAKEOFF:
+                return i
+            break
+    return None
 
 
 def needs_continue_after_land(items: Sequence[Any]) -> bool:
@@ -537,6 +558,13 @@ def check_mission_params(
         "the mission lands to refill and continues: ArduCopter needs MIS_OPTIONS bit 2 "
         "(ContinueAfterLand)"
     )
+    bad = _land_not_followed_by_takeoff(mission.items)
+    if bad is not None:  # ArduCopter ModeAuto::verify_land disarms unless a takeoff is next
+        raise MissionParamsError(
+            f"mission item {bad + 1} (NAV_LAND) is followed by a navigation command that is not "
+            "NAV_TAKEOFF: ArduCopter disarms at that landing even with MIS_OPTIONS "
+            "ContinueAfterLand"
+        )
     try:
         current = read_param(link, "MIS_OPTIONS")
     except ParamNotFoundError as exc:

@@ -4,6 +4,7 @@ the upload check against the SITL's ArduCopter parameter set (sim/sitl_params.py
 from __future__ import annotations
 
 import struct
+from dataclasses import replace
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -154,6 +155,10 @@ def refill_mission() -> Mission:
 
 def test_needs_continue_after_land() -> None:
     assert needs_continue_after_land(refill_mission().items)
+    mission = refill_mission()
+    no_takeoff = replace(mission, items=tuple(i for i in mission.items if i.command != 22))
+    with pytest.raises(MissionParamsError, match="item 2 \\(NAV_LAND\\) is followed by"):
+        check_mission_params(None, no_takeoff, firmware="ardupilot")  # type: ignore[arg-type]
     final_land = refill_mission().items[:3]
     assert not needs_continue_after_land(final_land)
     assert not needs_continue_after_land((*final_land, MissionItem.sprayer(False)))
