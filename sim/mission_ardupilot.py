@@ -107,7 +107,7 @@ class ArduPilotMissionProtocol:
                 changed = True
             if changed:
                 self.host.changed(mtype)
-            return [self._ack(partner, mtype, R.MAV_MISSION_ACCEPTED)]
+            return [self._text(_RECEIVED[mtype]), self._ack(partner, mtype, R.MAV_MISSION_ACCEPTED)]
         up = _Receiving(
             partner=partner, mission_type=mtype, request_i=0, request_last=count - 1,
             last_receive_s=now_s, last_request_s=now_s, changed=changed,
