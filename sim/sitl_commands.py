@@ -237,6 +237,7 @@ class CommandHandler(FlightExecutor):
         if mode == Mode.AUTO:
             self._resume_mission()
         elif mode == Mode.RTL:
+            self.speed_m_s = self.rtl_speed_m_s
             self._rtl_phase = "climb"
         elif mode == Mode.LAND:
             self._land_here()

@@ -118,6 +118,12 @@ class FlightExecutor:
         return max(self.param("WPNAV_RADIUS", self.config.acceptance_m * 100.0) / 100.0, 0.05)
 
     @property
+    def rtl_speed_m_s(self) -> float:
+        """RTL_SPEED, or WPNAV_SPEED when 0 (ModeRTL::init: wp_and_spline_init(rtl_speed))."""
+        speed = self.param("RTL_SPEED", 0.0) / 100.0
+        return speed if speed > 0.0 else self.wp_speed_m_s
+
+    @property
     def rtl_alt_m(self) -> float:
         return self.param("RTL_ALT", self.config.rtl_alt_m * 100.0) / 100.0
 
@@ -294,7 +300,8 @@ class FlightExecutor:
                 self._land_here()
                 self._item_phase = "landing"
             return True
-        if cmd == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        if cmd == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:  # ModeAuto::rtl_start: RTL's own speed
+            self.speed_m_s = self.rtl_speed_m_s
             alt = max(self.home_enu[2] + self.rtl_alt_m, float(pos[2]))
             self._goto(np.array([pos[0], pos[1], alt]))
             self._item_phase = "rtl_climb"

@@ -127,12 +127,20 @@ def test_auto_mission_executes_items_sprays_and_returns() -> None:
     assert h.command(176, 1.0, 3.0) == R.MAV_RESULT_ACCEPTED
     tank0 = h.ap.model.tank_l
     assert h.command(400, 1.0) == R.MAV_RESULT_ACCEPTED
-    h.fly(300.0, until=lambda ap: not ap.model.armed)
+    speeds: dict[bool, float] = {False: 0.0, True: 0.0}  # in the RTL item or not: top speed
+
+    def watch(ap: Autopilot) -> bool:
+        rtl = ap.current_seq == 8
+        speeds[rtl] = max(speeds[rtl], float(np.hypot(*ap.model.vel_enu[:2])))
+        return not ap.model.armed
+
+    h.fly(300.0, until=watch)
     assert not h.ap.model.armed
     assert h.ap.reached == list(range(1, 9))
     assert [m.seq for m in h.of_type("MISSION_ITEM_REACHED")] == list(range(1, 9))
     assert h.ap.mission_state == R.MISSION_STATE_COMPLETE
-    assert h.ap.speed_m_s == 8.0
+    assert speeds[False] == pytest.approx(8.0, abs=0.05)  # DO_CHANGE_SPEED
+    assert speeds[True] == pytest.approx(5.0, abs=0.05)  # RTL flies at WPNAV_SPEED
     assert h.ap.model.tank_l < tank0  # the tank drained while spraying
     assert not h.ap.model.spraying
     assert np.hypot(*h.ap.model.pos_enu[:2]) < 1.5  # landed at home
