@@ -472,3 +472,38 @@ def test_relative_altitudes_follow_home_after_re_homing_on_a_hill() -> None:
     gpi = v.of_type("GLOBAL_POSITION_INT")[-1]
     assert gpi.relative_alt == pytest.approx(5000, abs=300)  # type: ignore[attr-defined]
     assert gpi.alt == pytest.approx((HOME.alt_m + 15.0) * 1000, abs=300)  # type: ignore[attr-defined]
+
+
+def test_vertical_speeds_follow_change_speed_and_land_parameters() -> None:
+    v = Vehicle()
+    v.command(176, 1.0, Mode.GUIDED)
+    assert v.command(178, 2.0, 1.0) == R.MAV_RESULT_ACCEPTED  # climb speed 1 m/s
+    v.command(400, 1.0)
+    v.command(22, 0, 0, 0, 0, 0, 0, 15.0)
+    v.fly(5.0)
+    assert v.ap.model.vel_enu[2] == pytest.approx(1.0, abs=0.02)
+    v.fly(60.0, until=lambda ap: ap.model.pos_enu[2] > 14.8)
+    assert v.command(17) == R.MAV_RESULT_ACCEPTED and v.ap.mode == Mode.LOITER  # LOITER_UNLIM
+    v.fly(3.0)
+    v.command(21)  # LAND: WPNAV_SPEED_DN down to LAND_ALT_LOW (10 m), then LAND_SPEED
+    v.fly(30.0, until=lambda ap: ap.model.pos_enu[2] < 12.0)
+    assert v.ap.model.vel_enu[2] == pytest.approx(-1.5, abs=0.05)
+    v.fly(30.0, until=lambda ap: ap.model.pos_enu[2] < 5.0)
+    assert v.ap.model.vel_enu[2] == pytest.approx(-0.5, abs=0.05)
+
+
+def test_a_completed_mission_starts_over_from_the_first_item() -> None:
+    v = Vehicle()
+    v.upload([(22, 3, 0, 0, NAN, NAN, 5.0), (16, 3, 0, 0, 10.0, 0.0, 5.0),
+              (20, 2, 0, 0, NAN, NAN, NAN)])  # fmt: skip
+    v.command(176, 1.0, Mode.GUIDED)
+    v.command(400, 1.0)
+    assert v.command(300) == R.MAV_RESULT_ACCEPTED
+    v.fly(200.0, until=lambda ap: not ap.model.armed)
+    assert v.ap.mission_state == R.MISSION_STATE_COMPLETE and v.ap.reached == [1, 2, 3]
+    v.command(176, 1.0, Mode.GUIDED)
+    v.command(400, 1.0)
+    assert v.command(300) == R.MAV_RESULT_ACCEPTED
+    assert v.ap.mission_state == R.MISSION_STATE_ACTIVE and v.ap.current_seq == 1
+    v.fly(200.0, until=lambda ap: not ap.model.armed)
+    assert v.ap.reached == [1, 2, 3, 1, 2, 3]
