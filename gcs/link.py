@@ -571,11 +571,7 @@ def _holding(
         return f"the vehicle holds the whole new {name} nevertheless (verified by download)"
     if k > 0:
         return f"the vehicle holds a partial {name} ({k} of {n} items match): do not fly it"
-    cut = (
-        " (cut to the new item count if it was longer)"
-        if firmware == "ardupilot" and m == n
-        else ""
-    )
+    cut = ", perhaps cut to the new item count" if firmware == "ardupilot" and m == n else ""
     return f"the vehicle kept its old {name} ({m} items{cut})"
 
 

@@ -451,3 +451,21 @@ def test_denied_download_names_the_other_ground_station() -> None:
     down.on_message(from_vehicle("mission_ack", 255, 190, mavlink.MAV_MISSION_DENIED, 0), 0.1)
     assert isinstance(down.error, VehicleBusyError)
     assert "receiving a mission from another ground station" in str(down.error)
+
+
+def test_error_after_the_last_item_is_unconfirmed_not_rejected() -> None:
+    """ArduPilot answers our repeat of the last item (its ACCEPTED was lost) with MISSION_ERROR:
+    stored or not, only a download can tell."""
+    up = UploadTransfer(items(2), CONFIG, mav=GCS)
+    up.start(0.0)
+    up.on_message(from_vehicle("mission_request", 255, 190, 0, 0), 0.1)
+    up.on_message(from_vehicle("mission_request", 255, 190, 1, 0), 0.2)
+    (repeat,) = up.on_tick(1.8)  # the ACCEPTED never came
+    assert repeat.seq == 1
+    up.on_message(from_vehicle("mission_ack", 255, 190, mavlink.MAV_MISSION_ERROR, 0), 1.9)
+    assert isinstance(up.error, TransferUnconfirmedError)
+    early = UploadTransfer(items(3), CONFIG, mav=GCS)
+    early.start(0.0)
+    early.on_message(from_vehicle("mission_request", 255, 190, 0, 0), 0.1)
+    early.on_message(from_vehicle("mission_ack", 255, 190, mavlink.MAV_MISSION_ERROR, 0), 0.2)
+    assert isinstance(early.error, TransferRejectedError)  # mid-upload: a real rejection

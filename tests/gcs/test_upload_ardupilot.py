@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_helpers import HOME, free_udp_port, running_sitl, survey
 
 from gcs.cli import main
-from gcs.errors import LinkError, TransferError, TransferTimeoutError, VehicleBusyError
+from gcs.errors import LinkError, TransferError, VehicleBusyError
 from gcs.link import Link, Timing, parse_signing_key, upload, upload_mission
 from gcs.mission import Mission, MissionItem
 from gcs.mission_io import write_plan
@@ -152,7 +152,8 @@ def test_cut_upload_reports_the_partial_mission_the_vehicle_now_holds() -> None:
 
         link.send = radio_dies_after_item_4  # type: ignore[method-assign]
         started = time.monotonic()
-        with pytest.raises(TransferTimeoutError) as info:
+        # our retries run out, or the vehicle gives up first (OPERATION_CANCELLED): either way
+        with pytest.raises(TransferError) as info:
             upload_mission(link, new, timing=FAST)
         link.send = send  # type: ignore[method-assign]
         took = time.monotonic() - started
@@ -210,3 +211,44 @@ def test_booting_vehicle_and_signing_are_named() -> None:
         with Link(f"udpin:127.0.0.1:{port}", signing_key=key) as link:
             vehicle = link.wait_vehicle(5.0)
             assert vehicle.version_known and vehicle.mission_int
+
+
+def test_lost_final_ack_is_settled_by_the_verification_download() -> None:
+    port = free_udp_port()
+    mission = survey(10)
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl, Link(f"udpout:127.0.0.1:{port}") as link:
+        link.wait_vehicle(5.0)
+        recv = link.recv
+        dropped: list[int] = []
+
+        def lose_the_accept(timeout_s: float) -> Any:
+            msg = recv(timeout_s)
+            accepted = int(mavlink.MAV_MISSION_ACCEPTED)
+            ack = msg is not None and msg.get_type() == "MISSION_ACK"
+            if ack and not dropped and int(msg.type) == accepted:
+                dropped.append(1)
+                return None
+            return msg
+
+        link.recv = lose_the_accept  # type: ignore[method-assign]
+        result = upload_mission(link, mission, timing=FAST)
+        stored = sitl.ap.server.lists[0]
+    assert dropped and len(stored) == 11
+    verify_mission(mission, result.downloaded, firmware="ardupilot")
+
+
+def test_what_the_vehicle_holds_in_words() -> None:
+    from gcs.link import _holding
+
+    new = survey(6).items
+    old = (MissionItem.waypoint(45.01, 7.61, 10.0), MissionItem.waypoint(45.02, 7.62, 10.0))
+    assert _holding(new, (), "ardupilot") == "the vehicle holds no mission"
+    assert _holding(new, new, "ardupilot").startswith("the vehicle holds the whole new mission")
+    assert _holding(new, (*new[:2], *old), "ardupilot") == (
+        "the vehicle holds a partial mission (2 of 6 items match): do not fly it"
+    )
+    assert _holding(new, old, "px4") == "the vehicle kept its old mission (2 items)"
+    cut = tuple(old) * 3
+    assert _holding(new, cut, "ardupilot") == (
+        "the vehicle kept its old mission (6 items, perhaps cut to the new item count)"
+    )
