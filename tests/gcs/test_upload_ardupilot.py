@@ -252,3 +252,27 @@ def test_what_the_vehicle_holds_in_words() -> None:
     assert _holding(new, cut, "ardupilot") == (
         "the vehicle kept its old mission (6 items, perhaps cut to the new item count)"
     )
+
+
+def test_fence_and_rally_verify_as_ardupilot_stores_them() -> None:
+    lat, lon = HOME
+    corners = ((1, 1), (1, -1), (-1, -1), (-1, 1))
+    fence = tuple(
+        MissionItem(command=5001, frame=3, param1=4.0, lat_deg=round(lat + a * 1.23456e-3, 7),
+                    lon_deg=round(lon + b * 1.23456e-3, 7), alt_m=0.0)
+        for a, b in corners
+    )  # fmt: skip
+    rally = (MissionItem(command=5100, frame=3, lat_deg=lat + 2e-4, lon_deg=lon, alt_m=25.0),)
+    base = survey(6)
+    mission = Mission(
+        items=base.items, home_lat_deg=lat, home_lon_deg=lon, home_alt_m=0.0,
+        fence=fence, rally=rally,
+    )  # fmt: skip
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        result = upload(f"udpout:127.0.0.1:{port}", mission)
+        stored_fence = sitl.ap.server.lists[1]
+    assert len(result.downloaded.fence) == 4 and len(result.downloaded.rally) == 1
+    assert [(s.x, s.y) for s in stored_fence] == [
+        (round(f.lat_deg * 1e7), round(f.lon_deg * 1e7)) for f in fence
+    ]
