@@ -112,9 +112,11 @@ def _short(value: Any) -> str:
 
 
 def _int(value: Any, what: str, path: Path) -> int:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
     if (
         isinstance(value, bool)
-        or not isinstance(value, int | float)
+        or not isinstance(value, float)
         or not math.isfinite(value)
         or value != int(value)
     ):

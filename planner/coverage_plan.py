@@ -192,7 +192,7 @@ def read_field_lon_lat(path: str | Path) -> FloatArray:
             if simple == "Polygon":
                 try:
                     ring = np.asarray(coords[0], dtype=np.float64)[:, :2]
-                except (TypeError, ValueError, IndexError) as exc:
+                except (TypeError, ValueError, IndexError, KeyError) as exc:
                     label = feature_label(feature, index)
                     raise InputFileError(file, f"{label}: malformed polygon") from exc
                 try:

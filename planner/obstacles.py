@@ -228,7 +228,7 @@ def read_obstacles(
                     pts = np.asarray(coords[0], dtype=np.float64)
                 if pts.ndim != 2 or pts.shape[1] < 2:
                     raise ValueError("bad coordinates")
-            except (ValueError, TypeError, IndexError) as exc:
+            except (ValueError, TypeError, IndexError, KeyError) as exc:
                 raise ObstacleError(f"{file}: {label}: malformed coordinates") from exc
             try:
                 lonlat = to_lon_lat(pts, crs_name)

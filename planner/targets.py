@@ -214,7 +214,7 @@ def _read_geojson(file: Path) -> TargetSet:
             ids.append(label if len(parts) == 1 else f"{label}#{part_index}")
             try:
                 coords.append([float(point[0]), float(point[1])])
-            except (TypeError, ValueError, IndexError):
+            except (TypeError, ValueError, IndexError, KeyError, OverflowError):
                 coords.append([math.nan, math.nan])
             dose.append(_dose(value, file, label) if value is not None else math.nan)
     if not coords:
