@@ -84,8 +84,12 @@ def test_mavsdk_ground_station_flies_our_plan_on_our_sitl(tmp_path) -> None:  # 
             Action(system).arm()
             raw.start_mission()
             assert done.wait(60.0), progress
-            assert progress[-1][0] == progress[-1][1] == len(wire)  # MAVSDK counts the home item
-            currents = [c for c, _ in progress]
+            # up to completion: after the landing ArduCopter (and the SITL) resets the mission
+            # to its start on disarming, so later reports go back to item 1
+            end = next(k for k, (c, t) in enumerate(progress) if t and c >= t)
+            flown = progress[: end + 1]
+            assert flown[-1][0] == flown[-1][1] == len(wire)  # MAVSDK counts the home item
+            currents = [c for c, _ in flown]
             assert currents == sorted(currents)
             assert len(positions) > 20
             lat, lon, _ = positions[-1]
