@@ -540,9 +540,10 @@ def upload_mission(
         fence_and_rally=bool(mission.fence or mission.rally),
     )
     try:
-        verify_mission(mission, back, firmware=vehicle.firmware)
+        verify_mission(mission, back, firmware=vehicle.firmware, legacy=not vehicle.mission_int)
     except VerifyError as exc:
-        exc.args = (f"{exc}; {_holding(mission.items, back.items, vehicle.firmware)}",)
+        held = _holding(mission.items, back.items, vehicle.firmware, legacy=not vehicle.mission_int)
+        exc.args = (f"{exc}; {held}",)
         raise
     return UploadResult(
         vehicle=vehicle, wire_items=len(lists[0][1]), downloaded=back,
@@ -559,11 +560,15 @@ def _holding(
     back: tuple[MissionItem, ...],
     firmware: str,
     mission_type: int = 0,
+    *,
+    legacy: bool = False,
 ) -> str:
     """What the vehicle holds compared with what was sent, in one clause."""
     name = _LIST_NAMES[mission_type]
     first = 1 if firmware == "ardupilot" and mission_type == 0 else 0
-    k = count_matching(sent, back, firmware=firmware, mission_type=mission_type, first_seq=first)
+    k = count_matching(
+        sent, back, firmware=firmware, mission_type=mission_type, first_seq=first, legacy=legacy
+    )
     n, m = len(sent), len(back)
     if m == 0:
         return f"the vehicle holds no {name}"
@@ -608,7 +613,9 @@ def _vehicle_holds(link: Link, mission: Mission, mission_type: int, timing: Timi
     sent = {0: mission.items, 1: mission.fence, 2: mission.rally}[mission_type]
     if mission_type == 0 and vehicle.firmware == "ardupilot":
         items = items[1:]  # seq 0 is home
-    return _holding(sent, tuple(items), vehicle.firmware, mission_type)
+    return _holding(
+        sent, tuple(items), vehicle.firmware, mission_type, legacy=not vehicle.mission_int
+    )
 
 
 def upload(

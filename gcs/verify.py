@@ -262,6 +262,14 @@ def _e7(deg: float) -> int:
     return 0 if math.isnan(deg) else round(deg * 1e7)
 
 
+def _same_degrees(a: float, b: float, *, legacy: bool) -> bool:
+    if _e7(a) == _e7(b):
+        return True
+    if not legacy or math.isnan(a) or math.isnan(b):
+        return False
+    return abs(a - b) <= 2.0 * float(np.spacing(_F32(abs(a)))) + 1e-7
+
+
 def _alt_cm_candidates(alt_m: float) -> tuple[int, ...]:
     """The centimetres ArduPilot may store for `alt_m` (float32 * 100, truncated; rounded by
     some converters)."""
@@ -291,8 +299,13 @@ def item_differences(
     firmware: str,
     seq: int,
     mission_type: int = 0,
+    legacy: bool = False,
 ) -> list[Difference]:
-    """Every field where `back` is not what `firmware` stores for `sent` (empty: it matches)."""
+    """Every field where `back` is not what `firmware` stores for `sent` (empty: it matches).
+
+    `legacy`: the items travelled as float32 MISSION_ITEM (a vehicle without MISSION_INT), so a
+    position is only as exact as a float32 of degrees (two float32 steps, ~0.4-0.8 m).
+    """
 
     def diff(field: str, a: str, b: str) -> Difference:
         return Difference(seq=seq, command=sent.command, field=field, sent=a, vehicle=b)
@@ -318,7 +331,7 @@ def item_differences(
             label = f"param{i + 1}" + (f" {names[i]}" if names[i] else "")
             out.append(diff(label, _num(a), _num(b)))
     if form.position:
-        out += _position_differences(sent, back, firmware, mission_type, diff)
+        out += _position_differences(sent, back, firmware, mission_type, diff, legacy=legacy)
     if firmware not in ("ardupilot",) and sent.autocontinue != back.autocontinue:
         out.append(diff("autocontinue", str(int(sent.autocontinue)), str(int(back.autocontinue))))
     return out
@@ -330,13 +343,15 @@ def _position_differences(
     firmware: str,
     mission_type: int,
     diff: Callable[[str, str, str], Difference],
+    *,
+    legacy: bool = False,
 ) -> list[Difference]:
     out: list[Difference] = []
     for label, a, b in (
         ("latitude", sent.lat_deg, back.lat_deg),
         ("longitude", sent.lon_deg, back.lon_deg),
     ):
-        if _e7(a) != _e7(b):
+        if not _same_degrees(a, b, legacy=legacy):
             out.append(diff(label, f"{_e7(a) * 1e-7:.7f}", f"{_e7(b) * 1e-7:.7f}"))
     fence_ap = firmware == "ardupilot" and mission_type == 1
     if not fence_ap:  # ArduPilot's fence keeps no altitude
@@ -382,10 +397,13 @@ def count_matching(
     firmware: str,
     mission_type: int = 0,
     first_seq: int = 0,
+    legacy: bool = False,
 ) -> int:
     """How many of `sent` the vehicle holds at the same position in `back`."""
     return sum(
-        not item_differences(a, b, firmware=firmware, seq=first_seq + i, mission_type=mission_type)
+        not item_differences(
+            a, b, firmware=firmware, seq=first_seq + i, mission_type=mission_type, legacy=legacy
+        )
         for i, (a, b) in enumerate(zip(sent, back, strict=False))
     )
 
@@ -398,6 +416,7 @@ def verify_lists(
     mission_type: int = 0,
     first_seq: int = 0,
     what: str = "mission items",
+    legacy: bool = False,
 ) -> None:
     """VerifyError naming the first differing item (and how many differ), or nothing."""
     if len(sent) != len(back):
@@ -407,7 +426,9 @@ def verify_lists(
     found: list[Difference] = []
     bad_items = 0
     for i, (a, b) in enumerate(zip(sent, back, strict=True)):
-        d = item_differences(a, b, firmware=firmware, seq=first_seq + i, mission_type=mission_type)
+        d = item_differences(
+            a, b, firmware=firmware, seq=first_seq + i, mission_type=mission_type, legacy=legacy
+        )
         if d:
             bad_items += 1
             found += d
@@ -418,10 +439,14 @@ def verify_lists(
     raise VerifyError(f"the vehicle does not hold what was sent: {found[0]}{extra}{more}")
 
 
-def verify_mission(sent: Mission, back: Mission, *, firmware: str) -> None:
+def verify_mission(sent: Mission, back: Mission, *, firmware: str, legacy: bool = False) -> None:
     """Mission items, fence and rally as `firmware` stores them; home (ArduPilot's seq 0) is not
-    compared. Raises VerifyError with the first difference, sent and vehicle values side by side."""
+    compared. Raises VerifyError with the first difference, sent and vehicle values side by side.
+    `legacy`: sent as float32 MISSION_ITEM (see item_differences)."""
     first = 1 if firmware == "ardupilot" else 0
-    verify_lists(sent.items, back.items, firmware=firmware, first_seq=first)
-    verify_lists(sent.fence, back.fence, firmware=firmware, mission_type=1, what="fence items")
-    verify_lists(sent.rally, back.rally, firmware=firmware, mission_type=2, what="rally points")
+    verify_lists(sent.items, back.items, firmware=firmware, first_seq=first, legacy=legacy)
+    for mission_type, a, b, what in (
+        (1, sent.fence, back.fence, "fence items"),
+        (2, sent.rally, back.rally, "rally points"),
+    ):
+        verify_lists(a, b, firmware=firmware, mission_type=mission_type, what=what, legacy=legacy)

@@ -276,3 +276,25 @@ def test_fence_and_rally_verify_as_ardupilot_stores_them() -> None:
     assert [(s.x, s.y) for s in stored_fence] == [
         (round(f.lat_deg * 1e7), round(f.lon_deg * 1e7)) for f in fence
     ]
+
+
+def test_vehicle_without_mission_int_gets_legacy_items_and_verifies_at_float32() -> None:
+    port = free_udp_port()
+    mission = precise_mission(12)
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        builders = sitl.ap.telemetry._builders
+        version = builders[148]
+
+        def without_mission_int() -> Any:
+            msg = version()
+            msg.capabilities &= ~int(mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+            return msg
+
+        builders[148] = without_mission_int
+        result = upload(f"udpout:127.0.0.1:{port}", mission)
+        stored = sitl.ap.server.lists[0][1:]
+    assert result.vehicle.version_known and not result.vehicle.mission_int
+    positioned = [(i, it) for i, it in enumerate(mission.items) if it.has_position]
+    errors = [abs(stored[i].x - round(it.lat_deg * 1e7)) for i, it in positioned]
+    assert max(errors) > 0  # the float32 MISSION_ITEM did move positions (this is why INT)
+    assert max(errors) < 100  # by less than 1e-5 deg
