@@ -28,19 +28,13 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim.mission_storage import (
-    FENCE,
-    MISSION,
-    RALLY,
-    ItemRejected,
-    StoredItem,
-    WireItem,
+from sim.mission_storage import FENCE, MISSION, RALLY, ItemRejected, StoredItem, WireItem, u16
+from sim.mission_storage_ardupilot import (
     ardupilot_fence_valid,
     ardupilot_float_item,
     ardupilot_home,
     ardupilot_store,
     ardupilot_to_int,
-    u16,
 )
 
 if TYPE_CHECKING:

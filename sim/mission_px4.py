@@ -27,16 +27,8 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim.mission_storage import (
-    FENCE,
-    MISSION,
-    RALLY,
-    ItemRejected,
-    StoredItem,
-    WireItem,
-    px4_echo,
-    px4_store,
-)
+from sim.mission_storage import FENCE, MISSION, RALLY, ItemRejected, StoredItem, WireItem
+from sim.mission_storage_px4 import px4_echo, px4_store
 
 if TYPE_CHECKING:
     from sim.mission_server import MissionServer

@@ -7,23 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from sim.mission_storage import (
+from sim.mission_storage import FENCE, MISSION, RALLY, ItemRejected, WireItem, i16, u8, u16
+from sim.mission_storage_ardupilot import (
     ARDUPILOT_COMMANDS,
-    FENCE,
-    MISSION,
-    RALLY,
-    ItemRejected,
-    WireItem,
     ardupilot_fence_valid,
     ardupilot_home,
     ardupilot_store,
     ardupilot_to_int,
-    i16,
-    px4_echo,
-    px4_store,
-    u8,
-    u16,
 )
+from sim.mission_storage_px4 import px4_echo, px4_store
 
 
 def wire_item(command: int = 16, frame: int = 3, p: tuple[float, ...] = (0, 0, 0, 0),
