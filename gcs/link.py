@@ -298,9 +298,13 @@ class Link:
             while (left := end - time.monotonic()) > 0.0:
                 self.heartbeat()
                 msg = self.recv(min(left, 0.2))
-                if msg is None or msg.get_type() != "AUTOPILOT_VERSION":
+                if msg is None or msg.get_srcSystem() != vehicle.system_id:
                     continue
-                if msg.get_srcSystem() != vehicle.system_id:
+                if msg.get_type() == "COMMAND_ACK" and int(msg.command) == 512 and not round_:
+                    if int(msg.result) != int(mavlink2.MAV_RESULT_ACCEPTED):
+                        break  # REQUEST_MESSAGE unsupported: ask the older way at once
+                    continue
+                if msg.get_type() != "AUTOPILOT_VERSION":
                     continue
                 return replace(
                     vehicle,
