@@ -298,3 +298,19 @@ def test_vehicle_without_mission_int_gets_legacy_items_and_verifies_at_float32()
     errors = [abs(stored[i].x - round(it.lat_deg * 1e7)) for i, it in positioned]
     assert max(errors) > 0  # the float32 MISSION_ITEM did move positions (this is why INT)
     assert max(errors) < 100  # by less than 1e-5 deg
+
+
+def test_vehicle_that_never_answers_autopilot_version_is_assumed_mission_int() -> None:
+    port = free_udp_port()
+    mission = precise_mission(6)
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        del sitl.ap.telemetry._builders[148]  # REQUEST_MESSAGE(148) and 520: UNSUPPORTED
+        started = time.monotonic()
+        with Link(f"udpout:127.0.0.1:{port}") as link:
+            vehicle = link.wait_vehicle(5.0)
+            took = time.monotonic() - started
+            assert not vehicle.version_known and vehicle.mission_int  # MAVLink 2 ArduPilot
+            upload_mission(link, mission)
+        stored = sitl.ap.server.lists[0][1:]
+    assert took < 3.0
+    assert_positions_exact(mission, stored)
