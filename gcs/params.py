@@ -54,6 +54,7 @@ __all__ = [
     "ParamValue",
     "ParamWrite",
     "check_mission_params",
+    "check_name",
     "decode_value",
     "encode_value",
     "encoding_for",
@@ -468,7 +469,8 @@ def run(link: LinkLike, transfer: _Transfer) -> None:
         raise transfer.error
 
 
-def _check_name(name: str) -> str:
+def check_name(name: str) -> str:
+    """The parameter name in upper case; ParamError unless 1..16 ASCII characters."""
     text = name.strip().upper()
     if not text or len(text) > 16 or not text.isascii():
         raise ParamError(f"parameter name {name!r} must be 1 to 16 ASCII characters")
@@ -477,7 +479,7 @@ def _check_name(name: str) -> str:
 
 def read_param(link: LinkLike, name: str) -> ParamValue:
     """The parameter `name` (ParamNotFoundError when the vehicle never answers for it)."""
-    transfer = ParamRead(_check_name(name), link.param_config(), mav=link.mav)
+    transfer = ParamRead(check_name(name), link.param_config(), mav=link.mav)
     run(link, transfer)
     assert transfer.result is not None
     return transfer.result

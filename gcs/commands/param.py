@@ -16,7 +16,7 @@ from gcs.commands._args import positive_float
 from gcs.connection import parse_connection
 from gcs.errors import ParamError
 from gcs.link import Link, parse_signing_key
-from gcs.params import ParamValue, list_params, read_param, set_param
+from gcs.params import ParamValue, check_name, list_params, read_param, set_param
 
 
 def register(subparsers: Any) -> None:
@@ -53,11 +53,13 @@ def _value(text: str) -> float:
 
 def run(args: argparse.Namespace) -> int:
     if args.action in ("get", "set") and not args.name:
-        raise ParamError(f"gcs param {args.action} needs a parameter NAME")
+        raise ParamError(f"{args.action} needs a parameter NAME")
     if args.action == "set" and args.value is None:
-        raise ParamError("gcs param set needs NAME and VALUE")
+        raise ParamError("set needs NAME and VALUE")
     if args.action != "set" and args.value is not None:
-        raise ParamError(f"gcs param {args.action} takes no VALUE")
+        raise ParamError(f"{args.action} takes no VALUE")
+    if args.action != "show":
+        check_name(args.name)
     value = _value(args.value) if args.action == "set" else 0.0
     parse_connection(args.connect)
     key = parse_signing_key(args.signing_key) if args.signing_key else None
