@@ -18,16 +18,17 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from planner.geo import GeoOrigin
 from planner.terrain import Terrain
+from sim.mavlink_signing import SigningTimestampStore, StreamTimestamps, make_codec
 from sim.sitl_autopilot import Autopilot, AutopilotConfig
 from sim.sitl_link import Transport
 from sim.sitl_model import FlightModel, KinematicModel
@@ -35,6 +36,8 @@ from sim.sitl_model import FlightModel, KinematicModel
 __all__ = ["Sitl", "build_autopilot", "warm_up"]
 
 log = logging.getLogger(__name__)
+
+_SIGNING_SAVE_S = 10.0  # how often the signing clock is stored (ArduPilot: every 30 s)
 
 
 def _six_dof_model(
@@ -117,6 +120,7 @@ class Sitl:
         *,
         speedup: float = 1.0,
         signing_key: bytes | None = None,
+        signing_state: str | os.PathLike[str] | None = None,
         tick_s: float = 0.05,
         max_step_s: float = 0.05,
     ) -> None:
@@ -128,6 +132,10 @@ class Sitl:
         self.tick_s = tick_s
         self.max_step_s = max_step_s
         self.signing_key = signing_key
+        self.signing_store = (
+            SigningTimestampStore(signing_state) if signing_key and signing_state else None
+        )
+        self._streams: StreamTimestamps = {}
         cfg = autopilot.config
         self.mav: Any = self._new_mav(sign=True)
         self.link = Transport(url, lambda: self._new_mav(sign=False))
@@ -143,16 +151,16 @@ class Sitl:
         self._thread: threading.Thread | None = None
 
     def _new_mav(self, *, sign: bool) -> Any:
-        """A MAVLink 2 packer (sign=True: signs what it packs) or a per-peer parser."""
+        """A MAVLink 2 packer (sign=True: signs what it packs) or a per-peer parser. Parsers
+        check a signature before its timestamp counts (sim.mavlink_signing) and share one
+        table of stream timestamps, so a packet replayed from another address is still old."""
         cfg = self.ap.config
-        mav = mavlink2.MAVLink(None, srcSystem=cfg.system_id, srcComponent=cfg.component_id)
-        mav.robust_parsing = True
-        if self.signing_key is not None:
-            mav.signing.secret_key = self.signing_key
-            mav.signing.sign_outgoing = sign
-            mav.signing.allow_unsigned_callback = None
-            mav.signing.link_id = 0
-            mav.signing.timestamp = int((max(time.time(), 1420070400) - 1420070400) * 1e5)
+        mav = make_codec(
+            cfg.system_id, cfg.component_id, key=self.signing_key, sign_outgoing=sign,
+            timestamp=self.signing_store.load() if self.signing_store is not None else None,
+        )  # fmt: skip
+        if not sign:
+            mav.share_streams(self._streams)
         return mav
 
     # -- lifecycle ----------------------------------------------------------------------------
@@ -170,8 +178,18 @@ class Sitl:
         self.stop_event.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
+        self.save_signing_clock()
         with contextlib.suppress(OSError):
             self.link.close()
+
+    def save_signing_clock(self) -> None:
+        """Move the signing clock to the latest genuine timestamp heard and store it."""
+        if self.signing_key is None:
+            return
+        heard = max(self._streams.values(), default=0)
+        self.mav.signing.timestamp = max(self.mav.signing.timestamp, heard)
+        if self.signing_store is not None:
+            self.signing_store.save(self.mav.signing.timestamp)
 
     def __enter__(self) -> Sitl:
         return self.start()
@@ -226,10 +244,14 @@ class Sitl:
         """Run until `stop()` (or until `until(autopilot)` is True)."""
         wall0 = time.monotonic()
         sim0 = self.ap.t_s
+        clock_saved_s = wall0
         while not self.stop_event.is_set():
             if until is not None and until(self.ap):
                 return
             now = time.monotonic()
+            if now - clock_saved_s > _SIGNING_SAVE_S:
+                clock_saved_s = now
+                self.save_signing_clock()
             lag_s = sim0 + (now - wall0) * self.speedup - self.ap.t_s
             if lag_s > max(1.0 * self.speedup, 4.0 * self.tick_s):
                 # more than a second of wall time behind (a pause, a slow model): forget the

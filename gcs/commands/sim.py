@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from gcs.commands._args import parse_lat_lon, parse_wind, positive_float
@@ -35,6 +37,12 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--wind", help="constant wind as SPEED_M_S,FROM_DEG")
     parser.add_argument("--signing-key", help="MAVLink 2 signing key: refuse unsigned messages")
+    parser.add_argument(
+        "--signing-state",
+        metavar="FILE",
+        help="where the signing clock is kept across restarts, as ArduPilot keeps it "
+        "(default ~/.local/state/spray-gcs/sitl-signing-1.txt)",
+    )
     parser.add_argument(
         "--model", choices=("auto", "6dof", "kinematic"), default="auto",
         help="flight model (default: the 6-DoF model when available)",
@@ -60,7 +68,10 @@ def run(args: argparse.Namespace) -> int:
     warm_up(autopilot)  # before the socket opens: no heartbeat until the vehicle can fly
     log.info("flight model ready in %.1f s", time.monotonic() - t0)
     try:
-        sitl = Sitl(autopilot, endpoint.pymavlink, speedup=args.speedup, signing_key=key)
+        sitl = Sitl(
+            autopilot, endpoint.pymavlink, speedup=args.speedup, signing_key=key,
+            signing_state=_signing_state(args.signing_state) if key is not None else None,
+        )  # fmt: skip
     except (OSError, ValueError) as exc:
         raise LinkError(f"cannot open {args.connect!r}: {exc}") from exc
     print(
@@ -78,3 +89,10 @@ def run(args: argparse.Namespace) -> int:
     finally:
         sitl.stop()
     return 0
+
+
+def _signing_state(given: str | None) -> Path:
+    if given:
+        return Path(given)
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "spray-gcs" / "sitl-signing-1.txt"
