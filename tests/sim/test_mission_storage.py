@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sim.mission_storage import FENCE, MISSION, RALLY, ItemRejected, WireItem, i16, u8, u16
 from sim.mission_storage_ardupilot import (
@@ -112,3 +114,44 @@ def test_px4_keeps_named_fields_and_rederives_frames() -> None:
     jump = px4_store(wire_item(command=177, frame=2, p=(3.7, 2.2, 5.0, 6.0), x=0, y=0, z=0.0),
                      MISSION, int_mode=True)  # fmt: skip
     assert (jump.param1, jump.param2, jump.param3, jump.param4, jump.frame) == (3, 2, 5, 6, 2)
+
+
+finite = st.floats(-1e4, 1e4, allow_nan=False, width=32)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    command=st.sampled_from(sorted(ARDUPILOT_COMMANDS)),
+    frame=st.sampled_from([0, 2, 3, 5, 6, 10, 11]),
+    p=st.tuples(finite, finite, finite, finite),
+    x=st.integers(-900_000_000, 900_000_000),
+    y=st.integers(-1_800_000_000, 1_800_000_000),
+    z=st.floats(-8e4, 8e4, allow_nan=False, width=32),
+)
+def test_ardupilot_echo_re_uploaded_is_stable_but_altitude_may_lose_a_centimetre(
+    command: int, frame: int, p: tuple[float, float, float, float], x: int, y: int, z: float
+) -> None:
+    """A downloaded mission uploaded again comes back the same, except that the float32
+    centimetre arithmetic can move an altitude 1 cm toward zero on each round trip."""
+    first = ardupilot_store(wire_item(command=command, frame=frame, p=p, x=x, y=y, z=z), MISSION)
+    located = ARDUPILOT_COMMANDS[command][0]
+    slack = 0.01 + 1.2e-7 * abs(z)  # a centimetre, plus float32 resolution at that altitude
+    if located:
+        assert abs(first.z) <= abs(z) + 1e-6 and abs(z - first.z) < slack
+    echo = (first.param1, first.param2, first.param3, first.param4)
+    again = ardupilot_store(
+        wire_item(command=command, frame=first.frame, p=echo, x=first.x, y=first.y, z=first.z),
+        MISSION,
+    )
+    assert (again.frame, again.command, again.x, again.y) == (
+        first.frame, first.command, first.x, first.y
+    )  # fmt: skip
+    assert (again.param1, again.param2, again.param3, again.param4) == echo
+    assert abs(again.z) <= abs(first.z) and abs(first.z - again.z) < slack
+
+
+def test_a_centimetre_lost_on_a_round_trip_is_real_float32_arithmetic() -> None:
+    once = ardupilot_store(wire_item(z=0.05), MISSION)
+    assert once.z == float(np.float32(5) * np.float32(0.01)) < 0.05  # 5 cm echoed as 0.049999997
+    twice = ardupilot_store(wire_item(z=once.z), MISSION)
+    assert twice.z == pytest.approx(0.04, abs=1e-7)  # 4.9999997 cm truncates to 4
