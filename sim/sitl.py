@@ -136,6 +136,7 @@ class Sitl:
             SigningTimestampStore(signing_state) if signing_key and signing_state else None
         )
         self._streams: StreamTimestamps = {}
+        self._unsendable: set[str] = set()
         cfg = autopilot.config
         self.mav: Any = self._new_mav(sign=True)
         self.link = Transport(url, lambda: self._new_mav(sign=False))
@@ -216,8 +217,12 @@ class Sitl:
                 continue
             try:
                 self.link.broadcast(self._pack(msg), targets)
-            except Exception:  # an unpackable message must never take the vehicle down
-                log.exception("cannot send %s", msg.get_type())
+            except Exception as exc:  # an unpackable message must never take the vehicle down
+                kind = msg.get_type()
+                if kind not in self._unsendable:  # once per kind, not 50 tracebacks a second
+                    self._unsendable.add(kind)
+                    log.warning("cannot send %s (a value out of its field's range?): %s",
+                                kind, exc)  # fmt: skip
 
     def _send_params(self) -> None:
         for msg, requester in self.ap.params.due(time.monotonic()):

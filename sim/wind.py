@@ -56,6 +56,10 @@ class NoWind:
         return {"model": "none", "speed_m_s": 0.0}
 
 
+#: the strongest mean wind the models accept (a hurricane is 33 m/s; crop spraying stops near 5)
+MAX_WIND_M_S = 40.0
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class ConstantWind:
     """A steady horizontal wind of `speed_m_s` blowing from `from_deg` (true bearing)."""
@@ -64,8 +68,10 @@ class ConstantWind:
     from_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.speed_m_s) and self.speed_m_s >= 0.0):
-            raise SimulationError(f"wind speed must be >= 0 m/s, got {self.speed_m_s}")
+        if not (math.isfinite(self.speed_m_s) and 0.0 <= self.speed_m_s <= MAX_WIND_M_S):
+            raise SimulationError(
+                f"wind speed must be within 0..{MAX_WIND_M_S:g} m/s, got {self.speed_m_s}"
+            )
         if not math.isfinite(self.from_deg):
             raise SimulationError("wind direction must be a finite number of degrees")
 

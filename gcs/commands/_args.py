@@ -82,12 +82,10 @@ def parse_lat_lon(text: str) -> tuple[float, float]:
     return lat, lon
 
 
-#: the strongest wind the simulator is asked to model (a sprayer stops well before 10 m/s)
-MAX_WIND_M_S = 40.0
-
-
 def parse_wind(text: str) -> object:
     """'5,270' -> a sim.wind.ConstantWind of 5 m/s blowing from 270 deg (west)."""
+    from sim.wind import MAX_WIND_M_S, ConstantWind
+
     speed_m_s, from_deg = _two_numbers(text, "the wind SPEED,FROM_DEG")
     if not 0.0 <= speed_m_s <= MAX_WIND_M_S:
         raise GcsError(
@@ -96,6 +94,4 @@ def parse_wind(text: str) -> object:
         )
     if not -360.0 <= from_deg <= 360.0:
         raise GcsError(f"wind direction {from_deg:g} deg is not a compass bearing (0..360)")
-    from sim.wind import ConstantWind
-
     return ConstantWind(speed_m_s=speed_m_s, from_deg=from_deg)
