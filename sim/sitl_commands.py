@@ -160,7 +160,8 @@ class CommandHandler(GuidedCommands):
         if mode == Mode.AUTO:
             if len(self._items()) <= 1:
                 return False
-            first = 1 if self.mission_state == R.MISSION_STATE_COMPLETE else self.current_seq
+            complete = self.mission_state == R.MISSION_STATE_COMPLETE
+            first = 1 if complete else max(self.current_seq, 1)
             if self._armed and self.model.landed and not self.starts_with_takeoff(first):
                 self.statustext("Auto: Missing Takeoff Cmd", R.MAV_SEVERITY_CRITICAL)
                 return False
@@ -193,15 +194,15 @@ class CommandHandler(GuidedCommands):
 
     def _resume_mission(self) -> None:
         """AP_Mission::start_or_resume with MIS_RESTART = 0: resume, or restart if complete."""
-        if self.mission_state == R.MISSION_STATE_COMPLETE:
-            self.current_seq = 1
+        if self.mission_state == R.MISSION_STATE_COMPLETE or self.current_seq < 1:
+            self.current_seq = 1  # complete, or reset by a disarm (no item loaded: seq 0)
         self._start_item()
 
     def _set_current(self, seq: int) -> int:
         items = self._items()
-        if not 1 <= seq < len(items):
+        if not 0 <= seq < len(items) or len(items) <= 1:
             return DENIED
-        self.current_seq = seq
+        self.current_seq = max(seq, 1)  # 0: restart at the first item (set_current_cmd)
         self.telemetry.mission_current_now()
         if self.mode == Mode.AUTO and self._armed:
             self._start_item()

@@ -9,7 +9,8 @@ mode_land.cpp, AP_Arming_Copter.cpp):
   DISARM_DELAY seconds (`Copter::auto_disarm_check`); 0 never.
 - RTL climbs to max(RTL_ALT above home, current altitude), flies home at RTL_SPEED (WPNAV_SPEED
   when 0) and lands; entered on the ground it stays there.
-- Every disarm in the middle of a mission resets it to its first item (AP_Arming_Copter::disarm).
+- Every disarm resets the mission (AP_Arming_Copter::disarm): MISSION_CURRENT reports 0 and the
+  next AUTO start begins at the first item.
 - Climb and descent speeds come from WPNAV_SPEED_UP / WPNAV_SPEED_DN; a landing descends at
   LAND_SPEED below LAND_ALT_LOW, for models that expose those speeds (the kinematic one).
 """
@@ -231,7 +232,6 @@ class FlightExecutor:
         self._rtl_phase = ""
         self._item_phase = "idle"
         self._target_enu = None
-        if self.mission_state != R.MISSION_STATE_COMPLETE:
-            self.current_seq = 1  # (a completed mission keeps reporting its last item)
+        self.current_seq = 0  # mission.reset(): no item loaded, MISSION_CURRENT reports 0
         self.statustext(f"Disarming motors ({why})")
         self.telemetry.mission_current_now()

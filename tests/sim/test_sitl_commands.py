@@ -233,7 +233,9 @@ def test_mission_landing_disarms_and_stops_without_continue_after_land() -> None
     v.fly(30.0)
     assert not v.ap.model.armed and v.ap.model.landed
     assert v.ap.reached == [1, 2]  # the NAV_LAND is never completed (verify_land)
-    assert v.ap.mission_state == R.MISSION_STATE_ACTIVE and v.ap.current_seq == 1  # reset
+    assert v.ap.mission_state == R.MISSION_STATE_ACTIVE and v.ap.current_seq == 0  # reset
+    v.fly(1.0)
+    assert v.of_type("MISSION_CURRENT")[-1].seq == 0  # type: ignore[attr-defined]
     assert math.hypot(*(v.ap.model.pos_enu[:2] - [20.0, 0.0])) < 1.5
     assert "Landed for refill" not in v.texts()
 
