@@ -251,7 +251,7 @@ class MissionItem:
             frame=frame,
             param1=time_s,
             param3=radius_m,
-            param4=math.nan,
+            param4=0.0,  # exit at the centre; ArduPilot refuses NaN here (INVALID_PARAM4)
             lat_deg=lat_deg,
             lon_deg=lon_deg,
             alt_m=alt_m,

@@ -69,6 +69,11 @@ class RouteOptions:
         for name, ok in checks.items():
             if not ok:
                 raise PlanningError(f"{name} must be positive (clearance may be 0)")
+        if self.clearance_m >= self.spray_height_m:
+            raise PlanningError(
+                f"clearance {self.clearance_m} m must be below the spray height "
+                f"{self.spray_height_m} m, or no spraying waypoint is safe"
+            )
         if self.spray_height_m + self.clearance_m >= CEILING_AGL_M:
             raise PlanningError(
                 f"spray height {self.spray_height_m:g} m (+ {self.clearance_m:g} m clearance) "
@@ -79,11 +84,6 @@ class RouteOptions:
             raise PlanningError(
                 f"speed {self.speed_m_s:g} m/s is above {MAX_SPEED_M_S:g} m/s, the fastest "
                 "an ArduCopter mission flies (WPNAV_SPEED at most 2000 cm/s)"
-            )
-        if self.clearance_m >= self.spray_height_m:
-            raise PlanningError(
-                f"clearance {self.clearance_m} m must be below the spray height "
-                f"{self.spray_height_m} m, or no spraying waypoint is safe"
             )
         if self.drones < 1:
             raise CapacityError(f"number of drones must be at least 1, got {self.drones}")
