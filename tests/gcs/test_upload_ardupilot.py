@@ -314,3 +314,29 @@ def test_vehicle_that_never_answers_autopilot_version_is_assumed_mission_int() -
         stored = sitl.ap.server.lists[0][1:]
     assert took < 3.0
     assert_positions_exact(mission, stored)
+
+
+def test_refill_mission_needs_continue_after_land_and_set_params_sets_it(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    lat, lon = HOME
+    items = (
+        MissionItem.takeoff(10.0), MissionItem.waypoint(lat + 1e-4, lon, 10.0),
+        MissionItem.land(lat, lon, 0.0), MissionItem.takeoff(10.0),
+        MissionItem.waypoint(lat, lon + 1e-4, 10.0), MissionItem.return_to_launch(),
+    )  # fmt: skip
+    plan = tmp_path / "refill.plan"
+    write_plan(Mission(items=items, home_lat_deg=lat, home_lon_deg=lon, home_alt_m=0.0), plan)
+    port = free_udp_port()
+    url = f"udpout:127.0.0.1:{port}"
+    with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+        assert main(["upload", str(plan), "--connect", url, "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [
+            "gcs upload: the mission lands to refill and continues: ArduCopter needs "
+            "MIS_OPTIONS bit 2 (ContinueAfterLand); rerun with --set-params to set it"
+        ]
+        assert sitl.ap.server.lists[0] == ()  # refused before anything was sent
+        assert main(["upload", str(plan), "--connect", url, "--no-progress", "--set-params"]) == 0
+        out = capsys.readouterr().out.splitlines()
+        assert out[0].startswith("set MIS_OPTIONS 0 -> 4 (bit 2 ContinueAfterLand")
+        assert int(sitl.ap.params.get("MIS_OPTIONS")) & 4
+        assert len(sitl.ap.server.lists[0]) == 7
