@@ -68,7 +68,9 @@ class AutopilotConfig:
     mission_options: int = 0  # MIS_OPTIONS
     auto_options: int = 1  # AUTO_OPTIONS
     mission_capacity: int = 1000
-    mission_item_timeout_s: float = 0.25  # re-request a lost item after this (wall clock)
+    # re-request a lost upload item after this (wall clock); None: the firmware's own timing
+    # (ArduPilot 1 s, PX4 250 ms), as sim.mission_server reproduces it
+    mission_item_timeout_s: float | None = None
     mission_retries: int = 20
 
     def __post_init__(self) -> None:
