@@ -55,7 +55,7 @@ from gcs.transfer import (
     UploadTransfer,
     firmware_from_heartbeat,
 )
-from gcs.verify import count_matching, verify_mission
+from gcs.verify import count_matching, storage_notes, verify_mission
 
 __all__ = [
     "Link",
@@ -160,6 +160,7 @@ class UploadResult:
     verify_s: float
     attempts: int
     params_set: tuple[str, ...] = ()  # one line per vehicle parameter changed for the mission
+    stored_differently: tuple[str, ...] = ()  # what the firmware rounds (gcs.verify.storage_notes)
 
 
 class Link:
@@ -504,6 +505,9 @@ def upload_mission(
         notes = check_mission_params(
             link, mission, firmware=vehicle.firmware, set_params=set_params
         )
+    rounded = storage_notes(mission.items, firmware=vehicle.firmware)
+    for line in rounded:
+        log.warning("%s", line)
     lists = [(0, _wire(mission, vehicle.firmware))]
     lists += [(t, items) for t, items in ((1, mission.fence), (2, mission.rally)) if items]
     started = time.monotonic()
@@ -535,6 +539,7 @@ def upload_mission(
         return UploadResult(
             vehicle=vehicle, wire_items=len(lists[0][1]), downloaded=mission,
             upload_s=uploaded - started, verify_s=0.0, attempts=attempt, params_set=notes,
+            stored_differently=rounded,
         )  # fmt: skip
     back = download_mission(
         link,
@@ -552,7 +557,7 @@ def upload_mission(
     return UploadResult(
         vehicle=vehicle, wire_items=len(lists[0][1]), downloaded=back,
         upload_s=uploaded - started, verify_s=time.monotonic() - uploaded, attempts=attempt,
-        params_set=notes,
+        params_set=notes, stored_differently=rounded,
     )  # fmt: skip
 
 

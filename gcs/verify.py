@@ -39,6 +39,7 @@ __all__ = [
     "command_name",
     "count_matching",
     "item_differences",
+    "storage_notes",
     "verify_lists",
     "verify_mission",
 ]
@@ -450,3 +451,56 @@ def verify_mission(sent: Mission, back: Mission, *, firmware: str, legacy: bool 
         (2, sent.rally, back.rally, "rally points"),
     ):
         verify_lists(a, b, firmware=firmware, mission_type=mission_type, what=what, legacy=legacy)
+
+
+def storage_notes(items: Sequence[MissionItem], *, firmware: str) -> tuple[str, ...]:
+    """What `firmware` will store differently from what is sent, where it matters: a parameter
+    it keeps as an integer but was given a fraction (ArduCopter keeps a waypoint hold as whole
+    seconds, so a 3.7 s spray hold becomes 3 s). One line per command and parameter."""
+    table = _TABLES.get((firmware, 0))
+    if table is None:
+        return ()
+    found: dict[tuple[int, int], list[float]] = {}
+    dropped: dict[tuple[int, int], int] = {}
+    for item in items:
+        form = table.get(item.command)
+        if form is None:
+            continue
+        for i, rule in enumerate(form.params):
+            value = item.params[i]
+            if math.isnan(value):
+                continue
+            if rule is None:
+                if value != 0.0:
+                    dropped[(item.command, i)] = dropped.get((item.command, i), 0) + 1
+                continue
+            if rule in (_keep, _yaw_wrapped, _sign, _flag):
+                continue
+            stored = rule(value)
+            if stored != _f32(value):
+                found.setdefault((item.command, i), []).append(value - stored)
+    notes = []
+    for (command, i), lost in sorted(found.items()):
+        notes.append(
+            f"{firmware} keeps {command_name(command)} {_param_label(command, i)} as a whole "
+            f"number: {len(lost)} item(s) stored {sum(lost):.3g} less in all (the verification "
+            "expects that)"
+        )
+    for (command, i), count in sorted(dropped.items()):
+        own = _OWN_SETTING.get((firmware, command, i), "its own setting")
+        notes.append(
+            f"{firmware} does not keep {command_name(command)} {_param_label(command, i)} "
+            f"({count} item(s) set it): it comes back 0 and the vehicle uses {own}"
+        )
+    return tuple(notes)
+
+
+#: What the firmware uses instead of a parameter it does not keep.
+_OWN_SETTING = {
+    ("ardupilot", 16, 1): "WPNAV_RADIUS (cm) for every waypoint",
+    ("ardupilot", 16, 3): "its WP_YAW_BEHAVIOR",
+}
+
+
+def _param_label(command: int, i: int) -> str:
+    return _PARAM_NAMES.get(command, ("", "", "", ""))[i] or f"param{i + 1}"

@@ -58,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
     for note in result.params_set:
         print(note, file=sys.stdout)
+    for note in result.stored_differently:
+        print(f"note: {note}", file=sys.stdout)
     version = f" {result.vehicle.version_text}" if result.vehicle.version_text else ""
     print(
         f"uploaded {len(mission.items)} items ({result.wire_items} on the wire, "

@@ -13,7 +13,14 @@ import pytest
 
 from gcs.errors import VerifyError
 from gcs.mission import Mission, MissionItem
-from gcs.verify import command_name, count_matching, item_differences, verify_lists, verify_mission
+from gcs.verify import (
+    command_name,
+    count_matching,
+    item_differences,
+    storage_notes,
+    verify_lists,
+    verify_mission,
+)
 
 WP = MissionItem.waypoint(45.1234567, 7.6543210, 12.345, hold_s=5.5, acceptance_m=2.0, yaw_deg=90.0)
 
@@ -192,3 +199,17 @@ def test_px4_keeps_every_param_of_do_items() -> None:
     ]
     takeoff = MissionItem.takeoff(10.0)  # PX4 keeps only the yaw (NaN stays NaN)
     assert differs(takeoff, echo(22, 6, (0.0, 0.0, 0.0, math.nan), 0, 0, 10.0), "px4") == []
+
+
+def test_storage_notes_name_what_the_firmware_rounds() -> None:
+    items = [
+        MissionItem.waypoint(45.0, 7.6, 10.0, hold_s=3.7),
+        MissionItem.waypoint(45.0, 7.6, 10.0, hold_s=2.5),
+        MissionItem.waypoint(45.0, 7.6, 10.0, hold_s=4.0, yaw_deg=33.3),
+        MissionItem.change_speed(4.5),
+    ]
+    note, ignored = storage_notes(items, firmware="ardupilot")
+    assert note.startswith("ardupilot keeps NAV_WAYPOINT hold as a whole number: 2 item(s)")
+    assert "1.2 less in all" in note
+    assert ignored.startswith("ardupilot does not keep NAV_WAYPOINT yaw (1 item(s) set it)")
+    assert storage_notes(items, firmware="px4") == ()  # PX4 keeps time_inside as a float
