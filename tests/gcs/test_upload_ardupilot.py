@@ -191,7 +191,7 @@ def test_silent_mission_protocol_times_out_without_a_cable_hint() -> None:
     assert "what the vehicle holds is unknown" in text
 
 
-def test_booting_vehicle_and_signing_are_named() -> None:
+def test_a_booting_vehicle_is_named_and_waited_for() -> None:
     port = free_udp_port()
     with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
         sitl.ap.telemetry.booting = True
@@ -201,6 +201,9 @@ def test_booting_vehicle_and_signing_are_named() -> None:
         threading.Timer(0.8, lambda: setattr(sitl.ap.telemetry, "booting", False)).start()
         with Link(f"udpout:127.0.0.1:{port}") as link:
             assert link.wait_vehicle(5.0).version_known  # waits for the boot to end
+
+
+def test_a_vehicle_that_signs_is_named_when_we_have_no_key() -> None:
     key = parse_signing_key("42" * 32)
     port = free_udp_port()
     # the vehicle sends (signed) to a fixed address, as a radio or ArduPilot's udpclient does
