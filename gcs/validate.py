@@ -2,7 +2,7 @@
 
 `validate_mission(mission, dem_path=...)` starts the SITL (sim.sitl, 6-DoF model) on a free
 127.0.0.1 UDP port in a thread, uploads the mission through the same client as `gcs upload`
-(verified by download), switches to AUTO, arms, follows the telemetry to the end (mission
+(verified by download), arms in GUIDED, starts the mission (AUTO), follows the telemetry to the end (mission
 complete and landed, a crash, or a time limit) and judges the flight against the plan and the
 terrain: cross-track error to the planned polyline, clearance above the terrain and obstacles,
 battery left. Everything it judges comes from telemetry (GLOBAL_POSITION_INT, ATTITUDE,
@@ -186,11 +186,16 @@ def validate_mission(
         _command(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
         for msg_id in _QUIET_IDS:
             _command(link, 511, float(msg_id), -1.0)
-        if _command(link, 176, 1.0, 3.0) != 0:
-            raise GcsError("the SITL refused AUTO mode")
+        # as QGroundControl starts a mission on ArduCopter (which by default does not arm in
+        # AUTO, AUTO_OPTIONS 0): GUIDED, arm, then MISSION_START switches to AUTO
+        if _command(link, 176, 1.0, 4.0) != 0:
+            raise GcsError("the SITL refused GUIDED mode")
         result = _command(link, 400, 1.0)
         if result != 0:
             raise GcsError(f"the SITL refused to arm (MAV_RESULT {result})")
+        result = _command(link, 300, 0.0, 0.0)
+        if result != 0:
+            raise GcsError(f"the SITL refused to start the mission (MAV_RESULT {result})")
         sim0 = autopilot.t_s
         last_report = 0.0
         disarmed_at: float | None = None

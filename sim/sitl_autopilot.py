@@ -50,8 +50,8 @@ class AutopilotConfig:
     MIS_OPTIONS, AUTO_OPTIONS) the value here is its default and the parameter, once set over
     the PARAM protocol, wins. `mission_options` is MIS_OPTIONS: 0 as on ArduCopter (a mission
     NAV_LAND disarms); 4 (ContinueAfterLand) lets refill landings go on with the next takeoff.
-    `auto_options` is AUTO_OPTIONS; bit 0 lets the vehicle arm in AUTO. ArduCopter's default
-    is 0; here it is 1 until every ground-station path arms in GUIDED and then switches to AUTO.
+    `auto_options` is AUTO_OPTIONS; bit 0 lets the vehicle arm in AUTO (0 as on ArduCopter:
+    a ground station arms in GUIDED, then MISSION_START switches to AUTO).
     """
 
     system_id: int = 1
@@ -66,7 +66,7 @@ class AutopilotConfig:
     spray_rate_l_s: float = 0.05
     refill_wait_s: float = 20.0  # on the ground at a ContinueAfterLand NAV_LAND: refill
     mission_options: int = 0  # MIS_OPTIONS
-    auto_options: int = 1  # AUTO_OPTIONS
+    auto_options: int = 0  # AUTO_OPTIONS (ArduCopter's default: no arming in AUTO)
     mission_capacity: int = 1000
     # re-request a lost upload item after this (wall clock); None: the firmware's own timing
     # (ArduPilot 1 s, PX4 250 ms), as sim.mission_server reproduces it

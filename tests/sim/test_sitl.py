@@ -9,7 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.geo import GeoOrigin, enu_to_geodetic
-from sim.sitl_autopilot import Autopilot, Mode
+from sim.sitl_autopilot import Autopilot, AutopilotConfig, Mode
 from sim.sitl_model import FlightModel, KinematicModel
 
 R = mavlink
@@ -24,7 +24,9 @@ def wire(msg: object) -> object:
 class Harness:
     def __init__(self, ground: object = None) -> None:
         model = KinematicModel(ground_m=ground)
-        self.ap = Autopilot(model, HOME, ground_m=ground)  # type: ignore[arg-type]
+        # these tests arm in AUTO: a vehicle with AUTO_OPTIONS bit 0 (AllowArming) set
+        config = AutopilotConfig(auto_options=1)
+        self.ap = Autopilot(model, HOME, ground_m=ground, config=config)  # type: ignore[arg-type]
         self.out: list[object] = []
         self.wall_s = 0.0
 

@@ -40,6 +40,7 @@ class Vehicle:
 
     def __init__(self, ap: Autopilot | None = None, **config: object) -> None:
         if ap is None:
+            config.setdefault("auto_options", 1)  # most tests arm in AUTO (AllowArming)
             ap = Autopilot(KinematicModel(), HOME, config=AutopilotConfig(**config))  # type: ignore[arg-type]
         self.ap = ap
         self.out: list[object] = []
