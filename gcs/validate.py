@@ -2,11 +2,12 @@
 
 `validate_mission(mission, dem_path=...)` starts the SITL (sim.sitl, 6-DoF model) on a free
 127.0.0.1 UDP port in a thread, uploads the mission through the same client as `gcs upload`
-(verified by download), arms in GUIDED, starts the mission (AUTO), follows the telemetry to the end (mission
-complete and landed, a crash, or a time limit) and judges the flight against the plan and the
-terrain: cross-track error to the planned polyline, clearance above the terrain and obstacles,
-battery left. Everything it judges comes from telemetry (GLOBAL_POSITION_INT, ATTITUDE,
-BATTERY_STATUS, MISSION_ITEM_REACHED, HEARTBEAT), as it would from a real vehicle.
+(verified by download), arms in GUIDED, starts the mission (AUTO), follows the telemetry to
+the end (mission complete and landed, a crash, or a time limit) and judges the flight against
+the plan and the terrain: cross-track error to the planned polyline, clearance above the
+terrain and obstacles, battery left. Everything it judges comes from telemetry
+(GLOBAL_POSITION_INT, ATTITUDE, BATTERY_STATUS, MISSION_ITEM_REACHED, HEARTBEAT), as it would
+from a real vehicle.
 """
 
 from __future__ import annotations
