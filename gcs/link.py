@@ -56,6 +56,7 @@ from gcs.transfer import (
     firmware_from_heartbeat,
 )
 from gcs.verify import count_matching, storage_notes, verify_mission
+from sim.mavlink_signing import VerifiedSigningMAVLink
 
 __all__ = [
     "Link",
@@ -390,8 +391,9 @@ def _open(endpoint: Connection, source_system: int, source_component: int) -> An
     if endpoint.baud is not None:
         kwargs["baud"] = endpoint.baud
     conn = mavutil.mavlink_connection(endpoint.pymavlink, **kwargs)
-    # mavutil picks the MAVLink 1 dialect unless an environment variable is set; speak 2.
-    conn.mav = mavlink2.MAVLink(conn, srcSystem=source_system, srcComponent=source_component)
+    # mavutil picks the MAVLink 1 dialect unless an environment variable is set; speak 2, with
+    # signatures checked before their timestamps count (a forged packet cannot lock us out)
+    conn.mav = VerifiedSigningMAVLink(conn, srcSystem=source_system, srcComponent=source_component)
     conn.mav.robust_parsing = True
     conn.WIRE_PROTOCOL_VERSION = "2.0"
     conn.first_byte = False

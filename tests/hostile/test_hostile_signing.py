@@ -192,3 +192,30 @@ def test_the_signing_clock_survives_a_restart_and_never_goes_back(tmp_path: Path
         assert min(stamps) >= ahead
         del sitl
     assert int(state.read_text()) >= ahead  # the store is plain text: one integer
+
+
+def test_a_forged_vehicle_packet_does_not_blind_the_ground_station(signed_sitl) -> None:
+    from gcs.link import Link
+
+    sitl, port = signed_sitl
+    with Link(f"udpout:127.0.0.1:{port}", signing_key=KEY) as link:
+        assert link.wait_vehicle(5.0).system_id == 1
+        gcs_address = link.conn.port.getsockname()
+        vehicle_heartbeat = mavlink.MAVLink_heartbeat_message(
+            R.MAV_TYPE_QUADROTOR, R.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3, 3
+        )
+        forger = mavlink.MAVLink(None, 1, 1)  # claims to be the vehicle
+        forger.signing.secret_key = bytes(32)
+        forger.signing.sign_outgoing = True
+        forger.signing.timestamp = 2**48 - 2
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as attacker:
+            attacker.sendto(bytes(vehicle_heartbeat.pack(forger)), gcs_address)
+        time.sleep(0.3)
+        heard = []
+        end = time.monotonic() + 2.5
+        while time.monotonic() < end:
+            link.heartbeat()
+            msg = link.recv(0.2)
+            if msg is not None and msg.get_type() == "HEARTBEAT":
+                heard.append(msg)
+        assert len(heard) >= 2  # the genuine vehicle is still heard after the forgery
