@@ -585,7 +585,7 @@ def _holding(
         return f"the vehicle holds no {name}"
     if k == n == m:
         return f"the vehicle holds the whole new {name} nevertheless (verified by download)"
-    if k > 0:
+    if k > 0 and firmware != "px4":  # PX4 switches lists only once every item arrived
         return f"the vehicle holds a partial {name} ({k} of {n} items match): do not fly it"
     cut = ", perhaps cut to the new item count" if firmware == "ardupilot" and m == n else ""
     return f"the vehicle kept its old {name} ({m} items{cut})"

@@ -173,3 +173,20 @@ def test_a_cut_off_upload_on_px4_keeps_the_old_mission_and_says_so() -> None:
         with pytest.raises(TransferError, match=r"old mission"):
             upload_mission(link, survey(8), timing=FAST, check_params=False)
         assert vehicle.server.lists[MISSION] == before
+
+
+def test_px4_keeping_an_old_mission_with_the_same_start_is_not_called_partial() -> None:
+    new = survey(8)
+    old = Mission(items=(*new.items[:-1], MissionItem.land()),  # same takeoff and waypoints
+                  home_lat_deg=HOME[0], home_lon_deg=HOME[1], home_alt_m=HOME[2])  # fmt: skip
+    cut = {"on": False}
+
+    def drop(msg: Any) -> bool:
+        return cut["on"] and msg.get_type().startswith("MISSION_ITEM") and msg.seq > 4
+
+    with vehicle_and_link("px4", drop=drop) as (vehicle, link):
+        upload_mission(link, old, timing=FAST, check_params=False)
+        cut["on"] = True
+        with pytest.raises(TransferError, match=r"kept its old mission") as info:
+            upload_mission(link, new, timing=FAST, check_params=False)
+        assert "partial" not in str(info.value)
