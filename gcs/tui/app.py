@@ -246,7 +246,7 @@ class SprayGcsApp(WorkerApp):
         if self._start("upload"):
             self._cancel.clear()
             panel.result("upload", f"drone {drone}: connecting to {url} ...")
-            self._upload_worker(url, mission, key)
+            self._upload_worker(url, mission, key, set_params=panel.flag("set-params"))
 
     def action_cancel(self) -> None:
         """Stop a running upload or validation (planning cannot be interrupted)."""

@@ -117,18 +117,22 @@ def upload_text(
     cancel: threading.Event,
     timeout_s: float = 10.0,
     signing_key: bytes | None = None,
+    *,
+    set_params: bool = False,
 ) -> str:
-    """Upload and verify; the operator's result line."""
+    """Upload and verify; the operator's result line (with any parameter it set)."""
     from gcs.link import upload
 
     result = upload(
         url, mission, signing_key=signing_key, timeout_s=timeout_s, progress=progress,
-        cancel=cancel,
+        cancel=cancel, set_params=set_params,
     )  # fmt: skip
+    done = "; ".join(result.params_set)
     return (
         f"OK: {len(mission.items)} items ({result.wire_items} on the wire) to "
         f"{result.vehicle.firmware} vehicle {result.vehicle.system_id} in "
         f"{result.upload_s:.2f} s, verified by download in {result.verify_s:.2f} s"
+        + (f"; {done}" if done else "")
     )
 
 

@@ -83,7 +83,9 @@ class WorkerApp(App[int]):
             self._fail("validate", exc)
 
     @work(thread=True, group="upload")
-    def _upload_worker(self, url: str, mission: Mission, key: bytes | None) -> None:
+    def _upload_worker(
+        self, url: str, mission: Mission, key: bytes | None, *, set_params: bool = False
+    ) -> None:
         def progress(stage: str, done: int, total: int) -> None:
             self.post_message(TaskProgress("upload", stage, done, total))
 
@@ -92,7 +94,13 @@ class WorkerApp(App[int]):
                 TaskFinished(
                     "upload",
                     jobs.upload_text(
-                        url, mission, progress, self._cancel, self.upload_timeout_s, key
+                        url,
+                        mission,
+                        progress,
+                        self._cancel,
+                        self.upload_timeout_s,
+                        key,
+                        set_params=set_params,
                     ),
                 )
             )

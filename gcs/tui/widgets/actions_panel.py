@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
-from textual.widgets import Button, Input, Label, ProgressBar, Static
+from textual.widgets import Button, Checkbox, Input, Label, ProgressBar, Static
 from textual.widgets.button import ButtonVariant
 
 BUTTONS: tuple[tuple[str, str, ButtonVariant], ...] = (
@@ -40,6 +40,11 @@ class ActionsPanel(Vertical):
                 yield Input(value=self._connect, id="connect", classes="field")
         yield Label("MAVLink 2 signing key (64 hex digits, optional)", classes="field-label")
         yield Input(value="", password=True, id="signing-key", classes="field")
+        yield Checkbox(
+            "set the parameters the mission needs (MIS_OPTIONS for refill landings)",
+            value=False,
+            id="set-params",
+        )
         yield Label("", id="progress-label")
         yield ProgressBar(total=100, show_eta=False, id="progress")
         yield Static("validation: not run", id="validation-result")
@@ -47,6 +52,9 @@ class ActionsPanel(Vertical):
 
     def field(self, key: str) -> str:
         return self.query_one(f"#{key}", Input).value.strip()
+
+    def flag(self, key: str) -> bool:
+        return bool(self.query_one(f"#{key}", Checkbox).value)
 
     def set_field(self, key: str, text: str) -> None:
         self.query_one(f"#{key}", Input).value = text

@@ -325,3 +325,37 @@ async def test_a_dem_without_targets_is_kept_and_explained(tmp_path: Path) -> No
         assert app.inputs_loaded is None
         assert app.query_one(InputsForm).values()["dem"] == str(tmp_path / "field.tif")
         assert errors(app) == ["give both --dem and --targets (or neither, for the demo vineyard)"]
+
+
+async def test_a_refill_mission_uploads_once_the_operator_lets_it_set_mis_options(
+    tmp_path: Path,
+) -> None:
+    from sitl_helpers import free_udp_port, running_sitl
+    from textual.widgets import Checkbox
+
+    from planner.vineyard import write_vineyard
+
+    scenario = write_vineyard(tmp_path, n_targets=6, seed=4)
+    app = SprayGcsApp(dem=scenario.dem, targets=scenario.targets,
+                      obstacles=scenario.obstacles, home=scenario.home_arg)  # fmt: skip
+    port = free_udp_port()
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(app, pilot)
+        app.query_one(ParamsForm).set_value("tank_l", "0.6")  # 6 x 0.25 L: refill landings
+        await pilot.click("#b-plan")
+        await settle(app, pilot)
+        assert app.planned is not None and len(app.planned.result.route.sorties) > 1
+        panel = app.query_one(ActionsPanel)
+        panel.set_field("connect", f"udpout:127.0.0.1:{port}")
+        with running_sitl(f"udpin:127.0.0.1:{port}") as sitl:
+            await pilot.press("u")
+            await settle(app, pilot, timeout_s=30.0)
+            assert errors(app) and "MIS_OPTIONS" in errors(app)[-1]
+            assert len(sitl.ap.server.lists[0]) <= 1  # nothing uploaded
+            app.query_one("#set-params", Checkbox).value = True
+            await pilot.press("u")
+            await settle(app, pilot, timeout_s=30.0)
+            options = int(sitl.ap.params.get("MIS_OPTIONS"))
+        line = str(app.query_one("#upload-result").render())
+        assert line.startswith("upload: OK") and "MIS_OPTIONS" in line, line
+        assert options & 4
