@@ -578,9 +578,7 @@ def check_mission_params(
     if options & CONTINUE_AFTER_LAND:
         return ()
     if not set_params:
-        raise MissionParamsError(
-            f"{need}; rerun with --set-params to set it (gcs tui: tick 'set the parameters')"
-        )
+        raise MissionParamsError(f"{need}; rerun with --set-params to set it")
     _, stored = set_param(link, "MIS_OPTIONS", float(options | CONTINUE_AFTER_LAND))
     if not int(stored.value) & CONTINUE_AFTER_LAND:
         raise MissionParamsError(f"{need}; the vehicle kept MIS_OPTIONS = {stored.text()}")

@@ -121,12 +121,17 @@ def upload_text(
     set_params: bool = False,
 ) -> str:
     """Upload and verify; the operator's result line (with any parameter it set)."""
+    from gcs.errors import MissionParamsError
     from gcs.link import upload
 
-    result = upload(
-        url, mission, signing_key=signing_key, timeout_s=timeout_s, progress=progress,
-        cancel=cancel, set_params=set_params,
-    )  # fmt: skip
+    try:
+        result = upload(
+            url, mission, signing_key=signing_key, timeout_s=timeout_s, progress=progress,
+            cancel=cancel, set_params=set_params,
+        )  # fmt: skip
+    except MissionParamsError as exc:  # the CLI's flag is a box here
+        text = str(exc).replace("rerun with --set-params", "tick 'set the parameters' and upload")
+        raise MissionParamsError(text) from None
     done = "; ".join(result.params_set)
     return (
         f"OK: {len(mission.items)} items ({result.wire_items} on the wire) to "

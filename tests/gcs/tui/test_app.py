@@ -351,6 +351,7 @@ async def test_a_refill_mission_uploads_once_the_operator_lets_it_set_mis_option
             await pilot.press("u")
             await settle(app, pilot, timeout_s=30.0)
             assert errors(app) and "MIS_OPTIONS" in errors(app)[-1]
+            assert "tick 'set the parameters'" in errors(app)[-1]
             assert len(sitl.ap.server.lists[0]) <= 1  # nothing uploaded
             app.query_one("#set-params", Checkbox).value = True
             await pilot.press("u")
