@@ -91,6 +91,22 @@ def _command(link: Link, command: int, *params: float, timeout_s: float = 3.0) -
     raise LinkError(f"the vehicle did not acknowledge command {command}")
 
 
+def mission_area_enu(mission: Mission, margin_m: float = 60.0) -> tuple[float, float, float, float]:
+    """(xmin, ymin, xmax, ymax) in the ENU frame at home around every positioned item, home,
+    fence and rally point: the part of the DEM a flight of `mission` can need."""
+    from planner.geo import GeoOrigin, geodetic_to_enu
+
+    origin = GeoOrigin(lat_deg=mission.home_lat_deg, lon_deg=mission.home_lon_deg, alt_m=0.0)
+    points = [(i.lat_deg, i.lon_deg) for i in (*mission.items, *mission.fence, *mission.rally)
+              if i.has_position]  # fmt: skip
+    xy = np.zeros((1, 2))
+    if points:
+        lat, lon = np.array(points).T
+        xy = np.vstack([xy, geodetic_to_enu(origin, lat, lon, 0.0)[:, :2]])
+    lo, hi = xy.min(axis=0) - margin_m, xy.max(axis=0) + margin_m
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
 def _solid_for(terrain: Terrain, obstacles_path: str | Path | None, obstacles: Any) -> Any:
     from planner.obstacles import read_obstacles
     from planner.voxels import voxelize
@@ -146,7 +162,7 @@ def validate_mission(
     if terrain is None:
         if dem_path is None:
             raise GcsError("validation needs the terrain: give the DEM")
-        terrain = load_dem(dem_path, home_lat_lon=home)
+        terrain = load_dem(dem_path, home_lat_lon=home, area_enu=mission_area_enu(mission))
     solid = _solid_for(terrain, obstacles_path, obstacles)
     planned = planned_enu(mission, terrain)
     if max_sim_time_s is None:

@@ -441,23 +441,6 @@ def _(folder: Path, demo: dict[str, Any]) -> tuple[list[str], str]:
     return _dem_plan(folder, _tif(folder / "d.tif", data), "44.59890,7.89961"), "nodata hole"
 
 
-@case("dem: 60000 x 60000 cells for validation")
-def _(folder: Path, demo: dict[str, Any]) -> tuple[list[str], str]:
-    from pyproj import Transformer
-
-    lat, lon = (float(v) for v in demo["home"].split(","))
-    x, y = Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True).transform(lon, lat)
-    dem = folder / "big.tif"  # 13 GiB of float32 if read whole; one tile holds data (at home)
-    with rasterio.open(dem, "w", driver="GTiff", width=60000, height=60000, count=1,
-                       dtype="float32", crs="EPSG:32632", tiled=True, blockxsize=256,
-                       blockysize=256, compress="deflate", sparse_ok=True, nodata=-9999,
-                       transform=from_origin(x - 30128, y + 30128, 1.0, 1.0)) as dst:  # fmt: skip
-        dst.write(np.full((256, 256), 300, np.float32), 1,
-                  window=rasterio.windows.Window(30000, 30000, 256, 256))  # fmt: skip
-    mission = _write(folder, "m.plan", json.dumps(demo["plan"]))
-    return ["validate", str(mission), "--dem", str(dem)], "crop the DEM"
-
-
 # --- the test ------------------------------------------------------------------------------------
 
 

@@ -136,3 +136,41 @@ def test_vineyard_dem_round_trip(vineyard) -> None:
     assert lat == pytest.approx(vineyard.home_lat_deg)
     relief = np.nanmax(terrain.heights_m) - np.nanmin(terrain.heights_m)
     assert 20.0 < relief < 35.0
+
+
+def _sparse_giant_dem(path: Path) -> tuple[float, float]:
+    """A 60000 x 60000 float32 GeoTIFF (13 GiB if read whole) with data in one tile only;
+    returns the (lat, lon) of that tile's centre."""
+    from pyproj import Transformer
+    from rasterio.windows import Window
+
+    x0, y0 = 420000.0, 4940000.0
+    with rasterio.open(path, "w", driver="GTiff", width=60000, height=60000, count=1,
+                       dtype="float32", crs="EPSG:32632", tiled=True, blockxsize=256,
+                       blockysize=256, compress="deflate", sparse_ok=True, nodata=-9999,
+                       transform=from_origin(x0, y0, 1.0, 1.0)) as dst:  # fmt: skip
+        ramp = 300.0 + np.arange(256, dtype=np.float32)[None, :] * 0.1 + np.zeros((256, 1))
+        dst.write(ramp.astype(np.float32), 1, window=Window(30000, 30000, 256, 256))
+    lon, lat = Transformer.from_crs("EPSG:32632", "EPSG:4326", always_xy=True).transform(
+        x0 + 30128.0, y0 - 30128.0
+    )
+    return lat, lon
+
+
+def test_a_giant_dem_is_read_only_where_it_is_needed(tmp_path: Path) -> None:
+    import resource
+
+    from planner.terrain import sample_dem
+
+    lat, lon = _sparse_giant_dem(tmp_path / "giant.tif")
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    terrain = load_dem(tmp_path / "giant.tif", home_lat_lon=(lat, lon),
+                       area_enu=(-50.0, -50.0, 50.0, 50.0))  # fmt: skip
+    grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert terrain.origin.alt_m == pytest.approx(312.8, abs=0.1)  # the ramp at column 128
+    assert np.isfinite(terrain.heights_m).all()
+    assert grown_mib < 200  # not the 13 GiB of the whole raster
+    far = sample_dem(tmp_path / "giant.tif", [lat, lat + 0.2], [lon, lon + 0.2])
+    assert np.isfinite(far[0]) and np.isnan(far[1])  # a window each, the far one nodata
+    with pytest.raises(InputFileError, match="crop the DEM"):
+        load_dem(tmp_path / "giant.tif", home_lat_lon=(lat, lon))  # the whole DEM: refused
