@@ -508,8 +508,8 @@ def upload_mission(
             link, mission, firmware=vehicle.firmware, set_params=set_params
         )
     rounded = storage_notes(mission.items, firmware=vehicle.firmware)
-    for line in rounded:
-        log.warning("%s", line)
+    for line in rounded:  # in the result too (gcs upload prints them as notes)
+        log.info("%s", line)
     lists = [(0, _wire(mission, vehicle.firmware))]
     lists += [(t, items) for t, items in ((1, mission.fence), (2, mission.rally)) if items]
     started = time.monotonic()

@@ -23,10 +23,21 @@ sys.path.insert(0, str(ROOT / "tests" / "gcs"))
 from lossy import Impairment, LossyProxy  # noqa: E402
 from sitl_helpers import free_udp_port, running_sitl, survey  # noqa: E402
 
+from gcs.errors import VerifyError  # noqa: E402
 from gcs.link import Link, upload_mission  # noqa: E402
+from gcs.mission import Mission  # noqa: E402
 from gcs.planning import PlanRequest, plan_files  # noqa: E402
 from gcs.validate import validate_mission  # noqa: E402
+from gcs.verify import verify_mission  # noqa: E402
 from planner.vineyard import write_vineyard  # noqa: E402
+
+
+def _verified(sent: Mission, back: Mission) -> bool:
+    try:
+        verify_mission(sent, back, firmware="ardupilot")
+    except VerifyError:
+        return False
+    return True
 
 
 def bench_upload(n_items: int, repeats: int = 5) -> dict[str, Any]:
@@ -37,7 +48,7 @@ def bench_upload(n_items: int, repeats: int = 5) -> dict[str, Any]:
         link.wait_vehicle(10.0)
         for _ in range(repeats):
             result = upload_mission(link, mission)
-            assert result.downloaded.matches(mission)
+            verify_mission(mission, result.downloaded, firmware="ardupilot")  # as it stores it
             up.append(result.upload_s)
             verify.append(result.verify_s)
     return {
@@ -60,7 +71,7 @@ def bench_lossy(n_items: int, seed: int = 1) -> dict[str, Any]:
         link.wait_vehicle(20.0)
         result = upload_mission(link, mission)
     return {
-        "items": n_items, "loss_each_way": 0.2, "verified": result.downloaded.matches(mission),
+        "items": n_items, "loss_each_way": 0.2, "verified": _verified(mission, result.downloaded),
         "upload_s": result.upload_s, "verify_s": result.verify_s, "proxy": proxy.stats,
     }  # fmt: skip
 
