@@ -214,10 +214,15 @@ def _start(
         raise MissionError("terrain-frame altitudes need the terrain (terrain_height_at)")
     if firmware not in FIRMWARES:
         raise MissionError(f"unknown firmware {firmware!r}: use one of {FIRMWARES}")
-    if firmware == "px4" and spray_action == "sprayer":
+    if firmware == "px4" and spray_action in ("sprayer", "relay"):
         raise MissionError(
-            "PX4 does not run DO_SPRAYER (MAV_CMD 216) in missions: "
-            "use the 'servo' or 'relay' spray action"
+            "PX4 runs neither DO_SPRAYER (216) nor DO_SET_RELAY (181) in missions "
+            "(mavlink_mission.cpp refuses them): use the 'servo' spray action"
+        )
+    if firmware == "px4" and alt_frame == "terrain":
+        raise MissionError(
+            "PX4 missions do not take terrain-frame altitudes (MAV_FRAME 10 is refused): "
+            "use relative or amsl"
         )
     if not math.isfinite(takeoff_alt_m) or takeoff_alt_m <= 0.0:
         raise MissionError(f"take-off altitude {takeoff_alt_m} m must be positive")

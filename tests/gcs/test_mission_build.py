@@ -271,3 +271,18 @@ def test_built_missions_survive_the_plan_file(tmp_path_factory, legs_raw, frame)
 
 def _frame_id(name: str) -> int:
     return {"relative": 3, "amsl": 0, "terrain": 10}[name]
+
+
+@pytest.mark.parametrize(
+    ("spray_action", "alt_frame", "says"),
+    [("sprayer", "relative", "DO_SPRAYER"), ("relay", "relative", "DO_SET_RELAY"),
+     ("servo", "terrain", "terrain-frame")],
+)  # fmt: skip
+def test_px4_missions_refuse_what_px4_does_not_run(spray_action, alt_frame, says) -> None:
+    with pytest.raises(MissionError, match=says):
+        build_mission(
+            origin=GeoOrigin(lat_deg=44.6, lon_deg=7.9, alt_m=300.0), home_ground_amsl_m=300.0,
+            legs=[], takeoff_alt_m=5.0, speed_m_s=5.0, firmware="px4",
+            spray_action=spray_action, alt_frame=alt_frame,
+            terrain_height_at=lambda lat, lon: 300.0,
+        )  # fmt: skip
