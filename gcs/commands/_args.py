@@ -9,6 +9,7 @@ import math
 from gcs.errors import GcsError
 
 __all__ = [
+    "add_link_arguments",
     "at_least_one",
     "lat_lon_arg",
     "non_negative_float",
@@ -95,3 +96,17 @@ def parse_wind(text: str) -> object:
     if not -360.0 <= from_deg <= 360.0:
         raise GcsError(f"wind direction {from_deg:g} deg is not a compass bearing (0..360)")
     return ConstantWind(speed_m_s=speed_m_s, from_deg=from_deg)
+
+
+def add_link_arguments(parser: argparse.ArgumentParser) -> None:
+    """--connect, --signing-key and --timeout: how a command reaches a vehicle."""
+    parser.add_argument(
+        "--connect", required=True, help="MAVLink connection, e.g. udpin:0.0.0.0:14550"
+    )
+    parser.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
+    parser.add_argument(
+        "--timeout",
+        type=positive_float,
+        default=10.0,
+        help="seconds to wait for the vehicle (default 10)",
+    )

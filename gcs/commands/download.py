@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from gcs.commands._args import positive_float
+from gcs.commands._args import add_link_arguments
 from gcs.commands._progress import transfer_progress
 from gcs.connection import parse_connection
 from gcs.link import download, parse_signing_key
@@ -15,17 +15,8 @@ from gcs.outputs import MISSION_SUFFIXES, check_output_file
 
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("download", help="download the vehicle's mission to a file")
-    parser.add_argument(
-        "--connect", required=True, help="MAVLink connection, e.g. udpin:0.0.0.0:14550"
-    )
+    add_link_arguments(parser)
     parser.add_argument("-o", "--output", required=True, help="mission file to write (.plan)")
-    parser.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
-    parser.add_argument(
-        "--timeout",
-        type=positive_float,
-        default=10.0,
-        help="seconds to wait for the vehicle (default 10)",
-    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 

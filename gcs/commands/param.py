@@ -12,7 +12,7 @@ import math
 import sys
 from typing import Any
 
-from gcs.commands._args import positive_float
+from gcs.commands._args import add_link_arguments
 from gcs.connection import parse_connection
 from gcs.errors import ParamError
 from gcs.link import Link, parse_signing_key
@@ -24,16 +24,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("action", choices=("get", "set", "show"), help="what to do")
     parser.add_argument("name", nargs="?", help="parameter name (get, set) or glob (show)")
     parser.add_argument("value", nargs="?", help="new value (set)")
-    parser.add_argument(
-        "--connect", required=True, help="MAVLink connection, e.g. udpin:0.0.0.0:14550"
-    )
-    parser.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
-    parser.add_argument(
-        "--timeout",
-        type=positive_float,
-        default=10.0,
-        help="seconds to wait for the vehicle (default 10)",
-    )
+    add_link_arguments(parser)
     parser.set_defaults(func=run)
 
 

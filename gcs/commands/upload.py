@@ -12,7 +12,7 @@ import argparse
 import sys
 from typing import Any
 
-from gcs.commands._args import positive_float
+from gcs.commands._args import add_link_arguments
 from gcs.commands._progress import transfer_progress
 from gcs.connection import parse_connection
 from gcs.errors import MissionFileError
@@ -25,16 +25,7 @@ def register(subparsers: Any) -> None:
         "upload", help="upload a mission to a vehicle and verify it by downloading it back"
     )
     parser.add_argument("mission", help="mission file (.plan or QGC WPL 110)")
-    parser.add_argument(
-        "--connect", required=True, help="MAVLink connection, e.g. udpin:0.0.0.0:14550"
-    )
-    parser.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
-    parser.add_argument(
-        "--timeout",
-        type=positive_float,
-        default=10.0,
-        help="seconds to wait for the vehicle (default 10)",
-    )
+    add_link_arguments(parser)
     parser.add_argument(
         "--set-params",
         action="store_true",
