@@ -34,7 +34,6 @@ import fnmatch
 import logging
 import math
 import struct
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -446,6 +445,8 @@ class LinkLike(Protocol):
 
     def heartbeat(self, now_s: float | None = None) -> None: ...
 
+    def run(self, transfer: Any) -> None: ...
+
     def param_config(self) -> ParamConfig: ...
 
 
@@ -453,20 +454,9 @@ _Transfer = ParamRead | ParamWrite | ParamList
 
 
 def run(link: LinkLike, transfer: _Transfer) -> None:
-    """Drive a parameter transfer on `link` to its end; raises its ParamError."""
-    for msg in transfer.start(time.monotonic()):
-        link.send(msg)
-    while not transfer.done:
-        now = time.monotonic()
-        link.heartbeat(now)
-        msg = link.recv(max(min(transfer.deadline_s - now, 0.05), 0.001))
-        now = time.monotonic()
-        out = transfer.on_message(msg, now) if msg is not None else []
-        out += transfer.on_tick(now)
-        for reply in out:
-            link.send(reply)
-    if transfer.error is not None:
-        raise transfer.error
+    """Drive a parameter transfer on `link` to its end (the link's own loop, as for missions);
+    raises its ParamError."""
+    link.run(transfer)
 
 
 def check_name(name: str) -> str:
