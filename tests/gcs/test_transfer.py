@@ -415,7 +415,7 @@ def test_a_vehicle_that_rerequests_forever_hits_the_overall_deadline() -> None:
     up = UploadTransfer(items(4), config, mav=GCS)
     up.start(0.0)
     budget = config.budget_s(4)
-    assert budget == pytest.approx(12.0)  # 10 s + 0.5 s per item
+    assert budget == pytest.approx(14.0)  # 10 s + 1 s per item
     t = 0.0
     while not up.done:
         t += 0.1
@@ -423,13 +423,13 @@ def test_a_vehicle_that_rerequests_forever_hits_the_overall_deadline() -> None:
         out = up.on_tick(t)
     assert t == pytest.approx(budget, abs=0.11)
     assert isinstance(up.error, TransferTimeoutError)
-    assert "did not finish within 12 s" in str(up.error)
+    assert "did not finish within 14 s" in str(up.error)
     assert [m.get_type() for m in out] == ["MISSION_ACK"]  # the vehicle is told: cancelled
     assert out[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
 
 
 def test_a_dripping_download_ends_at_the_capped_deadline() -> None:
-    """A vehicle claiming 65535 items and sending one every 200 ms is cut off at 300 s."""
+    """A vehicle claiming 65535 items and sending one every 200 ms is cut off at 600 s."""
     down = DownloadTransfer(CONFIG, mav=GCS)
     down.start(0.0)
     (req,) = down.on_message(from_vehicle("mission_count", 255, 190, 65535, 0), 0.0)
@@ -440,9 +440,9 @@ def test_a_dripping_download_ends_at_the_capped_deadline() -> None:
         item = items(2)[1].to_mavlink(VEHICLE, seq=seq, target_system=255, target_component=190)
         down.on_message(wire(item, VEHICLE), t)
         down.on_tick(t)
-    assert t == pytest.approx(300.0, abs=0.21)
+    assert t == pytest.approx(600.0, abs=0.21)
     assert isinstance(down.error, TransferTimeoutError)
-    assert "65535 items" in str(down.error) and "did not finish within 300 s" in str(down.error)
+    assert "65535 items" in str(down.error) and "did not finish within 600 s" in str(down.error)
 
 
 def test_denied_download_names_the_other_ground_station() -> None:
