@@ -10,7 +10,9 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -44,9 +46,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP, raised where the program is so that cleanup (temporary files) runs."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum: int, _frame: object) -> None:
+    raise Terminated(signum)
+
+
+def _catch_termination() -> None:
+    """Turn SIGTERM/SIGHUP into an exception (the default would end the process at once and
+    leave temporary files behind); only the main thread may install handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for name in ("SIGTERM", "SIGHUP"):
+        signum = getattr(signal, name, None)
+        if signum is not None and signal.getsignal(signum) in (signal.SIG_DFL, None):
+            signal.signal(signum, _raise_terminated)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _catch_termination()
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
@@ -69,6 +95,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"gcs {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Terminated as stop:
+        return _stopped(args.command, stop)
+    except SystemError as exc:
+        # a signal that arrives inside a compiled (numba) kernel surfaces as a SystemError
+        # "returned a result with an exception set", the interrupt being its context
+        cause = exc.__cause__ or exc.__context__
+        if isinstance(cause, Terminated):
+            return _stopped(args.command, cause)
+        if isinstance(cause, KeyboardInterrupt):
+            print(f"gcs {args.command}: interrupted", file=sys.stderr)
+            return 130
+        raise
+
+
+def _stopped(command: str, stop: Terminated) -> int:
+    print(f"gcs {command}: stopped by {signal.Signals(stop.signum).name}", file=sys.stderr)
+    return 128 + stop.signum
 
 
 if __name__ == "__main__":
