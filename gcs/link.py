@@ -500,6 +500,7 @@ def upload_mission(
     MissionParamsError / TransferRejectedError / TransferTimeoutError / VerifyError; a failed
     transfer's message ends with what the vehicle now holds.
     """
+    mission.check_flyable()
     vehicle = link.vehicle or link.wait_vehicle()
     timing = timing or Timing()
     notes: tuple[str, ...] = ()

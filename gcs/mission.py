@@ -494,6 +494,18 @@ class Mission:
                         " longitude missing): a vehicle would fly it to 0, 0"
                     )
 
+    def check_flyable(self) -> None:
+        """MissionError when an item could only be sent with a made-up value (an altitude QGC
+        never computed is NaN on the wire: ArduPilot refuses it, others may fly to 0 m)."""
+        missing = self.missing_altitudes()
+        if missing:
+            shown = ", ".join(map(str, missing[:5])) + (" ..." if len(missing) > 5 else "")
+            raise MissionError(
+                f"item(s) {shown} have no altitude (QGroundControl's terrain-calculated mode "
+                "before it computed them): open the plan in QGroundControl with terrain data and "
+                "save it again"
+            )
+
     def missing_altitudes(self) -> list[int]:
         """1-based numbers of positioned items whose altitude is unknown (NaN: QGC's
         terrain-calculated mode before QGC computed it); such a mission cannot be flown."""

@@ -15,7 +15,7 @@ from typing import Any
 from gcs.commands._args import add_link_arguments
 from gcs.commands._progress import transfer_progress
 from gcs.connection import parse_connection
-from gcs.errors import MissionFileError
+from gcs.errors import MissionError, MissionFileError
 from gcs.link import parse_signing_key, upload
 from gcs.mission_io import read_mission
 
@@ -40,6 +40,10 @@ def run(args: argparse.Namespace) -> int:
     mission = read_mission(args.mission)
     if not mission.items:
         raise MissionFileError(args.mission, "the mission has no items: nothing to upload")
+    try:
+        mission.check_flyable()
+    except MissionError as exc:
+        raise MissionFileError(args.mission, str(exc)) from None
     parse_connection(args.connect)
     key = parse_signing_key(args.signing_key) if args.signing_key else None
     with transfer_progress(not args.no_progress) as progress:

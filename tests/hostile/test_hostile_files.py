@@ -468,3 +468,9 @@ def test_hostile_file(name: str, demo, tmp_path: Path, capsys) -> None:
 
 def test_there_are_many_cases() -> None:
     assert len(CASES) >= 100
+
+
+@case("plan: QGC terrain altitudes never computed (real file)")
+def _(folder: Path, demo: dict[str, Any]) -> tuple[list[str], str]:
+    source = Path(__file__).parents[1] / "data" / "qgc_TerrainTest-ArduCopter.plan"
+    return _upload(Path(shutil.copyfile(source, folder / "t.plan"))), "have no altitude"
