@@ -30,7 +30,7 @@ from gcs.flight_judge import FlightLog, Recorder, ValidationLimits, judge, plann
 from gcs.link import Link, upload_mission
 from gcs.mission import Mission
 from gcs.outputs import check_output_file, check_output_folder
-from planner.atomic import atomic_path
+from planner.atomic import atomic_path, atomic_paths
 from planner.terrain import Terrain, load_dem
 
 __all__ = [
@@ -58,6 +58,7 @@ class ValidationResult:
     problems: tuple[str, ...]
     flight: FlightLog
     plots: dict[str, Path] = field(default_factory=dict)
+    terrain: Terrain | None = None  # the terrain flown over (for figures drawn afterwards)
 
 
 _DISARM_END_S = 3.0  # simulated seconds disarmed before a flight counts as ended
@@ -292,14 +293,37 @@ def validate_mission(
 
         plots = write_validation_plots(flight, terrain, plots_dir, name=plot_name)
     return ValidationResult(
-        report=full, passed=not problems, problems=tuple(problems), flight=flight, plots=plots
-    )
+        report=full, passed=not problems, problems=tuple(problems), flight=flight, plots=plots,
+        terrain=terrain,
+    )  # fmt: skip
 
 
 def _hovering_at_end(mission: Mission) -> bool:
     """True when the mission ends without landing (the vehicle hovers when it completes)."""
     last_nav = [i for i in mission.items if i.command in (16, 19, 20, 21, 22)]
     return bool(last_nav) and last_nav[-1].command not in (20, 21)
+
+
+def write_outputs(
+    result: ValidationResult, *, report: str | Path | None, plots_dir: str | Path | None
+) -> list[Path]:
+    """The report and flight.png written together, all or nothing (planner.atomic)."""
+    finals: list[Path] = [Path(report)] if report else []
+    if plots_dir is not None:
+        Path(plots_dir).mkdir(parents=True, exist_ok=True)
+        finals.append(Path(plots_dir) / "flight.png")
+    if not finals:
+        return []
+    with atomic_paths(finals) as tmps:
+        if report:
+            tmps[0].write_text(json.dumps(result.report, indent=2, allow_nan=False) + "\n")
+        if plots_dir is not None:
+            from gcs.validate_plots import write_validation_plots
+
+            assert result.terrain is not None
+            write_validation_plots(result.flight, result.terrain, tmps[-1].parent,
+                                   name=tmps[-1].name)  # fmt: skip
+    return finals
 
 
 def write_report(report: dict[str, Any], path: str | Path) -> Path:

@@ -16,7 +16,7 @@ from gcs.commands._args import non_negative_float, parse_wind, positive_float
 from gcs.errors import MissionFileError
 from gcs.mission_io import read_mission
 from gcs.outputs import check_distinct_outputs, check_output_file, check_output_folder
-from gcs.validate import ValidationLimits, validate_mission, write_report
+from gcs.validate import ValidationLimits, validate_mission, write_outputs
 
 
 def register(subparsers: Any) -> None:
@@ -69,10 +69,9 @@ def run(args: argparse.Namespace) -> int:
     result = validate_mission(
         mission, dem_path=args.dem, obstacles_path=args.obstacles,
         wind=parse_wind(args.wind) if args.wind else None, speedup=args.speedup,
-        model=args.model, limits=limits, plots_dir=args.plots,
+        model=args.model, limits=limits,
     )  # fmt: skip
-    if args.report:
-        write_report(result.report, args.report)
+    write_outputs(result, report=args.report, plots_dir=args.plots)
     r = result.report
     print(
         f"{'PASSED' if result.passed else 'FAILED'}: {r['exit_status']}, "

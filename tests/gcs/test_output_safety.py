@@ -85,13 +85,16 @@ def test_fewer_drones_remove_the_stale_numbered_missions(vineyard, field, tmp_pa
     assert {p.name for p in tmp_path.glob("m*.plan")} == {"m.plan", "m-x.plan"}
 
 
-def test_a_failing_figure_leaves_the_previous_plan_untouched(vineyard, field, tmp_path, monkeypatch):
+def test_a_failing_figure_leaves_the_previous_plan_untouched(
+    vineyard, field, tmp_path, monkeypatch
+):
     from gcs import plots
     from gcs.planning import PlanRequest, plan_files
     from planner.errors import OutputFileError
 
-    request = PlanRequest(dem=field["dem"], targets=field["targets"], obstacles=field["obstacles"],
-                          home=tuple(map(float, vineyard.home_arg.split(","))), drones=2)  # fmt: skip
+    home = tuple(map(float, vineyard.home_arg.split(",")))
+    request = PlanRequest(dem=field["dem"], targets=field["targets"],
+                          obstacles=field["obstacles"], home=home, drones=2)  # fmt: skip
     out, report, png = tmp_path / "m.plan", tmp_path / "r.json", tmp_path / "route.png"
     plan_files(request, output=out, report=report, plot=png)
     before = _snapshot(tmp_path)
@@ -104,3 +107,39 @@ def test_a_failing_figure_leaves_the_previous_plan_untouched(vineyard, field, tm
         plan_files(request, output=out, report=report, plot=png)
     assert _snapshot(tmp_path) == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_validation_report_and_figure_are_written_together(vineyard, tmp_path, monkeypatch):
+    from gcs import validate_plots
+    from gcs.mission_io import read_mission
+    from gcs.validate import validate_mission, write_outputs
+    from planner.errors import OutputFileError
+
+    mission = tmp_path / "m.plan"
+    assert (
+        _plan(
+            vineyard,
+            {
+                "dem": Path(vineyard.dem),
+                "targets": Path(vineyard.targets),
+                "obstacles": Path(vineyard.obstacles),
+            },
+            "-o",
+            mission,
+        ).returncode
+        == 0
+    )
+    result = validate_mission(read_mission(mission), dem_path=vineyard.dem, model="kinematic",
+                              speedup=500.0)  # fmt: skip
+    report, plots = tmp_path / "v.json", tmp_path / "plots"
+    written = write_outputs(result, report=report, plots_dir=plots)
+    assert written == [report, plots / "flight.png"] and (plots / "flight.png").stat().st_size
+    before = {p: p.read_bytes() for p in written}
+
+    def broken(*_a: object, **_k: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(validate_plots, "write_validation_plots", broken)
+    with pytest.raises(OutputFileError, match="No space left"):
+        write_outputs(result, report=report, plots_dir=plots)
+    assert {p: p.read_bytes() for p in written} == before  # the report was not replaced alone
