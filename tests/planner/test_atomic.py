@@ -53,10 +53,12 @@ def test_failure_between_renames_restores_every_previous_file(tmp_path, monkeypa
         real_replace(src, dst)  # type: ignore[arg-type]
 
     monkeypatch.setattr(atomic.os, "replace", flaky_replace)
-    with pytest.raises(OutputFileError, match="No space left"):
-        with atomic_paths([a, b, c], remove=[stale]) as tmps:
-            for tmp, text in zip(tmps, ("new a", "new b", "new c"), strict=True):
-                tmp.write_text(text)
+    with (
+        pytest.raises(OutputFileError, match="No space left"),
+        atomic_paths([a, b, c], remove=[stale]) as tmps,
+    ):
+        for tmp, text in zip(tmps, ("new a", "new b", "new c"), strict=True):
+            tmp.write_text(text)
     monkeypatch.setattr(atomic.os, "replace", real_replace)
     assert _files(tmp_path) == before  # byte for byte, and no temporary or backup left
 
