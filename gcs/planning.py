@@ -417,6 +417,43 @@ def stale_missions(output: Path, drones: int) -> tuple[Path, ...]:
     return tuple(found[k] for k in sorted(found))
 
 
+def request_inputs(request: PlanRequest) -> list[tuple[str, Path | None]]:
+    """The files a plan reads, named as the operator gave them (for check_distinct)."""
+    return [
+        ("DEM (--dem)", request.dem),
+        ("targets file (--targets)", request.targets),
+        ("field file (--field)", request.field),
+        ("obstacles file (--obstacles)", request.obstacles),
+    ]
+
+
+def write_missions_into(
+    tmps: list[Path], missions: tuple[Mission, ...], paths: tuple[Path, ...]
+) -> None:
+    """Each mission into its temporary file, in the format its final path asks for."""
+    for mission, path, tmp in zip(missions, paths, tmps, strict=False):
+        text, newline = mission_text(mission, path)
+        with tmp.open("w", encoding="utf-8", newline=newline) as fh:
+            fh.write(text)
+
+
+def save_missions(
+    missions: tuple[Mission, ...], output: Path, request: PlanRequest
+) -> tuple[tuple[Path, ...], tuple[Path, ...]]:
+    """Write the missions (mission-K.plan for several drones) all or nothing, never over an
+    input, removing numbered missions of an earlier plan with more drones; returns (written,
+    removed)."""
+    if output.suffix.lower() not in (".plan", ".waypoints", ".txt"):
+        raise PlanningError(f"{output}: mission file must end in .plan, .waypoints or .txt")
+    paths = mission_paths(output, len(missions))
+    check_distinct(request_inputs(request),
+                   [(f"mission {k}", p) for k, p in enumerate(paths, start=1)])  # fmt: skip
+    stale = stale_missions(output, len(missions))
+    with atomic_paths(list(paths), remove=stale) as tmps:
+        write_missions_into(tmps, missions, paths)
+    return paths, stale
+
+
 def plan_files(
     request: PlanRequest, *, output: Path, report: Path | None = None, plot: Path | None = None
 ) -> PlanResult:
@@ -425,12 +462,7 @@ def plan_files(
     removed in the same step (`PlanResult.removed_paths`)."""
     if output.suffix.lower() not in (".plan", ".waypoints", ".txt"):
         raise PlanningError(f"{output}: mission file must end in .plan, .waypoints or .txt")
-    inputs = [
-        ("DEM (--dem)", request.dem),
-        ("targets file (--targets)", request.targets),
-        ("field file (--field)", request.field),
-        ("obstacles file (--obstacles)", request.obstacles),
-    ]
+    inputs = request_inputs(request)
     outputs: list[tuple[str, Path | None]] = [
         (f"mission {k}", path)
         for k, path in enumerate(mission_paths(output, max(1, request.drones)), start=1)
@@ -454,10 +486,7 @@ def plan_files(
     )
     finals = [*paths, *(p for p in (report, plot) if p is not None)]
     with atomic_paths(finals, remove=stale) as tmps:
-        for mission, path, tmp in zip(result.missions, paths, tmps, strict=False):
-            text, newline = mission_text(mission, path)
-            with tmp.open("w", encoding="utf-8", newline=newline) as fh:
-                fh.write(text)
+        write_missions_into(tmps, result.missions, paths)
         rest = iter(tmps[len(paths) :])
         if report is not None:
             next(rest).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")

@@ -15,13 +15,11 @@ import numpy as np
 
 from gcs.errors import GcsError
 from gcs.mission import Mission
-from gcs.mission_io import write_mission
 from gcs.planning import (
     PlanInputs,
     PlanRequest,
     PlanResult,
     load_inputs,
-    mission_paths,
     plan,
     plan_report,
 )
@@ -88,14 +86,15 @@ def plan_layers(planned: Planned) -> MapLayers:
 
 
 def save_missions(planned: Planned, path_text: str) -> tuple[Path, ...]:
-    """Write one mission file per drone (mission-K.plan when there are several)."""
+    """Write one mission file per drone (mission-K.plan when there are several), all or
+    nothing, never over an input (gcs.planning.save_missions)."""
     if not path_text:
         raise GcsError("mission file: give a path ending in .plan, .waypoints or .txt")
+    from gcs.planning import save_missions as save
+
     output = Path(path_text).expanduser()
-    if output.suffix.lower() not in (".plan", ".waypoints", ".txt"):
-        raise GcsError(f"{output}: mission file must end in .plan, .waypoints or .txt")
-    paths = mission_paths(output, len(planned.result.missions))
-    return tuple(write_mission(m, p) for m, p in zip(planned.result.missions, paths, strict=True))
+    paths, _removed = save(planned.result.missions, output, planned.request)
+    return paths
 
 
 def pick_mission(planned: Planned, drone_text: str) -> tuple[int, Mission]:

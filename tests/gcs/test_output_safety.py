@@ -143,3 +143,22 @@ def test_validation_report_and_figure_are_written_together(vineyard, tmp_path, m
     with pytest.raises(OutputFileError, match="No space left"):
         write_outputs(result, report=report, plots_dir=plots)
     assert {p: p.read_bytes() for p in written} == before  # the report was not replaced alone
+
+
+def test_saving_from_the_tui_is_as_safe_as_gcs_plan(vineyard, field, tmp_path) -> None:
+    from gcs.planning import PlanRequest, plan, save_missions
+    from planner.errors import OutputFileError
+
+    home = tuple(map(float, vineyard.home_arg.split(",")))
+    request = PlanRequest(dem=field["dem"], targets=field["targets"], home=home, drones=2)
+    missions = plan(request).missions
+    (tmp_path / "m-3.plan").write_text("from an earlier plan with three drones")
+    written, removed = save_missions(missions, tmp_path / "m.plan", request)
+    assert [p.name for p in written] == ["m-1.plan", "m-2.plan"]
+    assert [p.name for p in removed] == ["m-3.plan"] and not (tmp_path / "m-3.plan").exists()
+    wpl_dem = field["dem"].with_suffix(".txt")
+    os.link(field["dem"], wpl_dem)  # a mission path that is the DEM under another name
+    before = field["dem"].read_bytes()
+    with pytest.raises(OutputFileError, match="refusing to overwrite an input"):
+        save_missions(missions[:1], wpl_dem, request)
+    assert field["dem"].read_bytes() == before
