@@ -64,6 +64,8 @@ DENIED = int(mavlink.MAV_MISSION_DENIED)
 INVALID_SEQUENCE = int(mavlink.MAV_MISSION_INVALID_SEQUENCE)
 GENERIC_ERROR = int(mavlink.MAV_MISSION_ERROR)
 _STALE_ACKS = frozenset({GENERIC_ERROR, INVALID_SEQUENCE, int(CANCELLED)})
+#: stale error acknowledgements tolerated while one item is awaited (a third one is a refusal)
+_STALE_ACKS_PER_ITEM = 2
 MISSION_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 #: What each MAV_MISSION_RESULT means to a field operator.
@@ -421,6 +423,7 @@ class DownloadTransfer(_Transfer):
         self.count: int | None = None
         self.received: dict[int, MissionItem] = dict(known or {})
         self._seq = 0
+        self._stale_acks = 0
 
     @property
     def items(self) -> tuple[MissionItem, ...]:
@@ -482,6 +485,7 @@ class DownloadTransfer(_Transfer):
                 log.debug("ignoring item %d while waiting for %d", msg.seq, self._seq)
                 return []
             self.received[self._seq] = MissionItem.from_mavlink(msg)
+            self._stale_acks = 0
             return self._next(now_s)
         if kind == "MISSION_ACK" and int(msg.type) != ACCEPTED:
             result = int(msg.type)
@@ -491,6 +495,16 @@ class DownloadTransfer(_Transfer):
                 # MISSION_COUNT or DENIED; the retries bound the wait
                 log.debug("ignoring MISSION_ACK %d while waiting for MISSION_COUNT", result)
                 return []
+            if self._phase is _Phase.WAIT_ITEM and result in _STALE_ACKS:
+                # a late answer to an item of the upload just done (a duplicated datagram that
+                # arrived after the vehicle finished gets MISSION_ERROR): tolerated once per
+                # item asked for; a vehicle that answers our requests with it again is refusing
+                self._stale_acks += 1
+                if self._stale_acks <= _STALE_ACKS_PER_ITEM:
+                    log.debug(
+                        "ignoring MISSION_ACK %d while waiting for item %d", result, self._seq
+                    )
+                    return []
             self._finish(rejection_error(result, uploading=False))
         return []
 

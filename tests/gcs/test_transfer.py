@@ -241,7 +241,8 @@ def test_every_ack_error_is_a_typed_rejection(result: int) -> None:
     if result in (1, 13, 15):  # answers to an earlier upload: MISSION_REQUEST_LIST never gets them
         assert not down.done
         (req,) = down.on_message(from_vehicle("mission_count", 255, 190, 1, 0), 0.2)
-        down.on_message(from_vehicle("mission_ack", 255, 190, result, 0), 0.3)  # now it counts
+        for k in range(3):  # two may be late answers to the upload; the third is a refusal
+            down.on_message(from_vehicle("mission_ack", 255, 190, result, 0), 0.3 + 0.01 * k)
     assert isinstance(down.error, TransferRejectedError) and down.error.result == result
 
 
@@ -469,3 +470,19 @@ def test_error_after_the_last_item_is_unconfirmed_not_rejected() -> None:
     early.on_message(from_vehicle("mission_request", 255, 190, 0, 0), 0.1)
     early.on_message(from_vehicle("mission_ack", 255, 190, mavlink.MAV_MISSION_ERROR, 0), 0.2)
     assert isinstance(early.error, TransferRejectedError)  # mid-upload: a real rejection
+
+
+def test_a_late_error_ack_from_the_upload_does_not_fail_the_verification_download() -> None:
+    """A duplicated item that reached ArduPilot after the upload ended gets MISSION_ERROR; it
+    can arrive in the middle of the verification download and must not end it."""
+    down = DownloadTransfer(CONFIG, mav=GCS)
+    down.start(0.0)
+    (req,) = down.on_message(from_vehicle("mission_count", 255, 190, 2, 0), 0.0)
+    assert req.seq == 0
+    assert down.on_message(from_vehicle("mission_ack", 255, 190, 1, 0), 0.01) == []
+    item = items(2)[0].to_mavlink(VEHICLE, seq=0, target_system=255, target_component=190)
+    (req,) = down.on_message(wire(item, VEHICLE), 0.02)
+    assert req.seq == 1 and not down.done
+    for k in range(3):  # but a vehicle that keeps answering with errors is refusing
+        down.on_message(from_vehicle("mission_ack", 255, 190, 1, 0), 0.03 + k * 0.01)
+    assert down.done and isinstance(down.error, TransferRejectedError)
