@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gcs.errors import MissionFileError
-from gcs.mission import MavCmd, MavFrame, Mission, MissionItem, spray_items
+from gcs.mission import NEEDS_POSITION, MavCmd, MavFrame, Mission, MissionItem, spray_items
 from gcs.mission_io import (
     plan_to_json,
     read_mission,
@@ -285,9 +285,9 @@ _items = st.lists(
         lon_deg=st.one_of(st.just(math.nan), st.floats(-180, 180)),
         alt_m=_val,
         autocontinue=st.booleans(),
-    ),
+    ).filter(lambda item: item.has_position or item.command not in NEEDS_POSITION),
     max_size=25,
-)
+)  # a waypoint without a position is refused by Mission (it would fly to 0,0)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
