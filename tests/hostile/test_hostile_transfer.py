@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from hypothesis import given, settings
@@ -14,6 +15,8 @@ from gcs.mission import MissionItem
 from gcs.transfer import ClearTransfer, DownloadTransfer, TransferConfig, UploadTransfer
 
 GCS = mavlink.MAVLink(None, 255, 190)
+#: HOSTILE_EXAMPLES=5000 for a longer search than the default suite's
+_EXAMPLES = int(os.environ.get("HOSTILE_EXAMPLES", "300"))
 U16 = st.integers(min_value=0, max_value=65535)
 U8 = st.integers(min_value=0, max_value=255)
 MISSION_TYPE = st.sampled_from([0, 0, 0, 1, 2, 255])
@@ -85,7 +88,7 @@ def _check(transfer: Any, ended_s: float, budget_s: float) -> None:
 CONFIG = TransferConfig(target_system=1, target_component=1)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=_EXAMPLES, deadline=None)
 @given(n=st.integers(min_value=1, max_value=40), steps=script)
 def test_an_upload_ends_within_its_deadline_whatever_the_vehicle_does(n, steps) -> None:
     items = [MissionItem.waypoint(45.0 + k * 1e-5, 7.6, 10.0) for k in range(n)]
@@ -94,7 +97,7 @@ def test_an_upload_ends_within_its_deadline_whatever_the_vehicle_does(n, steps) 
     _check(up, _drive(up, steps, budget), budget)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=_EXAMPLES, deadline=None)
 @given(steps=script)
 def test_a_download_ends_within_its_deadline_whatever_the_vehicle_does(steps) -> None:
     down = DownloadTransfer(CONFIG, mav=GCS)
@@ -105,7 +108,7 @@ def test_a_download_ends_within_its_deadline_whatever_the_vehicle_does(steps) ->
         assert len(down.items) == (down.count or 0)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=_EXAMPLES // 3, deadline=None)
 @given(steps=script)
 def test_a_clear_ends_whatever_the_vehicle_does(steps) -> None:
     clear = ClearTransfer(CONFIG, mav=GCS)
