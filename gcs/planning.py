@@ -10,6 +10,7 @@ import dataclasses
 import glob
 import json
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -318,9 +319,10 @@ def _check_tank(targets: Targets, tank_l: float | None) -> None:
         )
 
 
-def plan(request: PlanRequest) -> PlanResult:
+def plan(request: PlanRequest, *, on_compute: Callable[[], None] | None = None) -> PlanResult:
     """Plan without writing anything; every sortie is checked against the airframe's battery
-    with the simulator's energy model (gcs.energy_budget)."""
+    with the simulator's energy model (gcs.energy_budget). `on_compute` is called once the
+    inputs are read and checked, just before the (compiled) planning starts."""
     from gcs.energy_budget import airframe_for, fit_battery
 
     airframe = airframe_for(request.airframe, request.battery_wh)
@@ -337,6 +339,8 @@ def plan(request: PlanRequest) -> PlanResult:
         from planner.coverage_plan import plan_coverage
 
         field = inputs.field_enu
+        if on_compute is not None:
+            on_compute()
         route, energy, times = fit_battery(
             lambda _limit: plan_coverage(
                 inputs.terrain,
@@ -365,6 +369,8 @@ def plan(request: PlanRequest) -> PlanResult:
     targets = inputs.targets
     assert targets is not None
     _check_tank(targets, loaded)
+    if on_compute is not None:
+        on_compute()
     route, energy, times = fit_battery(
         lambda limit: plan_route(
             inputs.terrain,
@@ -455,7 +461,12 @@ def save_missions(
 
 
 def plan_files(
-    request: PlanRequest, *, output: Path, report: Path | None = None, plot: Path | None = None
+    request: PlanRequest,
+    *,
+    output: Path,
+    report: Path | None = None,
+    plot: Path | None = None,
+    on_compute: Callable[[], None] | None = None,
 ) -> PlanResult:
     """Plan and write the mission file(s) (mission-K.plan per drone when K > 1), the report and
     the route figure, all or nothing: numbered missions of an earlier plan with more drones are
@@ -472,7 +483,7 @@ def plan_files(
     for _, path in outputs:
         if path is not None:
             check_output(path)
-    result = plan(request)
+    result = plan(request, on_compute=on_compute)
     paths = mission_paths(output, len(result.missions))
     stale = stale_missions(output, len(result.missions))
     data = plan_report(

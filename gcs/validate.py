@@ -144,6 +144,7 @@ def validate_mission(
 
     `obstacles` (planner Obstacles, or `obstacles_path` GeoJSON) are voxelised to measure the
     clearance and to let the 6-DoF model detect collisions. `progress(stage, value)` reports
+    "compile" (0.0: the flight model compiles now if it is not cached),
     "upload" (fraction) and "flight" (simulated seconds). The figure goes to
     `plots_dir`/`plot_name`; that path is checked before the flight. An empty mission or a
     speed-up that is not a positive number raises GcsError before anything starts.
@@ -186,6 +187,8 @@ def validate_mission(
     port = _free_udp_port()
     sitl = Sitl(autopilot, f"udpin:127.0.0.1:{port}", speedup=speedup)
     recorder = Recorder(terrain)
+    if progress is not None:
+        progress("compile", 0.0)  # the flight model compiles now on a machine's first run
     sitl.warm_up()  # compile the flight model (numba) before the clock starts
     wall0 = time.perf_counter()
     exit_status = "timeout"

@@ -49,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs.commands._first_run import notice_if_compiling
     from gcs.planning import PlanRequest, plan_files, print_summary
     from gcs.plots import plot_route
     from planner.errors import CapacityError
@@ -75,7 +76,11 @@ def run(args: argparse.Namespace) -> int:
         tank_l=args.tank,
         drones=args.drones,
     )
-    result = plan_files(request, output=out / "mission.plan", report=out / "plan.json")
+    validating = not args.no_validate and importlib.util.find_spec("gcs.validate") is not None
+    result = plan_files(
+        request, output=out / "mission.plan", report=out / "plan.json",
+        on_compute=lambda: notice_if_compiling("planner", *(("sim",) if validating else ())),
+    )  # fmt: skip
     print_summary(result, sys.stdout)
     png = plot_route(
         result.route,

@@ -203,10 +203,12 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs.commands._first_run import notice_if_compiling
     from gcs.planning import plan_files, print_summary
 
     result = plan_files(
-        request_from_args(args), output=args.output, report=args.report, plot=args.plot
-    )
+        request_from_args(args), output=args.output, report=args.report, plot=args.plot,
+        on_compute=lambda: notice_if_compiling("planner"),
+    )  # fmt: skip
     print_summary(result, sys.stdout)
     return 0

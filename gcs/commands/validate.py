@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.commands._args import non_negative_float, parse_wind, positive_float
+from gcs.commands._first_run import notice_if_compiling
 from gcs.errors import MissionFileError
 from gcs.mission_io import read_mission
 from gcs.outputs import check_distinct_outputs, check_output_file, check_output_folder
@@ -69,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     result = validate_mission(
         mission, dem_path=args.dem, obstacles_path=args.obstacles,
         wind=parse_wind(args.wind) if args.wind else None, speedup=args.speedup,
-        model=args.model, limits=limits,
+        model=args.model, limits=limits, progress=_compile_notice,
     )  # fmt: skip
     write_outputs(result, report=args.report, plots_dir=args.plots)
     r = result.report
@@ -84,3 +85,8 @@ def run(args: argparse.Namespace) -> int:
     for problem in result.problems:
         print(f"  - {problem}", file=sys.stderr)
     return 0 if result.passed else 1
+
+
+def _compile_notice(stage: str, _value: float) -> None:
+    if stage == "compile":
+        notice_if_compiling("sim")
