@@ -201,6 +201,8 @@ def _bilinear_pixels(data: FloatArray, col: FloatArray, row: FloatArray) -> Floa
 PLAUSIBLE_HEIGHT_M = (-500.0, 9000.0)
 #: the most DEM cells one read may hold (float64: 8 bytes each, a few copies while cleaning)
 MAX_READ_CELLS = 60_000_000
+#: windows up to this many cells (32 MB each) are cached, so a DEM read twice costs no I/O
+_CACHED_WINDOW_CELLS = 4_000_000
 _WINDOW_PAD_PX = 16  # around what is needed, so that small holes at its edge are filled alike
 
 
@@ -307,11 +309,12 @@ def _read_window(info: _RasterInfo, window: tuple[int, int, int, int]) -> _Raste
             f"({cells * 8 * 3 / 2**30:.1f} GiB to read): crop the DEM to the field or use a "
             "coarser one",
         )
-    return _read_window_cached(info, window)
+    if cells <= _CACHED_WINDOW_CELLS:
+        return _read_window_cached(info, window)
+    return _load_window(info, window)  # large reads are not kept: the cache stays small
 
 
-@lru_cache(maxsize=8)
-def _read_window_cached(info: _RasterInfo, window: tuple[int, int, int, int]) -> _Raster:
+def _load_window(info: _RasterInfo, window: tuple[int, int, int, int]) -> _Raster:
     import rasterio
     from rasterio.errors import RasterioError
     from rasterio.windows import Window
@@ -337,6 +340,9 @@ def _read_window_cached(info: _RasterInfo, window: tuple[int, int, int, int]) ->
     values = _fill_small_holes(values, info.max_fill_cells)
     values.setflags(write=False)
     return _Raster(values=values, transform=info.transform, crs=info.crs, col0=col0, row0=row0)
+
+
+_read_window_cached = lru_cache(maxsize=8)(_load_window)
 
 
 def _read_raster(path: Path, z_unit: str, max_fill_cells: int) -> _Raster:
