@@ -111,7 +111,7 @@ class Timing:
     retries: int = 5
     attempts: int = 3  # whole transfers tried when one times out (downloads resume)
     deadline_base_s: float = 10.0  # overall deadline of one transfer: base + per item, capped
-    deadline_per_item_s: float = 1.0  # ArduPilot re-requests a lost item after 1 s
+    deadline_per_item_s: float = 1.5  # ArduPilot re-requests a lost item after 1 s
     deadline_max_s: float = 600.0
 
     def __post_init__(self) -> None:

@@ -10,7 +10,7 @@ Timing follows the protocol and MAVSDK's client: a 1500 ms timeout waiting for M
 the first request / MISSION_ACK, a 250 ms timeout per item during download, and 5 retries in a
 row without progress before TransferTimeoutError. On top of that every transfer has an overall
 deadline that grows with the item count (`deadline_base_s` + `deadline_per_item_s` per item,
-10 s + 1 s by default, never more than `deadline_max_s`, 600 s), checked in `on_tick`: a vehicle
+10 s + 1.5 s by default, never more than `deadline_max_s`, 600 s), checked in `on_tick`: a vehicle
 that re-requests forever, or claims 65535 items and drips them, ends in TransferTimeoutError.
 
 On upload the vehicle drives the item exchange; every MISSION_REQUEST_INT or legacy
@@ -135,7 +135,7 @@ class TransferConfig:
     retries: int = 5
     mission_int: bool = True  # answer legacy MISSION_REQUEST with MISSION_ITEM_INT; download INT
     deadline_base_s: float = 10.0
-    deadline_per_item_s: float = 1.0
+    deadline_per_item_s: float = 1.5
     deadline_max_s: float = 600.0
 
     def budget_s(self, items: int) -> float:

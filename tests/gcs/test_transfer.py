@@ -416,7 +416,7 @@ def test_a_vehicle_that_rerequests_forever_hits_the_overall_deadline() -> None:
     up = UploadTransfer(items(4), config, mav=GCS)
     up.start(0.0)
     budget = config.budget_s(4)
-    assert budget == pytest.approx(14.0)  # 10 s + 1 s per item
+    assert budget == pytest.approx(16.0)  # 10 s + 1.5 s per item
     t = 0.0
     while not up.done:
         t += 0.1
@@ -424,7 +424,7 @@ def test_a_vehicle_that_rerequests_forever_hits_the_overall_deadline() -> None:
         out = up.on_tick(t)
     assert t == pytest.approx(budget, abs=0.11)
     assert isinstance(up.error, TransferTimeoutError)
-    assert "did not finish within 14 s" in str(up.error)
+    assert "did not finish within 16 s" in str(up.error)
     assert [m.get_type() for m in out] == ["MISSION_ACK"]  # the vehicle is told: cancelled
     assert out[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
 
