@@ -319,7 +319,7 @@ def write_outputs(
         return []
     with atomic_paths(finals) as tmps:
         if report:
-            tmps[0].write_text(json.dumps(result.report, indent=2, allow_nan=False) + "\n")
+            tmps[0].write_text(_report_json(result.report))
         if plots_dir is not None:
             from gcs.validate_plots import write_validation_plots
 
@@ -333,8 +333,12 @@ def write_report(report: dict[str, Any], path: str | Path) -> Path:
     """Write the report as JSON, atomically."""
     out = Path(path)
     with atomic_path(out) as tmp:
-        tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+        tmp.write_text(_report_json(report))
     return out
+
+
+def _report_json(report: dict[str, Any]) -> str:
+    return json.dumps(report, indent=2, allow_nan=False) + "\n"
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -345,12 +345,6 @@ def _load_window(info: _RasterInfo, window: tuple[int, int, int, int]) -> _Raste
 _read_window_cached = lru_cache(maxsize=8)(_load_window)
 
 
-def _read_raster(path: Path, z_unit: str, max_fill_cells: int) -> _Raster:
-    """The whole DEM (within the memory budget)."""
-    info = _raster_info(path, z_unit, max_fill_cells)
-    return _read_window(info, (0, 0, info.width, info.height))
-
-
 def _read_around(info: _RasterInfo, lon: FloatArray, lat: FloatArray) -> _Raster | None:
     window = _pixel_window(info, lon, lat)
     return None if window is None else _read_window(info, window)
