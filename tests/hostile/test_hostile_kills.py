@@ -41,7 +41,7 @@ def test_a_plan_killed_at_any_moment_is_all_old_or_all_new(vineyard, tmp_path: P
     assert again.returncode == 0, again.stderr
     before = _snapshot(tmp_path)
     rng = random.Random(7)
-    outcomes = set()
+    interrupted = 0
     for trial in range(8):
         # mostly late in the run, where the files are written and renamed
         delay = duration_s * (0.5 + 0.6 * rng.random())
@@ -57,10 +57,10 @@ def test_a_plan_killed_at_any_moment_is_all_old_or_all_new(vineyard, tmp_path: P
         assert changed in (set(), set(OUTPUTS)), (trial, delay, changed, err[-300:])
         if proc.returncode != 0:
             assert err.decode().strip().count("\n") == 0, err  # one line: interrupted/stopped
-        outcomes.add("new" if changed else "old")
+        interrupted += proc.returncode != 0
         if changed:  # the new plan is now the earlier one of the next trial
             before = after
-    assert outcomes  # at least one trial ran; which outcome depends on the machine's speed
+    assert interrupted >= 3  # most signals landed mid-run: the invariant was really exercised
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="POSIX signals")
