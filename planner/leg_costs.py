@@ -29,7 +29,7 @@ from planner.errors import PathError
 from planner.geo import FloatArray
 from planner.los import axis_start, segment_free, segments_free_pairs
 from planner.paths import attach_ends, drop_collinear, polyline_length, string_pull
-from planner.search import search
+from planner.search import search, search_window
 from planner.search_kernels import Workspace
 from planner.voxels import VoxelGrid
 
@@ -222,6 +222,71 @@ def _plane_candidate(
     return drop_collinear(out)
 
 
+@dataclass(frozen=True, slots=True)
+class BlockedLeg:
+    """The exact path of a pair that does not see each other (None when there is none).
+    by_plane: taken over the vertical plane without searching."""
+
+    path: FloatArray | None
+    searched: int
+    expansions: int
+    by_plane: bool
+    status: str
+
+    @property
+    def length_m(self) -> float:
+        return math.inf if self.path is None else polyline_length(self.path)
+
+
+def blocked_leg(
+    grid: VoxelGrid,
+    floor_k: npt.NDArray[np.int64],
+    a: FloatArray,
+    b: FloatArray,
+    a_idx: npt.NDArray[np.int64],
+    b_idx: npt.NDArray[np.int64],
+    *,
+    method: str,
+    plane_tolerance: float,
+    workspace: Workspace | None,
+    precheck: bool,
+    may_search: bool = True,
+    **options: Any,
+) -> BlockedLeg | None:
+    """The path from a to b (ENU; voxels a_idx, b_idx), which do not see each other: the
+    vertical-plane path when it is within plane_tolerance of straight, else the shorter of it
+    and the searched path (string-pulled, exact ends). workspace None searches a window of the
+    grid around the pair (planner.search_window), for grids too big for a whole workspace.
+    may_search=False: None where a search would be needed."""
+    plane = _plane_candidate(grid, floor_k, a, b)
+    straight = float(np.linalg.norm(b - a))
+    if plane is not None and polyline_length(plane) <= (1 + plane_tolerance) * straight:
+        return BlockedLeg(plane, 0, 0, True, "plane")
+    if (a_idx == b_idx).all():
+        return BlockedLeg(np.array([a, b]), 0, 0, False, "same voxel")
+    if not may_search:
+        return None
+    if workspace is None:
+        res = search_window(grid.occupied, a_idx, b_idx, method=method, **options)
+    else:
+        res = search(
+            grid.occupied,
+            a_idx,
+            b_idx,
+            method=method,
+            workspace=workspace,
+            precheck=precheck,
+            **options,
+        )
+    if res.path is None:
+        return BlockedLeg(plane, 1, res.expansions, False, res.status)
+    centres = grid.centre_of(res.path)
+    found = drop_collinear(string_pull(grid, attach_ends(grid, centres, a, b)))
+    if plane is not None and polyline_length(plane) <= polyline_length(found):
+        return BlockedLeg(plane, 1, res.expansions, False, "plane")
+    return BlockedLeg(found, 1, res.expansions, False, res.status)
+
+
 def leg_cost_matrix(
     grid: VoxelGrid,
     points_enu: npt.ArrayLike,
@@ -283,42 +348,27 @@ def leg_cost_matrix(
             paths[key] = None
             continue
         assert floor_k is not None and ws is not None
-        plane = _plane_candidate(grid, floor_k, pts[i], pts[j])
-        straight = float(np.linalg.norm(pts[j] - pts[i]))
-        if plane is not None and polyline_length(plane) <= (1 + plane_tolerance) * straight:
-            path = plane
-            planes += 1
-        elif (idx[i] == idx[j]).all():
-            path = np.array([pts[i], pts[j]])
-        else:
-            res = search(
-                grid.occupied,
-                idx[i],
-                idx[j],
-                method=method,
-                workspace=ws,
-                precheck=comp is None,
-                **options,
-            )
-            searches += 1
-            expansions += res.expansions
-            if res.path is None and plane is None:
-                log.info(
-                    "no path between %s and %s (%s)", labels[key[0]], labels[key[1]], res.status
-                )
-                lengths[i, j] = lengths[j, i] = math.inf
-                paths[key] = None
-                continue
-            path = plane if plane is not None else pts[[i, j]]
-            if res.path is not None:
-                centres = grid.centre_of(res.path)
-                found = drop_collinear(
-                    string_pull(grid, attach_ends(grid, centres, pts[i], pts[j]))
-                )
-                if plane is None or polyline_length(found) < polyline_length(plane):
-                    path = found
-        paths[key] = path
-        lengths[i, j] = lengths[j, i] = polyline_length(path)
+        leg = blocked_leg(
+            grid,
+            floor_k,
+            pts[i],
+            pts[j],
+            idx[i],
+            idx[j],
+            method=method,
+            plane_tolerance=plane_tolerance,
+            workspace=ws,
+            precheck=comp is None,
+            **options,
+        )
+        assert leg is not None  # it searches
+        searches += leg.searched
+        expansions += leg.expansions
+        planes += leg.by_plane
+        if leg.path is None:
+            log.info("no path between %s and %s (%s)", labels[key[0]], labels[key[1]], leg.status)
+        paths[key] = leg.path
+        lengths[i, j] = lengths[j, i] = leg.length_m
     log.info(
         "cost matrix %d x %d: %d direct pairs, %d over the vertical plane, %d searches "
         "(%d expansions) in %.2f s (voxel %.2f m)",

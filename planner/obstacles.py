@@ -8,6 +8,7 @@ walls default to typical heights; a building needs its height.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from dataclasses import dataclass
@@ -101,6 +102,30 @@ class Obstacle:
         d = _polyline_distance(p, ring)
         return np.where(_inside_polygon(p, self.polygon_enu), 0.0, d)
 
+    def nearest(self, xy: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(the footprint point nearest to each xy (..., 2), the distance (m) to it); a point
+        inside the footprint is its own nearest point, at distance 0."""
+        p = np.asarray(xy, dtype=np.float64)
+        if self.point_enu is not None:
+            centre = np.broadcast_to(np.asarray(self.point_enu, dtype=np.float64), p.shape)
+            reach = self.radius_m
+        elif self.line_enu is not None:
+            centre = _polyline_nearest(p, self.line_enu)
+            reach = self.width_m / 2.0
+        else:
+            assert self.polygon_enu is not None
+            ring = np.vstack([self.polygon_enu, self.polygon_enu[:1]])
+            edge = _polyline_nearest(p, ring)
+            inside = _inside_polygon(p, self.polygon_enu)
+            gap = np.hypot(p[..., 0] - edge[..., 0], p[..., 1] - edge[..., 1])
+            return np.where(inside[..., None], p, edge), np.where(inside, 0.0, gap)
+        off = p - centre
+        dist_c = np.hypot(off[..., 0], off[..., 1])
+        out = dist_c > reach
+        scale = np.where(out, reach / np.where(out, dist_c, 1.0), 1.0)
+        nearest = np.where(out[..., None], centre + off * scale[..., None], p)
+        return nearest, np.where(out, dist_c - reach, 0.0)
+
     def footprint_mask(
         self, x_m: npt.ArrayLike, y_m: npt.ArrayLike, pad_m: float = 0.0
     ) -> npt.NDArray[np.bool_]:
@@ -131,6 +156,25 @@ def _polyline_distance(p: FloatArray, line: FloatArray) -> FloatArray:
         d = np.hypot(p[..., 0] - (ax + t * dx), p[..., 1] - (ay + t * dy))
         best = np.minimum(best, d)
     return best
+
+
+def _polyline_nearest(p: FloatArray, line: FloatArray) -> FloatArray:
+    """(..., 2) the point of the polyline line (k, 2) nearest to each p (..., 2)."""
+    best = np.full(p.shape[:-1], np.inf)
+    out = np.empty_like(p)
+    for (ax, ay), (bx, by) in itertools.pairwise(line):
+        dx, dy = bx - ax, by - ay
+        seg2 = dx * dx + dy * dy
+        t = ((p[..., 0] - ax) * dx + (p[..., 1] - ay) * dy) / seg2 if seg2 > 0 else 0.0
+        t = np.clip(t, 0.0, 1.0)
+        qx = ax + t * dx
+        qy = ay + t * dy
+        d = np.hypot(p[..., 0] - qx, p[..., 1] - qy)
+        closer = d < best
+        best = np.where(closer, d, best)
+        out[..., 0] = np.where(closer, qx, out[..., 0])
+        out[..., 1] = np.where(closer, qy, out[..., 1])
+    return out
 
 
 def _inside_polygon(p: FloatArray, ring: FloatArray) -> npt.NDArray[np.bool_]:

@@ -148,7 +148,7 @@ def _ring(clearance_h_m: float) -> tuple[FloatArray, FloatArray]:
     return o, np.hypot(o[:, 0], o[:, 1])
 
 
-class _Probe:
+class ClearanceProbe:
     """Vertical margin of segments above the clearance the terrain and obstacles demand."""
 
     def __init__(
@@ -171,6 +171,24 @@ class _Probe:
             else np.full(radii.shape, clearance_v_m)
         )
         self.roofs: dict[int, float] = {}
+        self.boxes = np.array([item.bbox() for item in self.items], dtype=np.float64).reshape(-1, 4)
+
+    def same_as(
+        self,
+        terrain: Terrain,
+        obstacles: Obstacles | None,
+        clearance_h_m: float,
+        clearance_v_m: float,
+        step_m: float | None,
+    ) -> bool:
+        items = obstacles.items if obstacles is not None else ()
+        step = step_m if step_m is not None else min(0.25, terrain.cell_m / 2)
+        return (
+            terrain is self.terrain
+            and len(items) == len(self.items)
+            and all(a is b for a, b in zip(items, self.items, strict=True))
+            and (clearance_h_m, clearance_v_m, step) == (self.ch, self.cv, self.step)
+        )
 
     def segment(self, a: FloatArray, b: FloatArray) -> tuple[float, FloatArray]:
         """(smallest margin (m), the sample (3,) where it occurs) along the segment a-b."""
@@ -186,19 +204,37 @@ class _Probe:
         r = self.ch
         lo = np.minimum(a[:2], b[:2]) - r
         hi = np.maximum(a[:2], b[:2]) + r
-        for item in self.items:
-            x0, y0, x1, y1 = item.bbox()
-            if x0 > hi[0] or x1 < lo[0] or y0 > hi[1] or y1 < lo[1]:
-                continue
-            d = item.distance_to(q[:, :2])
+        bx = self.boxes
+        touching = np.nonzero(
+            (bx[:, 0] <= hi[0]) & (bx[:, 2] >= lo[0]) & (bx[:, 1] <= hi[1]) & (bx[:, 3] >= lo[1])
+        )[0]
+        for k in touching:
+            item = self.items[int(k)]
+            nearest, d = item.nearest(q[:, :2])
             near = d < r if r > 0 else d <= 0.0
             if not near.any():
                 continue
+            d = d[near]
             frac = np.sqrt(np.clip(1.0 - (d / r) ** 2, 0.0, 1.0)) if r > 0 else np.ones_like(d)
-            top = _obstacle_top(item, self.terrain, q[:, :2], d, self.roofs)
-            margin = np.minimum(margin, np.where(near, q[:, 2] - top - self.cv * frac, np.inf))
-        k = int(np.argmin(margin))
-        return float(margin[k]), q[k]
+            top = _obstacle_top(item, self.terrain, q[near, :2], nearest[near], self.roofs)
+            margin[near] = np.minimum(margin[near], q[near, 2] - top - self.cv * frac)
+        worst = int(np.argmin(margin))
+        return float(margin[worst]), q[worst]
+
+
+def _probe(
+    terrain: Terrain,
+    obstacles: Obstacles | None,
+    clearance_h_m: float,
+    clearance_v_m: float,
+    step_m: float | None,
+    reuse: ClearanceProbe | None,
+) -> ClearanceProbe:
+    if reuse is not None and reuse.same_as(
+        terrain, obstacles, clearance_h_m, clearance_v_m, step_m
+    ):
+        return reuse
+    return ClearanceProbe(terrain, obstacles, clearance_h_m, clearance_v_m, step_m)
 
 
 def check_clearance(
@@ -210,6 +246,7 @@ def check_clearance(
     clearance_v_m: float,
     step_m: float | None = None,
     tol_m: float = 1e-3,
+    reuse: ClearanceProbe | None = None,
 ) -> float:
     """Check every segment of a polyline against the terrain and obstacle footprints.
 
@@ -222,7 +259,7 @@ def check_clearance(
     required clearance (m); raises PathError when a segment is more than tol_m too close.
     """
     p = np.asarray(points_enu, dtype=np.float64)
-    probe = _Probe(terrain, obstacles, clearance_h_m, clearance_v_m, step_m)
+    probe = _probe(terrain, obstacles, clearance_h_m, clearance_v_m, step_m, reuse)
     worst = math.inf
     for s, (a, b) in enumerate(itertools.pairwise(p)):
         low, at = probe.segment(a, b)
@@ -245,6 +282,7 @@ def lift_to_clearance(
     step_m: float | None = None,
     spare_m: float = 0.05,
     max_inserts: int = 64,
+    reuse: ClearanceProbe | None = None,
 ) -> FloatArray:
     """Insert lifted points where a segment dips into the clearance (k, 3) -> (k', 3).
 
@@ -253,8 +291,15 @@ def lift_to_clearance(
     closer to anything; the end points are never moved. Segments that pass are kept as they
     are. Stops after max_inserts insertions (check_clearance then reports what is left).
     """
-    p = [np.asarray(x, dtype=np.float64) for x in np.asarray(points_enu, dtype=np.float64)]
-    probe = _Probe(terrain, obstacles, clearance_h_m, clearance_v_m, step_m)
+    probe = _probe(terrain, obstacles, clearance_h_m, clearance_v_m, step_m, reuse)
+    return _lift(np.asarray(points_enu, dtype=np.float64), probe, spare_m, max_inserts)[0]
+
+
+def _lift(
+    points_enu: FloatArray, probe: ClearanceProbe, spare_m: float, max_inserts: int
+) -> tuple[FloatArray, bool]:
+    """lift_to_clearance with its probe; also says whether every segment passed."""
+    p = [np.asarray(x, dtype=np.float64) for x in points_enu]
     inserts = 0
     i = 0
     while i < len(p) - 1 and inserts < max_inserts:
@@ -266,13 +311,13 @@ def lift_to_clearance(
         lifted[2] += -low + spare_m
         p.insert(i + 1, lifted)
         inserts += 1
-    return np.array(p)
+    return np.array(p), i >= len(p) - 1
 
 
 def _obstacle_top(
-    item: Obstacle, terrain: Terrain, xy: FloatArray, dist: FloatArray, roofs: dict[int, float]
+    item: Obstacle, terrain: Terrain, xy: FloatArray, nearest: FloatArray, roofs: dict[int, float]
 ) -> FloatArray:
-    """(n,) top (ENU up) of an obstacle at its footprint point nearest to each xy (n, 2)."""
+    """(n,) top (ENU up) of an obstacle at its footprint point nearest (n, 2) to each xy."""
     if item.flat_roof:
         key = id(item)
         if key not in roofs:
@@ -287,14 +332,6 @@ def _obstacle_top(
                 float(np.nanmax(under)) if under.size else float(np.nanmax(terrain.height_at(xy)))
             )
         return np.full(len(xy), roofs[key] + item.height_m)
-    # Nearest footprint point: step back along the gradient of the distance field.
-    ex = np.array([1e-4, 0.0])
-    ey = np.array([0.0, 1e-4])
-    gx = (item.distance_to(xy + ex) - item.distance_to(xy - ex)) / 2e-4
-    gy = (item.distance_to(xy + ey) - item.distance_to(xy - ey)) / 2e-4
-    norm = np.hypot(gx, gy)
-    scale = np.where(norm > 0, dist / np.where(norm > 0, norm, 1.0), 0.0)
-    nearest = xy - np.stack([gx, gy], axis=-1) * scale[:, None]
     ground = terrain.height_at(nearest)
     ground = np.where(np.isnan(ground), terrain.height_at(xy), ground)
     return ground + item.height_m
@@ -390,6 +427,7 @@ def flyable_path(
     clearance_h_m: float | None = None,
     clearance_v_m: float | None = None,
     max_segment_m: float = DEFAULT_MAX_SEGMENT_M,
+    reuse: ClearanceProbe | None = None,
 ) -> FloatArray:
     """A planned ENU polyline (k, 3) -> the waypoints to fly (k', 3): collinear points dropped,
     points lifted where a segment dips into the clearance of the real terrain (the grid is
@@ -397,6 +435,8 @@ def flyable_path(
     terrain and obstacles.
 
     Clearances default to clearance_m, else to the grid's; PathError when a segment is unsafe.
+    reuse: a ClearanceProbe of the same terrain, obstacles and clearances, kept across the legs
+    of a route (it caches the obstacles' boxes and roofs).
     """
     ch = clearance_h_m if clearance_h_m is not None else clearance_m
     cv = clearance_v_m if clearance_v_m is not None else clearance_m
@@ -408,7 +448,10 @@ def flyable_path(
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2:
         raise PathError(f"a path needs (k >= 2, 3) ENU points, got shape {p.shape}")
     pts = drop_collinear(p)
-    pts = lift_to_clearance(pts, terrain, obstacles, clearance_h_m=ch, clearance_v_m=cv)
+    probe = _probe(terrain, obstacles, ch, cv, None, reuse)
+    pts, passed = _lift(pts, probe, 0.05, 64)
+    if not passed:  # out of insertions: say where it is still too close
+        check_clearance(pts, terrain, obstacles, clearance_h_m=ch, clearance_v_m=cv, reuse=probe)
+    # every segment passed; dropping collinear points and splitting keep the same lines
     pts = split_long_segments(drop_collinear(pts), max_segment_m)
-    check_clearance(pts, terrain, obstacles, clearance_h_m=ch, clearance_v_m=cv)
     return pts

@@ -10,6 +10,7 @@ flyable waypoints checked against the terrain itself.
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -19,10 +20,11 @@ import numpy.typing as npt
 
 from planner.errors import CapacityError, PathError, PlanningError, UnreachableTargetError
 from planner.geo import FloatArray, GeoOrigin
-from planner.leg_costs import leg_cost_matrix
+from planner.leg_costs import LegCosts, leg_cost_matrix
+from planner.leg_lazy import LazyLegCosts, solve_exactly
 from planner.obstacles import Obstacles
-from planner.paths import flyable_path, polyline_length
-from planner.sorties import SortieProblem, solve_sorties
+from planner.paths import ClearanceProbe, flyable_path, polyline_length
+from planner.sorties import SortiePlan, SortieProblem, solve_sorties
 from planner.targets import Targets
 from planner.terrain import Terrain
 from planner.voxels import CEILING_AGL_M, VoxelGrid, voxelize
@@ -30,10 +32,12 @@ from planner.voxels import CEILING_AGL_M, VoxelGrid, voxelize
 CLIMB_RATE_M_S = 1.5
 MAX_SPEED_M_S = 20.0  # ArduCopter's WPNAV_SPEED range ends at 2000 cm/s
 #: the all-pairs leg cost matrix and its paths take ~1.3 kB per pair (1000 targets: 1.25 GB)
-MAX_TARGETS = 2000
+MAX_TARGETS = 20000
 _BYTES_PER_PAIR = 1300
 DETOUR_FRACTION = 1e-3  # a leg counts as detoured when it is 0.1 % longer than straight
 _GRID_MARGIN_M = 12.0
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -56,6 +60,7 @@ class RouteOptions:
     time_limit_s: float | None = None
     max_segment_m: float = 15.0
     search: str = "theta"
+    leg_costs: str = "lazy"  # "full": every pair searched (the reference for small fields)
 
     def __post_init__(self) -> None:
         checks = {
@@ -87,6 +92,8 @@ class RouteOptions:
             )
         if self.drones < 1:
             raise CapacityError(f"number of drones must be at least 1, got {self.drones}")
+        if self.leg_costs not in ("lazy", "full"):
+            raise PlanningError(f"unknown leg costs {self.leg_costs!r} (use lazy or full)")
         if self.solver not in ("auto", "ga", "nn"):
             raise PlanningError(f"unknown solver {self.solver!r} (use auto, ga or nn)")
         if self.tank_l is not None and not self.tank_l > 0:
@@ -175,6 +182,15 @@ class Route:
         return tuple(s for s in self.sorties if s.drone == drone)
 
 
+def _plan_legs(plan: SortiePlan, n_depots: int) -> npt.NDArray[np.int64]:
+    """(m, 2) node pairs of every leg the sortie plan flies (depots first, then targets)."""
+    pairs: list[tuple[int, int]] = []
+    for sortie in plan.sorties:
+        stops = [sortie.start_depot, *(n_depots + t for t in sortie.targets), sortie.end_depot]
+        pairs.extend(itertools.pairwise(stops))
+    return np.array(pairs, dtype=np.int64).reshape(-1, 2)
+
+
 def _depots(terrain: Terrain, home_enu: FloatArray, options: RouteOptions) -> FloatArray:
     xy = np.vstack([home_enu[None, :2], np.asarray(options.refill_enu, dtype=float).reshape(-1, 2)])
     ground = terrain.height_at(xy)
@@ -249,7 +265,11 @@ def plan_route(
     t_path = time.perf_counter()
     grid = grid_for(nodes, terrain, obstacles, options)
     _check_free(grid, nodes, names, options)
-    costs = leg_cost_matrix(grid, nodes, method=options.search)
+    costs: LegCosts | LazyLegCosts
+    if options.leg_costs == "full":
+        costs = leg_cost_matrix(grid, nodes, method=options.search, names=names)
+    else:
+        costs = LazyLegCosts(grid, nodes, method=options.search, names=names, hubs=len(depots))
     path_time = time.perf_counter() - t_path
     unreachable = [names[i] for i in range(len(nodes)) if not np.isfinite(costs.lengths_m[0, i])]
     if unreachable:
@@ -259,27 +279,49 @@ def plan_route(
         )
 
     t_tsp = time.perf_counter()
-    plan = solve_sorties(
-        SortieProblem(
-            cost_m=costs.lengths_m,
-            n_depots=len(depots),
-            demand_l=targets.dose_l,
-            tank_l=options.tank_l,
-            speed_m_s=options.speed_m_s,
-            service_s=hover,
-            max_sortie_s=options.max_sortie_s,
-            n_drones=options.drones,
-            objective=options.objective if options.drones > 1 else "distance",
-            tsp_method=options.solver,
-            target_ids=tuple(targets.ids),
-        ),
-        seed=options.seed,
-        time_limit_s=options.time_limit_s,
-    )
-    tsp_time = time.perf_counter() - t_tsp
+    d = len(depots)
+
+    def solve(cost_m: FloatArray) -> SortiePlan:
+        return solve_sorties(
+            SortieProblem(
+                cost_m=cost_m,
+                n_depots=d,
+                demand_l=targets.dose_l,
+                tank_l=options.tank_l,
+                speed_m_s=options.speed_m_s,
+                service_s=hover,
+                max_sortie_s=options.max_sortie_s,
+                n_drones=options.drones,
+                objective=options.objective if options.drones > 1 else "distance",
+                tsp_method=options.solver,
+                target_ids=tuple(targets.ids),
+            ),
+            seed=options.seed,
+            time_limit_s=options.time_limit_s,
+        )
+
+    legs_time = 0.0
+    if not isinstance(costs, LegCosts):
+        before = costs.time_s
+        plan, rounds = solve_exactly(costs, solve, lambda p: _plan_legs(p, d))
+        legs_time = costs.time_s - before
+        log.info(
+            "lazy leg costs: %d solves, %d of %d pairs exact, %d searches (%d expansions), "
+            "%.2f s of leg costs",
+            rounds,
+            costs.checked_pairs,
+            len(nodes) * (len(nodes) - 1) // 2,
+            costs.searches,
+            costs.expansions,
+            costs.time_s,
+        )
+    else:
+        plan = solve(costs.lengths_m)
+    tsp_time = time.perf_counter() - t_tsp - legs_time
+    path_time += legs_time
 
     t_legs = time.perf_counter()
-    d = len(depots)
+    probe = ClearanceProbe(terrain, obstacles, options.clearance_m, options.clearance_m, None)
     sorties: list[RouteSortie] = []
     trips: dict[int, int] = {}
     for sortie in plan.sorties:
@@ -294,6 +336,7 @@ def plan_route(
                 obstacles=obstacles,
                 clearance_m=options.clearance_m,
                 max_segment_m=options.max_segment_m,
+                reuse=probe,
             )
             straight = float(np.linalg.norm(nodes[b] - nodes[a]))
             bent = len(raw) > 2 and polyline_length(raw) > straight * (1 + DETOUR_FRACTION)

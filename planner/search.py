@@ -226,3 +226,48 @@ def lazy_theta_star(
 ) -> IntArray | None:
     """Lazy Theta* (Nash et al. 2010); (k, 3) voxel path or None."""
     return search(occupied, start, goal, method="lazy_theta", **options).path
+
+
+WINDOW_MARGIN_VOXELS = 24
+
+
+def search_window(
+    occupied: npt.NDArray[np.bool_],
+    start: npt.ArrayLike,
+    goal: npt.ArrayLike,
+    *,
+    method: str = "theta",
+    margin_voxels: int = WINDOW_MARGIN_VOXELS,
+    max_window_cells: int = 40_000_000,
+    **options: Any,
+) -> SearchResult:
+    """`search` in a box of the grid around start and goal (full height), with its own small
+    workspace: memory follows the leg, not the field. The box grows by a margin of
+    margin_voxels plus half the pair's horizontal span; when no path is found inside it, it
+    doubles until it holds the whole grid or max_window_cells (then the last result stands:
+    a path that leaves so wide a box is not worth flying)."""
+    occ = _grid(occupied)
+    s = np.asarray(_cell(occ, start, "start"), dtype=np.int64)
+    g = np.asarray(_cell(occ, goal, "goal"), dtype=np.int64)
+    shape = np.array(occ.shape[:2], dtype=np.int64)
+    margin = int(margin_voxels + 0.5 * float(np.abs(s[:2] - g[:2]).max()))
+    while True:
+        lo = np.maximum(np.minimum(s[:2], g[:2]) - margin, 0)
+        hi = np.minimum(np.maximum(s[:2], g[:2]) + margin + 1, shape)
+        whole = bool((lo == 0).all() and (hi == shape).all())
+        sub = np.ascontiguousarray(occ[lo[0] : hi[0], lo[1] : hi[1], :])
+        offset = np.array([lo[0], lo[1], 0], dtype=np.int64)
+        res = search(sub, s - offset, g - offset, method=method, **options)
+        if res.path is not None:
+            return SearchResult(
+                method=res.method,
+                path=res.path + offset,
+                status=res.status,
+                expansions=res.expansions,
+                los_checks=res.los_checks,
+                time_s=res.time_s,
+            )
+        grown = (hi - lo + 2 * margin).prod() * occ.shape[2]
+        if whole or res.status == "budget" or grown > max_window_cells:
+            return res
+        margin *= 2

@@ -169,7 +169,7 @@ def solve_sorties(
     cost = problem.search_cost
     nodes = np.concatenate(([0], np.arange(d, d + n)))
     tour = tsp.solve(
-        cost[np.ix_(nodes, nodes)],
+        cost if d == 1 else cost[np.ix_(nodes, nodes)],
         method=problem.tsp_method,
         seed=seed,
         time_limit_s=time_limit_s,

@@ -47,8 +47,11 @@ def pyvrp_trips(
     if not multi_trip and problem.tank_l is None and problem.max_sortie_s is None:
         return None
     cost = problem.search_cost  # inf (no path) is a finite penalty there
-    distance = np.rint(cost * 1000.0).astype(np.int64)
-    duration = np.ceil(cost / problem.speed_m_s * 1000.0).astype(np.int64)
+    scaled = np.multiply(cost, 1000.0)  # one float buffer reused: these are (d + n)^2
+    distance = np.rint(scaled, out=scaled).astype(np.int64)
+    np.multiply(cost, 1000.0 / problem.speed_m_s, out=scaled)
+    duration = np.ceil(scaled, out=scaled).astype(np.int64)
+    del scaled
     locations = [pyvrp.Location(x=0.0, y=0.0) for _ in range(d + n)]
     depots = [pyvrp.Depot(location=k) for k in range(d)]
     clients = [
@@ -79,6 +82,7 @@ def pyvrp_trips(
         distance_matrices=[distance],  # type: ignore[list-item]
         duration_matrices=[duration],  # type: ignore[list-item]
     )
+    del distance, duration  # ProblemData holds its own copies
     start = _initial_solution(data, initial, d, multi_trip)
     limit = DEFAULT_CAP_S if time_limit_s is None else time_limit_s
     stop = MultipleCriteria(

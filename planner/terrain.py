@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from planner.errors import InputFileError, TerrainError
 from planner.geo import FloatArray, GeoOrigin, enu_to_geodetic
@@ -43,6 +44,33 @@ _UNIT_FACTORS = {
     "ftus": _US_SURVEY_FOOT_M,
     "foot_us": _US_SURVEY_FOOT_M,
 }
+
+
+@njit(cache=True)
+def _bilinear(h: np.ndarray, x0: float, y0: float, cell: float, xy: np.ndarray) -> np.ndarray:
+    """Bilinear heights of h (ny, nx) at xy (m, 2); NaN outside or next to a hole."""
+    ny, nx = h.shape
+    out = np.empty(xy.shape[0])
+    eps = 1e-9
+    for k in range(xy.shape[0]):
+        fx = (xy[k, 0] - x0) / cell
+        fy = (xy[k, 1] - y0) / cell
+        if not (fx >= -eps and fx <= nx - 1 + eps and fy >= -eps and fy <= ny - 1 + eps):
+            out[k] = np.nan
+            continue
+        fx = min(max(fx, 0.0), nx - 1.0)
+        fy = min(max(fy, 0.0), ny - 1.0)
+        i0 = min(int(np.floor(fx)), nx - 2)
+        j0 = min(int(np.floor(fy)), ny - 2)
+        tx = fx - i0
+        ty = fy - j0
+        out[k] = (
+            h[j0, i0] * (1 - tx) * (1 - ty)
+            + h[j0, i0 + 1] * tx * (1 - ty)
+            + h[j0 + 1, i0] * (1 - tx) * ty
+            + h[j0 + 1, i0 + 1] * tx * ty
+        )
+    return out
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -104,25 +132,9 @@ class Terrain:
         pts = np.asarray(xy, dtype=np.float64)
         if pts.shape[-1] != 2:
             raise TerrainError(f"height_at needs (..., 2) points, got shape {pts.shape}")
-        ny, nx = self.shape
-        fx = (pts[..., 0] - self.x0_m) / self.cell_m
-        fy = (pts[..., 1] - self.y0_m) / self.cell_m
-        eps = 1e-9
-        inside = (fx >= -eps) & (fx <= nx - 1 + eps) & (fy >= -eps) & (fy <= ny - 1 + eps)
-        fx = np.clip(fx, 0.0, nx - 1.0)
-        fy = np.clip(fy, 0.0, ny - 1.0)
-        i0 = np.minimum(np.floor(fx).astype(np.intp), nx - 2)
-        j0 = np.minimum(np.floor(fy).astype(np.intp), ny - 2)
-        tx = fx - i0
-        ty = fy - j0
-        h = self.heights_m
-        z = (
-            h[j0, i0] * (1 - tx) * (1 - ty)
-            + h[j0, i0 + 1] * tx * (1 - ty)
-            + h[j0 + 1, i0] * (1 - tx) * ty
-            + h[j0 + 1, i0 + 1] * tx * ty
-        )
-        return np.where(inside, z, np.nan)
+        flat = np.ascontiguousarray(pts.reshape(-1, 2))
+        z = _bilinear(self.heights_m, self.x0_m, self.y0_m, self.cell_m, flat)
+        return z.reshape(pts.shape[:-1])
 
     def covers(self, xy: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """True where the terrain has a finite height at xy (..., 2)."""

@@ -164,9 +164,8 @@ def _check_cost(arr: FloatArray) -> FloatArray:
     if neg.size:
         i, j = neg[0]
         raise TourError(f"cost from {i} to {j} is negative: {arr[i, j]}")
-    cost = arr.copy()
-    np.fill_diagonal(cost, 0.0)
-    return cost
+    np.fill_diagonal(arr, 0.0)  # arr is cost_matrix's own copy
+    return arr
 
 
 def _rotate_to_depot(order: IntArray) -> IntArray:

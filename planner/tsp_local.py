@@ -35,12 +35,17 @@ def neighbour_lists(cost: FloatArray, k: int) -> IntArray:
     """(n, k) the k cheapest other cities of each city, cheapest first."""
     n = cost.shape[0]
     k = max(1, min(k, n - 1))
-    masked = cost.copy()
-    np.fill_diagonal(masked, np.inf)
-    part = np.argpartition(masked, k - 1, axis=1)[:, :k]
-    rows = np.arange(n)[:, None]
-    order = np.argsort(masked[rows, part], axis=1, kind="stable")
-    return np.ascontiguousarray(part[rows, order]).astype(np.int64)
+    out = np.empty((n, k), dtype=np.int64)
+    step = max(1, 4_000_000 // max(n, 1))  # rows at a time: memory stays O(n), not O(n^2)
+    for r0 in range(0, n, step):
+        r1 = min(n, r0 + step)
+        masked = cost[r0:r1].copy()
+        masked[np.arange(r1 - r0), np.arange(r0, r1)] = np.inf
+        part = np.argpartition(masked, k - 1, axis=1)[:, :k]
+        rows = np.arange(r1 - r0)[:, None]
+        order = np.argsort(masked[rows, part], axis=1, kind="stable")
+        out[r0:r1] = part[rows, order]
+    return out
 
 
 @njit(cache=True)

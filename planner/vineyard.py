@@ -61,13 +61,15 @@ def _site_utm() -> tuple[float, float]:
     return float(np.floor(e)), float(np.floor(n))
 
 
-def hillside_heights(x_m: FloatArray, y_m: FloatArray, *, seed: int, relief_m: float) -> FloatArray:
+def hillside_heights(
+    x_m: FloatArray, y_m: FloatArray, *, seed: int, relief_m: float, length_m: float = 50.0
+) -> FloatArray:
     """Smooth hillside height (m above its foot) at local x, y (metres from the vineyard's SW
-    corner): a slope rising to the north with a seeded ridge and hollows."""
+    corner): a slope rising to the north over length_m with a seeded ridge and hollows."""
     rng = np.random.default_rng(seed)
     phase = rng.uniform(0, 2 * np.pi, size=3)
-    u = y_m / 50.0
-    v = x_m / 50.0
+    u = y_m / length_m
+    v = x_m / length_m
     base = 0.75 * relief_m * (0.5 - 0.5 * np.cos(np.pi * np.clip(u, -0.3, 1.3)))
     ridge = 0.12 * relief_m * np.sin(2 * np.pi * 0.8 * v + phase[0]) * (0.6 + 0.4 * u)
     hollow = 0.10 * relief_m * np.cos(2 * np.pi * 0.5 * (u + v) + phase[1])
@@ -141,9 +143,12 @@ def write_vineyard(
     plant_spacing_m: float = 1.0,
     canopy_m: float = 1.8,
     dose_l: float = DEMO_DOSE_L,
+    hill_length_m: float = 50.0,
 ) -> ScenarioFiles:
     """Write the Section V-B vineyard: dem.tif, rows.geojson (rows, two trees and a shed) and
-    targets.csv (n_targets plants picked at random with seed). Returns the paths and home."""
+    targets.csv (n_targets plants picked at random with seed). Returns the paths and home.
+    hill_length_m: the horizontal length of the slope (the paper's 50 m; a farm-sized field
+    uses its own size so the relief spans it)."""
     rows = math.floor(size_m / row_spacing_m + 1e-9) + 1
     per_row = math.floor(size_m / plant_spacing_m + 1e-9) + 1
     if not 1 <= n_targets <= rows * per_row:
@@ -154,7 +159,7 @@ def write_vineyard(
     size_px = int(round((size_m + 2 * _MARGIN_M) / DEM_CELL_M)) + 1
     local = -_MARGIN_M + DEM_CELL_M * np.arange(size_px)
     gx, gy = np.meshgrid(local, local[::-1])  # GeoTIFF rows run north to south
-    heights = 180.0 + hillside_heights(gx, gy, seed=seed, relief_m=relief_m)
+    heights = 180.0 + hillside_heights(gx, gy, seed=seed, relief_m=relief_m, length_m=hill_length_m)
     west = west0 - _MARGIN_M - DEM_CELL_M / 2
     north = south0 - _MARGIN_M + DEM_CELL_M * (size_px - 1) + DEM_CELL_M / 2
     _write_dem(out / "dem.tif", west, north, heights)
