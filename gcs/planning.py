@@ -24,6 +24,7 @@ from planner.atomic import atomic_paths, check_distinct, check_output
 from planner.errors import CapacityError, PlanningError, TargetError, TerrainError
 from planner.geo import GeoOrigin, geodetic_to_enu
 from planner.obstacles import Obstacles, read_obstacles
+from planner.progress import Progress, silent
 from planner.route import Route, RouteOptions, RouteSortie, plan_route
 from planner.targets import Targets, TargetSet, locate_targets, read_targets
 from planner.terrain import Terrain, load_dem, sample_dem
@@ -319,14 +320,22 @@ def _check_tank(targets: Targets, tank_l: float | None) -> None:
         )
 
 
-def plan(request: PlanRequest, *, on_compute: Callable[[], None] | None = None) -> PlanResult:
+def plan(
+    request: PlanRequest,
+    *,
+    on_compute: Callable[[], None] | None = None,
+    progress: Progress | None = None,
+) -> PlanResult:
     """Plan without writing anything; every sortie is checked against the airframe's battery
     with the simulator's energy model (gcs.energy_budget). `on_compute` is called once the
-    inputs are read and checked, just before the (compiled) planning starts."""
+    inputs are read and checked, just before the (compiled) planning starts. `progress`
+    (planner.progress) hears "inputs" and then planner.route.plan_route's stages."""
     from gcs.energy_budget import airframe_for, fit_battery
 
     airframe = airframe_for(request.airframe, request.battery_wh)
+    (progress or silent)("inputs", 0, 1)
     inputs = load_inputs(request)
+    (progress or silent)("inputs", 1, 1)
     tank = airframe.tank_capacity_l if airframe.tank_capacity_l > 0 else None
     options = route_options(
         request,
@@ -377,6 +386,7 @@ def plan(request: PlanRequest, *, on_compute: Callable[[], None] | None = None) 
             targets,
             inputs.obstacles,
             dataclasses.replace(options, max_sortie_s=limit),
+            progress=progress,
         ),
         airframe,
         speed_m_s=request.speed_m_s,
@@ -467,6 +477,7 @@ def plan_files(
     report: Path | None = None,
     plot: Path | None = None,
     on_compute: Callable[[], None] | None = None,
+    progress: Progress | None = None,
 ) -> PlanResult:
     """Plan and write the mission file(s) (mission-K.plan per drone when K > 1), the report and
     the route figure, all or nothing: numbered missions of an earlier plan with more drones are
@@ -483,7 +494,7 @@ def plan_files(
     for _, path in outputs:
         if path is not None:
             check_output(path)
-    result = plan(request, on_compute=on_compute)
+    result = plan(request, on_compute=on_compute, progress=progress)
     paths = mission_paths(output, len(result.missions))
     stale = stale_missions(output, len(result.missions))
     data = plan_report(

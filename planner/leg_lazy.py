@@ -33,6 +33,7 @@ from planner.errors import PathError
 from planner.geo import FloatArray
 from planner.leg_costs import PLANE_TOLERANCE, blocked_leg
 from planner.los import segments_free_pairs
+from planner.progress import Progress, silent, steps
 from planner.search_kernels import Workspace
 from planner.voxels import VoxelGrid
 
@@ -156,6 +157,7 @@ class LazyLegCosts:
         plane_tolerance: float = PLANE_TOLERANCE,
         neighbours: int = NEIGHBOURS,
         hubs: int = 0,
+        progress: Progress | None = None,
         **options: Any,
     ) -> None:
         if not (math.isfinite(plane_tolerance) and plane_tolerance >= 0):
@@ -196,7 +198,7 @@ class LazyLegCosts:
             self._lengths[apart] = math.inf
             self._exact |= apart
         self.time_s = time.perf_counter() - t0
-        self.ensure(nearest_pairs(pts, neighbours))
+        self.ensure(nearest_pairs(pts, neighbours), progress=progress)
         if hubs:
             others = np.arange(n, dtype=np.int64)
             spokes = np.array([(h, j) for h in range(min(hubs, n)) for j in others], np.int64)
@@ -218,24 +220,31 @@ class LazyLegCosts:
         view.setflags(write=False)
         return view
 
-    def ensure(self, pairs: npt.ArrayLike, *, search: bool = True) -> int:
+    def ensure(
+        self, pairs: npt.ArrayLike, *, search: bool = True, progress: Progress | None = None
+    ) -> int:
         """Make the pairs (m, 2) exact; returns how many of them got longer than their bound.
         search=False settles only what needs no search (in sight, or over the vertical plane
-        within the tolerance) and leaves the rest as bounds."""
+        within the tolerance) and leaves the rest as bounds. progress hears "leg costs"."""
         p = _unique_pairs(np.asarray(pairs, dtype=np.int64))
+        if len(p):
+            p = p[~self._exact[p[:, 0], p[:, 1]]]
+        report = progress or silent
         if len(p) == 0:
-            return 0
-        p = p[~self._exact[p[:, 0], p[:, 1]]]
-        if len(p) == 0:
+            report("leg costs", 0, 0)
             return 0
         t0 = time.perf_counter()
         visible = segments_free_pairs(self.grid.occupied, self._index_coords, p)
         self._exact[p[visible, 0], p[visible, 1]] = True
         self._exact[p[visible, 1], p[visible, 0]] = True
+        seen = int(visible.sum())
+        tick = steps(progress, "leg costs", len(p), every=25)
+        tick(seen)
         grew = 0
-        for i, j in p[~visible]:
+        for done, (i, j) in enumerate(p[~visible], start=seen + 1):
             if self._exact_blocked(int(i), int(j), search=search):
                 grew += 1
+            tick(done)
         self.checked_pairs += len(p)
         self.time_s += time.perf_counter() - t0
         return grew
@@ -294,12 +303,17 @@ def solve_exactly(
     legs_of: Callable[[Plan], IntArray],
     *,
     max_rounds: int = MAX_ROUNDS,
+    progress: Progress | None = None,
 ) -> tuple[Plan, int]:
     """Solve on the current lengths until every leg of the solution is exact (or max_rounds
-    solves); returns the last solution and the number of solves."""
+    solves); returns the last solution and the number of solves. progress hears "sorties"
+    once per solve (the total is not known in advance: it grows with each round)."""
+    report = progress or silent
     for rounds in range(1, max_rounds + 1):
+        report("sorties", rounds - 1, rounds)
         plan = solve(costs.lengths_m)
         if costs.ensure(legs_of(plan)) == 0:
+            report("sorties", rounds, rounds)
             return plan, rounds
     log.warning("legs still changing after %d solves; keeping the last solution", max_rounds)
     return plan, max_rounds

@@ -24,6 +24,7 @@ from planner.leg_costs import LegCosts, leg_cost_matrix
 from planner.leg_lazy import LazyLegCosts, solve_exactly
 from planner.obstacles import Obstacles
 from planner.paths import ClearanceProbe, flyable_path, polyline_length
+from planner.progress import Progress, silent, steps
 from planner.sorties import SortiePlan, SortieProblem, solve_sorties
 from planner.targets import Targets
 from planner.terrain import Terrain
@@ -240,8 +241,11 @@ def plan_route(
     options: RouteOptions,
     *,
     home_enu: npt.ArrayLike = (0.0, 0.0),
+    progress: Progress | None = None,
 ) -> Route:
-    """Plan the whole spraying route over targets; see the module docstring for the steps."""
+    """Plan the whole spraying route over targets; see the module docstring for the steps.
+    progress (planner.progress) hears the stages "voxels", "leg costs", "sorties" and
+    "paths"."""
     t_start = time.perf_counter()
     n = len(targets)
     if n < 1:
@@ -263,13 +267,18 @@ def plan_route(
     names = ["home"] + [f"refill {k}" for k in range(1, len(depots))] + list(targets.ids)
 
     t_path = time.perf_counter()
+    report = progress or silent
+    report("voxels", 0, 1)
     grid = grid_for(nodes, terrain, obstacles, options)
+    report("voxels", 1, 1)
     _check_free(grid, nodes, names, options)
     costs: LegCosts | LazyLegCosts
     if options.leg_costs == "full":
         costs = leg_cost_matrix(grid, nodes, method=options.search, names=names)
     else:
-        costs = LazyLegCosts(grid, nodes, method=options.search, names=names, hubs=len(depots))
+        costs = LazyLegCosts(
+            grid, nodes, method=options.search, names=names, hubs=len(depots), progress=progress
+        )
     path_time = time.perf_counter() - t_path
     unreachable = [names[i] for i in range(len(nodes)) if not np.isfinite(costs.lengths_m[0, i])]
     if unreachable:
@@ -303,7 +312,7 @@ def plan_route(
     legs_time = 0.0
     if not isinstance(costs, LegCosts):
         before = costs.time_s
-        plan, rounds = solve_exactly(costs, solve, lambda p: _plan_legs(p, d))
+        plan, rounds = solve_exactly(costs, solve, lambda p: _plan_legs(p, d), progress=progress)
         legs_time = costs.time_s - before
         log.info(
             "lazy leg costs: %d solves, %d of %d pairs exact, %d searches (%d expansions), "
@@ -316,12 +325,16 @@ def plan_route(
             costs.time_s,
         )
     else:
+        report("sorties", 0, 1)
         plan = solve(costs.lengths_m)
+        report("sorties", 1, 1)
     tsp_time = time.perf_counter() - t_tsp - legs_time
     path_time += legs_time
 
     t_legs = time.perf_counter()
     probe = ClearanceProbe(terrain, obstacles, options.clearance_m, options.clearance_m, None)
+    legs_done = 0
+    tick = steps(progress, "paths", sum(len(s.targets) + 1 for s in plan.sorties), every=50)
     sorties: list[RouteSortie] = []
     trips: dict[int, int] = {}
     for sortie in plan.sorties:
@@ -341,6 +354,8 @@ def plan_route(
             straight = float(np.linalg.norm(nodes[b] - nodes[a]))
             bent = len(raw) > 2 and polyline_length(raw) > straight * (1 + DETOUR_FRACTION)
             legs.append(Leg(start=names[a], end=names[b], path_enu=path, detoured=bent))
+            legs_done += 1
+            tick(legs_done)
         trips[sortie.drone] = trips.get(sortie.drone, 0) + 1
         length = sum(leg.length_m for leg in legs)
         climb = 2.0 * options.spray_height_m / CLIMB_RATE_M_S

@@ -50,6 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 def run(args: argparse.Namespace) -> int:
     from gcs.commands._first_run import notice_if_compiling
+    from gcs.commands._progress import planning_progress
     from gcs.planning import PlanRequest, plan_files, print_summary
     from gcs.plots import plot_route
     from planner.errors import CapacityError
@@ -77,10 +78,12 @@ def run(args: argparse.Namespace) -> int:
         drones=args.drones,
     )
     validating = not args.no_validate and importlib.util.find_spec("gcs.validate") is not None
-    result = plan_files(
-        request, output=out / "mission.plan", report=out / "plan.json",
-        on_compute=lambda: notice_if_compiling("planner", *(("sim",) if validating else ())),
-    )  # fmt: skip
+    with planning_progress() as progress:
+        result = plan_files(
+            request, output=out / "mission.plan", report=out / "plan.json",
+            on_compute=lambda: notice_if_compiling("planner", *(("sim",) if validating else ())),
+            progress=progress,
+        )  # fmt: skip
     print_summary(result, sys.stdout)
     png = plot_route(
         result.route,

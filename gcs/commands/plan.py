@@ -161,6 +161,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     parser.add_argument("--report", type=Path, metavar="PLAN.json", help="JSON plan report")
     parser.add_argument(
+        "--no-progress", action="store_true", help="no progress bars (they show on a terminal)"
+    )
+    parser.add_argument(
         "--plot",
         type=Path,
         metavar="ROUTE.png",
@@ -204,11 +207,13 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
 
 def run(args: argparse.Namespace) -> int:
     from gcs.commands._first_run import notice_if_compiling
+    from gcs.commands._progress import planning_progress
     from gcs.planning import plan_files, print_summary
 
-    result = plan_files(
-        request_from_args(args), output=args.output, report=args.report, plot=args.plot,
-        on_compute=lambda: notice_if_compiling("planner"),
-    )  # fmt: skip
+    with planning_progress(not args.no_progress) as progress:
+        result = plan_files(
+            request_from_args(args), output=args.output, report=args.report, plot=args.plot,
+            on_compute=lambda: notice_if_compiling("planner"), progress=progress,
+        )  # fmt: skip
     print_summary(result, sys.stdout)
     return 0

@@ -29,7 +29,7 @@ DEMO_TARGETS = 30
 DEMO_SEED = 0
 
 #: progress(stage, done, total), called from the worker thread
-Progress = Callable[[str, int, int], None]
+Progress = Callable[[str, int, int], None]  # = planner.progress.Progress
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -58,8 +58,8 @@ def read_inputs(request: PlanRequest) -> PlanInputs:
     return load_inputs(request)
 
 
-def make_plan(request: PlanRequest) -> Planned:
-    result = plan(request)
+def make_plan(request: PlanRequest, progress: Progress | None = None) -> Planned:
+    result = plan(request, progress=progress)
     report = plan_report(result.route, result.missions, result.inputs, ())
     return Planned(request=request, result=result, report=report)
 

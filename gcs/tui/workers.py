@@ -59,8 +59,11 @@ class WorkerApp(App[int]):
 
     @work(thread=True, group="plan")
     def _plan_worker(self, request: PlanRequest) -> None:
+        def progress(stage: str, done: int, total: int) -> None:
+            self.post_message(TaskProgress("plan", stage, done, total))
+
         try:
-            self.post_message(PlanFinished(jobs.make_plan(request)))
+            self.post_message(PlanFinished(jobs.make_plan(request, progress)))
         except Exception as exc:
             self._fail("plan", exc)
 

@@ -132,9 +132,7 @@ def test_column_runs_and_regions_agree_with_3d_labels() -> None:
     overhang[0, 0, 4] = True  # a free voxel above and below: two runs
     assert not column_runs(overhang)[2]
 
-    terrain = Terrain(
-        origin=ORIGIN, x0_m=0.0, y0_m=0.0, cell_m=1.0, heights_m=np.zeros((41, 41))
-    )
+    terrain = Terrain(origin=ORIGIN, x0_m=0.0, y0_m=0.0, cell_m=1.0, heights_m=np.zeros((41, 41)))
     ring = np.array([[15.0, 15.0], [25.0, 15.0], [25.0, 25.0], [15.0, 25.0], [15.0, 15.0]])
     walls = Obstacles(
         items=(Obstacle(kind="wall", name="pen", height_m=30.0, line_enu=ring, width_m=0.6),)
