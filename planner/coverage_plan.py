@@ -4,7 +4,11 @@ Boustrophedon lanes (planner.coverage) are flown at the spray height above the g
 following the terrain: each lane is sampled every `lane_step_m`, samples inside the clearance of
 an obstacle (a wall across the field) are left out, and consecutive samples are joined by the
 path planner, so a lane that meets a wall goes around or over it like the paper's red dashed
-line. Transits between lanes and from and to home are planned legs too. Lane legs carry
+line. Before joining, each unbroken run of samples keeps only the points the terrain needs
+(`terrain_following_points`: the height above the ground stays within `agl_tolerance_m` of the
+spray height between them), so a lane is a few mission items, not one every `lane_step_m`:
+an autopilot flies a long straight leg at its cruise speed, where closely spaced items each cost
+a slow-down. Transits between lanes and from and to home are planned legs too. Lane legs carry
 `spray=True`; the mission builder switches the sprayer on and off around them.
 """
 
@@ -20,11 +24,12 @@ import numpy.typing as npt
 from planner.coverage import boustrophedon_lanes, coverage_route
 from planner.errors import InputFileError, PlanningError
 from planner.geo import FloatArray, GeoOrigin, geodetic_to_enu
-from planner.geojson import feature_label, iter_parts, load_features, to_lon_lat
+from planner.geojson import feature_label, iter_parts, to_lon_lat
 from planner.obstacles import Obstacles
 from planner.paths import flyable_path, plan_leg
 from planner.route import Leg, Route, RouteOptions, RouteSortie, grid_for
 from planner.terrain import Terrain
+from planner.vector_io import load_features_any
 from planner.voxels import VoxelGrid
 
 
@@ -39,6 +44,56 @@ def _samples(a: FloatArray, b: FloatArray, step_m: float) -> FloatArray:
     n = max(1, int(np.ceil(np.linalg.norm(b - a) / step_m)))
     t = np.linspace(0.0, 1.0, n + 1)[:, None]
     return np.asarray(a + t * (b - a), dtype=np.float64)
+
+
+def terrain_following_points(
+    terrain: Terrain, points_enu: FloatArray, height_m: float, tolerance_m: float, step_m: float
+) -> FloatArray:
+    """The fewest of `points_enu` (k, 3), ends kept, such that along every straight segment
+    between kept points (checked every `step_m` on the ground, not only at the samples) the
+    height above the ground is within `tolerance_m` of `height_m`: a Douglas-Peucker split at
+    the sample whose height is furthest off the chord."""
+    n = len(points_enu)
+    if n <= 2:
+        return points_enu.copy()
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = keep[-1] = True
+    stack = [(0, n - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j - i < 2:
+            continue
+        a, b = points_enu[i], points_enu[j]
+        count = max(2, int(np.ceil(np.linalg.norm(b[:2] - a[:2]) / step_m)) + 1)
+        t = np.linspace(0.0, 1.0, count)[:, None]
+        line = a + t * (b - a)
+        agl = line[:, 2] - terrain.height_at(line[:, :2])
+        if np.all(np.abs(agl - height_m) <= tolerance_m):
+            continue
+        inner = points_enu[i + 1 : j]
+        frac = np.linalg.norm(inner[:, :2] - a[:2], axis=1) / max(
+            float(np.linalg.norm(b[:2] - a[:2])), 1e-9
+        )
+        chord_z = a[2] + frac * (b[2] - a[2])
+        k = i + 1 + int(np.argmax(np.abs(inner[:, 2] - chord_z)))
+        keep[k] = True
+        stack += [(i, k), (k, j)]
+    return points_enu[keep]
+
+
+def _runs(free: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """(first, last) index of every run of consecutive True values."""
+    runs: list[tuple[int, int]] = []
+    start = -1
+    for k, ok in enumerate(free):
+        if ok and start < 0:
+            start = k
+        if not ok and start >= 0:
+            runs.append((start, k - 1))
+            start = -1
+    if start >= 0:
+        runs.append((start, len(free) - 1))
+    return runs
 
 
 def _join(
@@ -86,9 +141,12 @@ def plan_coverage(
     angle_deg: float | None = None,
     margin_m: float = 0.0,
     lane_step_m: float = 2.0,
+    agl_tolerance_m: float = 0.5,
     home_enu: npt.ArrayLike = (0.0, 0.0),
 ) -> Route:
-    """Plan the coverage of the field polygon (k, 2) ENU; angle None picks the best heading."""
+    """Plan the coverage of the field polygon (k, 2) ENU; angle None picks the best heading.
+    Along a lane the height above the ground stays within `agl_tolerance_m` of the spray
+    height (the points between are left out of the mission)."""
     t0 = time.perf_counter()
     polygon = np.asarray(field_enu, dtype=np.float64)
     if angle_deg is None:
@@ -119,7 +177,16 @@ def plan_coverage(
         a_xy, b_xy = order[k], order[k + 1]
         samples = _lifted(terrain, _samples(a_xy, b_xy, lane_step_m if lane else 1e9), h)
         if lane:
-            samples = samples[grid.is_free(samples)]
+            runs = _runs(grid.is_free(samples))
+            samples = np.vstack(
+                [np.zeros((0, 3))]
+                + [
+                    terrain_following_points(
+                        terrain, samples[i : j + 1], h, agl_tolerance_m, 0.5 * lane_step_m
+                    )
+                    for i, j in runs
+                ]
+            )
             if len(samples) < 2:
                 continue
         elif not (free[k] and free[k + 1]):
@@ -177,9 +244,10 @@ def longest_edge_angle(polygon: FloatArray) -> float:
 
 
 def read_field_lon_lat(path: str | Path) -> FloatArray:
-    """The first Polygon of a GeoJSON file: its outer ring as (k, 2) longitude, latitude."""
+    """The first Polygon of a GeoJSON file (or Shapefile, GeoPackage, KML/KMZ): its outer ring
+    as (k, 2) longitude, latitude."""
     file = Path(path)
-    features, crs_name = load_features(file)
+    features, crs_name = load_features_any(file, geometry="polygon")
     for index, feature in enumerate(features):
         geometry = feature.get("geometry")
         if not isinstance(geometry, dict):

@@ -1,8 +1,9 @@
 """Obstacles above the ground (vine rows, buildings, trees, poles, walls) in the local ENU frame.
 
-Read from GeoJSON: Polygons (buildings, walls, row blocks), LineStrings (vine rows, walls, with a
-width) and Points (trees, poles, with a radius). Properties: `kind`, `height_m` (above the
-ground), optional `width_m` (lines), `radius_m` (points), `name`. Vine rows, trees, poles and
+Read from GeoJSON (or Shapefile, GeoPackage, KML/KMZ: planner.vector_io): Polygons (buildings,
+walls, row blocks), LineStrings (vine rows, walls, with a width) and Points (trees, poles, with
+a radius). Properties: `kind`, `height_m` (above the ground), optional `width_m` (lines),
+`radius_m` (points), `name`. Vine rows, trees, poles and
 walls default to typical heights; a building needs its height.
 """
 
@@ -20,7 +21,8 @@ import numpy.typing as npt
 
 from planner.errors import ObstacleError
 from planner.geo import FloatArray, GeoOrigin, geodetic_to_enu
-from planner.geojson import feature_label, iter_parts, load_features, to_lon_lat
+from planner.geojson import feature_label, iter_parts, to_lon_lat
+from planner.vector_io import load_features_any
 
 log = logging.getLogger(__name__)
 
@@ -238,7 +240,7 @@ def read_obstacles(
     """Read obstacles from a GeoJSON file into the ENU frame at origin. default_height_m
     applies to features with no height whose kind has no typical height."""
     file = Path(path)
-    features, crs_name = load_features(file)
+    features, crs_name = load_features_any(file)
     items: list[Obstacle] = []
     for index, feature in enumerate(features):
         label = feature_label(feature, index)

@@ -7,7 +7,8 @@ targets themselves: `read_targets(path)` gives geodetic positions (TargetSet), t
 CSV: latitude/longitude columns (`lat`, `latitude`, ...), or x/y (`x`, `y`, `easting`,
 `northing`) with a CRS (the `crs` argument or a `# crs: EPSG:32632` first line); optional id
 (`id`, `vine id`, `name`, ...) and dose in litres (`dose_l`, `dose`, `litres`). GeoJSON: Point
-and MultiPoint features with optional `id`/`name` and `dose_l` properties.
+and MultiPoint features with optional `id`/`name` and `dose_l` properties; the same from
+Shapefile, GeoPackage and KML/KMZ point layers (planner.vector_io).
 """
 
 from __future__ import annotations
@@ -22,8 +23,9 @@ import numpy as np
 
 from planner.errors import InputFileError, TargetError
 from planner.geo import FloatArray, geodetic_to_enu
-from planner.geojson import feature_label, iter_parts, load_features, to_lon_lat
+from planner.geojson import feature_label, iter_parts, to_lon_lat
 from planner.terrain import Terrain
+from planner.vector_io import is_vector_path, load_features_any
 
 _LAT = ("lat", "latitude", "lat_deg", "y_lat")
 _LON = ("lon", "lng", "long", "longitude", "lon_deg")
@@ -192,8 +194,8 @@ def _read_csv(file: Path, crs: str | None) -> TargetSet:
     return TargetSet(ids=tuple(ids), lat_deg=lat, lon_deg=lon, dose_l=dose, source=str(file))
 
 
-def _read_geojson(file: Path) -> TargetSet:
-    features, crs_name = load_features(file)
+def _read_geojson(file: Path, crs: str | None = None) -> TargetSet:
+    features, crs_name = load_features_any(file, geometry="point", crs=crs)
     ids: list[str] = []
     coords: list[list[float]] = []
     dose: list[float] = []
@@ -233,8 +235,11 @@ def _read_geojson(file: Path) -> TargetSet:
 
 
 def read_targets(path: str | Path, *, crs: str | None = None) -> TargetSet:
-    """Read targets from a CSV or GeoJSON file (by extension; .json/.geojson are GeoJSON)."""
+    """Read targets from a CSV or GeoJSON file (by extension; .json/.geojson are GeoJSON), or
+    a Shapefile, GeoPackage or KML/KMZ of points (planner.vector_io; `crs` for one without)."""
     file = Path(path)
+    if is_vector_path(file):
+        return _read_geojson(file, crs)
     if not file.exists():
         raise InputFileError(file, "no such file")
     if file.suffix.lower() in (".json", ".geojson"):
