@@ -49,7 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def run(args: argparse.Namespace) -> int:
-    from gcs.commands._first_run import notice_if_compiling
+    from gcs.commands._first_run import (
+        compile_in_background,
+        notice_if_compiling,
+        wait_compiled,
+    )
     from gcs.commands._progress import planning_progress
     from gcs.planning import PlanRequest, plan_files, print_summary
     from gcs.plots import plot_route
@@ -63,6 +67,9 @@ def run(args: argparse.Namespace) -> int:
         )
 
     t0 = time.perf_counter()
+    validating = not args.no_validate and importlib.util.find_spec("gcs.validate") is not None
+    notice = notice_if_compiling("planner", *(("sim",) if validating else ()))
+    compiling = compile_in_background("sim") if validating else None  # on the other core
     out: Path = args.out
     scenario = write_vineyard(out, n_targets=args.targets, seed=args.seed)
     print(
@@ -77,11 +84,10 @@ def run(args: argparse.Namespace) -> int:
         tank_l=args.tank,
         drones=args.drones,
     )
-    validating = not args.no_validate and importlib.util.find_spec("gcs.validate") is not None
     with planning_progress() as progress:
         result = plan_files(
             request, output=out / "mission.plan", report=out / "plan.json",
-            on_compute=lambda: notice_if_compiling("planner", *(("sim",) if validating else ())),
+            on_compute=notice,
             progress=progress,
         )  # fmt: skip
     print_summary(result, sys.stdout)
@@ -97,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_validate and importlib.util.find_spec("gcs.validate") is not None:
         from gcs.validate import validate_demo
 
+        wait_compiled(compiling)
         flights = validate_demo(result, out)
         for flight in flights:
             check, r = flight.result, flight.result.report

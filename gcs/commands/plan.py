@@ -126,9 +126,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument("--dem", required=True, type=Path, help="DEM GeoTIFF (any CRS)")
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument(
-        "--targets", type=Path, help="plants to treat: CSV (lat,lon[,id,dose_l]) or GeoJSON points"
+        "--targets",
+        type=Path,
+        help="plants to treat: CSV (lat,lon[,id,dose_l]), GeoJSON, Shapefile, GeoPackage or "
+        "KML points (FILE.gpkg:LAYER picks a layer)",
     )
-    what.add_argument("--field", type=Path, help="or a field polygon (GeoJSON) to cover in lanes")
+    what.add_argument(
+        "--field", type=Path, help="or a field polygon (GeoJSON, Shapefile, GPKG, KML) to cover"
+    )
+    what.add_argument(
+        "--prescription",
+        type=Path,
+        metavar="DOSES.tif",
+        help="or a prescription map: a GeoTIFF of litres per cell (or L/ha by its unit); each "
+        "cell above --threshold becomes a target with its dose",
+    )
+    parser.add_argument(
+        "--threshold",
+        type=non_negative_float,
+        default=0.0,
+        metavar="DOSE",
+        help="with --prescription: treat cells whose value is above this (map's unit; default 0)",
+    )
+    parser.add_argument(
+        "--plants",
+        type=Path,
+        help="with --prescription: the plants (any targets file); each takes its cell's dose, "
+        "plants in cells at or below the threshold are left out",
+    )
     parser.add_argument(
         "--spacing",
         type=positive_float,
@@ -149,7 +174,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         metavar="M",
         help="with --field: keep lanes this far inside the boundary (default 1 m)",
     )
-    parser.add_argument("--obstacles", type=Path, help="GeoJSON of rows, buildings, trees ...")
+    parser.add_argument(
+        "--obstacles", type=Path, help="GeoJSON, Shapefile, GPKG or KML of rows, buildings, trees"
+    )
     add_planning_arguments(parser)
     parser.add_argument(
         "-o",
@@ -180,6 +207,9 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
         targets=args.targets,
         obstacles=args.obstacles,
         field=args.field,
+        prescription=args.prescription,
+        threshold=args.threshold,
+        plants=args.plants,
         spacing_m=args.spacing,
         angle_deg=args.angle,
         margin_m=args.margin,
@@ -213,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
     with planning_progress(not args.no_progress) as progress:
         result = plan_files(
             request_from_args(args), output=args.output, report=args.report, plot=args.plot,
-            on_compute=lambda: notice_if_compiling("planner"), progress=progress,
+            on_compute=notice_if_compiling("planner"), progress=progress,
         )  # fmt: skip
     print_summary(result, sys.stdout)
     return 0

@@ -89,4 +89,4 @@ def run(args: argparse.Namespace) -> int:
 
 def _compile_notice(stage: str, _value: float) -> None:
     if stage == "compile":
-        notice_if_compiling("sim")
+        notice_if_compiling("sim")()
