@@ -253,7 +253,8 @@ def plan_route(
     if n > MAX_TARGETS:
         raise CapacityError(
             f"{n} targets in one plan would need about {n * n * _BYTES_PER_PAIR / 2**30:.0f} GiB "
-            f"for the all-pairs leg costs; plan at most {MAX_TARGETS} at a time (split the field)"
+            f"for the leg costs and sorties; plan at most {MAX_TARGETS} at a time (split the "
+            "field into blocks)"
         )
     home_xy = np.asarray(home_enu, dtype=np.float64).reshape(-1)[:2]
     home_ground = float(terrain.height_at(home_xy))

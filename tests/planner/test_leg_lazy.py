@@ -237,3 +237,22 @@ def test_bilinear_heights_match_the_formula() -> None:
     assert np.array_equal(np.isnan(got), np.isnan(ref))
     assert np.allclose(got[~np.isnan(ref)], ref[~np.isnan(ref)], rtol=0, atol=1e-9)
     assert terrain.height_at(xy.reshape(25, 20, 2)).shape == (25, 20)
+
+
+def test_more_targets_than_one_plan_holds_are_refused_with_the_memory() -> None:
+    from planner.errors import CapacityError
+    from planner.route import MAX_TARGETS
+    from planner.targets import Targets
+
+    n = MAX_TARGETS + 1
+    terrain = Terrain(origin=ORIGIN, x0_m=0.0, y0_m=0.0, cell_m=1.0, heights_m=np.zeros((5, 5)))
+    xy = np.random.default_rng(0).uniform(0.0, 4.0, size=(n, 2))
+    targets = Targets(
+        ids=tuple(f"T{k}" for k in range(n)),
+        points_enu=np.column_stack([xy, np.zeros(n)]),
+        dose_l=np.full(n, 0.1),
+        lat_deg=np.full(n, 44.6),
+        lon_deg=np.full(n, 7.9),
+    )
+    with pytest.raises(CapacityError, match=r"about \d+ GiB .* at most 10000"):
+        plan_route(terrain, targets, Obstacles(), RouteOptions())
