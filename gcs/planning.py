@@ -42,6 +42,9 @@ class PlanRequest:
     targets: Path | None = None
     obstacles: Path | None = None
     field: Path | None = None
+    prescription: Path | None = None
+    threshold: float = 0.0
+    plants: Path | None = None
     spacing_m: float = 3.0
     angle_deg: float | None = None
     margin_m: float = 1.0
@@ -115,15 +118,27 @@ def _field_lat_lon(path: Path) -> TargetSet:
 
 def load_inputs(request: PlanRequest) -> PlanInputs:
     """Read the input files into the ENU frame at home."""
-    if request.targets is not None and request.field is None:
-        target_set = read_targets(request.targets)
-    elif request.field is not None and request.targets is None:
-        target_set = _field_lat_lon(request.field)
-    else:
+    given = [p for p in (request.targets, request.field, request.prescription) if p is not None]
+    if len(given) != 1:
         raise PlanningError(
-            "give either --targets (plants to spray) or --field (a polygon to cover lane by lane)"
+            "give one of --targets (plants to spray), --prescription (a dose map) or --field "
+            "(a polygon to cover lane by lane)"
         )
-    if request.targets is not None:
+    if request.plants is not None and request.prescription is None:
+        raise PlanningError("--plants goes with --prescription (the plants the map doses)")
+    if request.prescription is not None:
+        from planner.prescription import targets_from_prescription
+
+        plants = read_targets(request.plants) if request.plants is not None else None
+        target_set = targets_from_prescription(
+            request.prescription, threshold=request.threshold, plants=plants
+        )
+    elif request.targets is not None:
+        target_set = read_targets(request.targets)
+    else:
+        assert request.field is not None
+        target_set = _field_lat_lon(request.field)
+    if request.field is None:
         ground = sample_dem(request.dem, target_set.lat_deg, target_set.lon_deg)
         outside = [target_set.ids[i] for i in np.nonzero(~np.isfinite(ground))[0]]
         if outside:
@@ -131,7 +146,7 @@ def load_inputs(request: PlanRequest) -> PlanInputs:
                 f" and {len(outside) - 5} more" if len(outside) > 5 else ""
             )
             raise TargetError(
-                f"{request.targets}: targets outside the DEM {request.dem} "
+                f"{target_set.source}: targets outside the DEM {request.dem} "
                 f"(or in a nodata hole): {shown}"
             )
     home = request.home or default_home(target_set)
@@ -439,6 +454,8 @@ def request_inputs(request: PlanRequest) -> list[tuple[str, Path | None]]:
         ("DEM (--dem)", request.dem),
         ("targets file (--targets)", request.targets),
         ("field file (--field)", request.field),
+        ("prescription map (--prescription)", request.prescription),
+        ("plants file (--plants)", request.plants),
         ("obstacles file (--obstacles)", request.obstacles),
     ]
 
