@@ -32,9 +32,10 @@ from planner.voxels import CEILING_AGL_M, VoxelGrid, voxelize
 
 CLIMB_RATE_M_S = 1.5
 MAX_SPEED_M_S = 20.0  # ArduCopter's WPNAV_SPEED range ends at 2000 cm/s
-#: the all-pairs leg cost matrix and its paths take ~1.3 kB per pair (1000 targets: 1.25 GB)
-MAX_TARGETS = 20000
-_BYTES_PER_PAIR = 1300
+#: the lazy leg costs keep dense (n, n) bounds and the sortie solvers copy them (PyVRP as
+#: integers): ~56 bytes a pair at the peak (5000 targets on 25 ha: 1.7 GB in all, measured)
+MAX_TARGETS = 10_000
+_BYTES_PER_PAIR = 56
 DETOUR_FRACTION = 1e-3  # a leg counts as detoured when it is 0.1 % longer than straight
 _GRID_MARGIN_M = 12.0
 
