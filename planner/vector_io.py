@@ -29,6 +29,9 @@ import logging
 import math
 import re
 import struct
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Literal
 
@@ -97,9 +100,33 @@ def load_features_any(
     return load_features(path)
 
 
+@contextmanager
+def _gdal_warnings(where: object) -> Iterator[None]:
+    """GDAL's warnings (pyogrio's RuntimeWarnings) are logged if the read succeeds and dropped
+    if it fails (the error then says what is wrong, in one line)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    for w in caught:
+        log.warning("%s: %s", where, str(w.message).splitlines()[0][:200] if str(w.message) else "")
+
+
+def _call(where: object, what: str, fn: Callable[[], Any]) -> Any:
+    """fn() under _gdal_warnings; GDAL's errors as InputFileError(where, what (first line))."""
+    try:
+        with _gdal_warnings(where):
+            return fn()
+    except Exception as exc:  # pyogrio's DataSourceError, DataLayerError, FieldError, ...
+        raise InputFileError(where, f"{what} ({_first_line(exc)})") from None
+
+
 def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return (text[0] if text else type(exc).__name__)[:200]
+    """GDAL's message, first line, without its driver-prefix advice; SQLite's as a word."""
+    lines = str(exc).strip().splitlines()
+    text = (lines[0] if lines else type(exc).__name__).split("; It might help")[0]
+    if "file is not a database" in text:
+        return "not an SQLite database"
+    return text.replace("/vsizip/", "")[:200]
 
 
 def _check_file(file: Path) -> None:
@@ -130,17 +157,15 @@ def _fits(layer_geometry: str | None, geometry: Geometry) -> bool:
 def _layers(file: Path, layer: str | None, geometry: Geometry) -> list[str | None]:
     import pyogrio
 
-    try:
-        listed = [(str(n), None if g is None else str(g)) for n, g in pyogrio.list_layers(file)]
-    except Exception as exc:  # pyogrio's DataSourceError and GDAL's own errors
-        raise InputFileError(file, f"not a readable vector file ({_first_line(exc)})") from None
+    found = _call(file, "not a readable vector file", lambda: pyogrio.list_layers(file))
+    listed = [(str(n), None if g is None else str(g)) for n, g in found]
     if layer is not None:
         if layer not in [n for n, _ in listed]:
             names = ", ".join(n for n, _ in listed[:10]) or "none"
             raise InputFileError(file, f"no layer {layer!r} (layers: {names})")
         return [layer]
     if not listed:
-        raise InputFileError(file, "has no layers")
+        raise InputFileError(file, "has no layers: nothing to read")
     if len(listed) == 1:
         return [None]
     fitting = [n for n, g in listed if _fits(g, geometry)]
@@ -181,12 +206,13 @@ def _read_layer(
     import pyogrio.raw
 
     where = file if layer is None else f"{file}:{layer}"
-    try:
-        meta, _fids, wkbs, field_data = pyogrio.raw.read(
+    meta, _fids, wkbs, field_data = _call(
+        where,
+        "not a readable vector file",
+        lambda: pyogrio.raw.read(
             file, layer=layer, force_2d=True, max_features=MAX_FEATURES - already + 1
-        )
-    except Exception as exc:  # DataSourceError, DataLayerError, FieldError, GeometryError
-        raise InputFileError(where, f"not a readable vector file ({_first_line(exc)})") from None
+        ),
+    )
     if already + len(wkbs) > MAX_FEATURES:
         raise InputFileError(where, f"more than {MAX_FEATURES} features: split the file")
     file_crs = meta.get("crs")
