@@ -6,6 +6,12 @@ module closes the gap: it estimates every sortie's energy with `sim.energy.sorti
 from the time limit the usable battery allows at full-tank power, and tightens that limit until
 every sortie fits the usable energy (battery less its reserve). It is the ground station's own
 estimate: the simulator is used as a model here, not flown (that is `gcs validate`).
+
+The speed profile is the one the mission is flown with by ArduCopter (and the SITL, which
+follows it): every waypoint without a hover time is a fast waypoint, passed at the corner
+speed its turn and WPNAV_RADIUS allow (sim.guidance.corner_speed_m_s); the targets' hovers are
+stops; a drone's last sortie ends with the mission's RTL, which climbs to RTL_ALT over home
+before it lands (ModeRTL), the others with a landing where they end.
 """
 
 from __future__ import annotations
@@ -20,6 +26,12 @@ from planner.errors import CapacityError, SortieTimeError
 from planner.route import Route, RouteSortie
 from sim.energy import cruise_power_w, hover_power_w, sortie_energy_wh, sortie_time_s
 from sim.params import AIRFRAMES, Airframe
+from sim.sitl_autopilot import AutopilotConfig
+
+_SITL = AutopilotConfig()
+WP_RADIUS_M = _SITL.acceptance_m  # WPNAV_RADIUS the missions are flown with (the SITL's)
+RTL_ALT_M = _SITL.rtl_alt_m  # RTL_ALT above home
+_STOP_S = 1e-3  # a hover this short makes a waypoint a stop (the one before the RTL)
 
 _MAX_REPLANS = 5
 _MARGIN = 0.97  # aim a little below the limit when tightening, so one more pass rarely fails
@@ -39,7 +51,8 @@ def airframe_for(name: str, battery_wh: float | None = None) -> Airframe:
 
 def _sortie_points(route: Route, sortie: RouteSortie) -> tuple[np.ndarray, ...]:
     """(k, 3) points of a sortie from its start depot, with the hover (s) and litres sprayed
-    at each (non-zero at the targets)."""
+    at each (non-zero at the targets). A drone's last sortie gets the RTL's climb over its
+    last point (the mission stops there first)."""
     points = [sortie.legs[0].path_enu[:1]]
     holds: list[np.ndarray] = [np.zeros(1)]
     sprays: list[np.ndarray] = [np.zeros(1)]
@@ -54,6 +67,16 @@ def _sortie_points(route: Route, sortie: RouteSortie) -> tuple[np.ndarray, ...]:
         points.append(tail)
         holds.append(hold)
         sprays.append(spray)
+    if route.sorties_of(sortie.drone)[-1] is sortie:
+        last = points[-1][-1] if len(points[-1]) else points[0][0]
+        rtl = np.array([last[0], last[1], max(float(route.home_enu[2]) + RTL_ALT_M, last[2])])
+        if rtl[2] > last[2] + 1e-6:
+            holds[-1] = holds[-1].copy()
+            if len(holds[-1]):
+                holds[-1][-1] = max(holds[-1][-1], _STOP_S)
+            points.append(rtl[None])
+            holds.append(np.zeros(1))
+            sprays.append(np.zeros(1))
     return np.vstack(points), np.concatenate(holds), np.concatenate(sprays)
 
 
@@ -73,15 +96,21 @@ def sortie_energy(
         spray_l=sprays,
         tank_l=min(loaded, airframe.tank_capacity_l),
         takeoff_up_m=float(route.home_enu[2]),
+        wp_radius_m=WP_RADIUS_M,
     )
 
 
 def sortie_time(route: Route, sortie: RouteSortie) -> float:
-    """Estimated flight time (s) of one sortie with the simulator's speed profile (takeoff,
-    accelerating out of and braking into every stop, hovers, landing)."""
+    """Estimated flight time (s) of one sortie as the mission is flown (takeoff, the corners
+    of the fast waypoints, accelerating out of and braking into every stop, hovers, the RTL
+    climb of a last sortie, landing). The one estimate `gcs plan` reports and the TUI shows."""
     points, holds, _ = _sortie_points(route, sortie)
     return sortie_time_s(
-        points, speed_m_s=route.speed_m_s, hold_s=holds, takeoff_up_m=float(route.home_enu[2])
+        points,
+        speed_m_s=route.speed_m_s,
+        hold_s=holds,
+        takeoff_up_m=float(route.home_enu[2]),
+        wp_radius_m=WP_RADIUS_M,
     )
 
 

@@ -20,6 +20,7 @@ guidance's speed profile, so it agrees with a simulated calm flight to a few per
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -174,6 +175,7 @@ def sortie_energy_wh(
     wind_m_s: float = 0.0,
     takeoff_up_m: float | None = None,
     guidance: GuidanceConfig | None = None,
+    wp_radius_m: float | None = None,
 ) -> float:
     """Estimated energy (Wh) of one sortie through points_enu (n, 3), as the simulator flies it.
 
@@ -183,7 +185,10 @@ def sortie_energy_wh(
     takeoff from it and the landing back to it. The time along the route follows the guidance's
     speed profile (sim.guidance.build_path: leg speeds, climb/descent limits, acceleration into
     and out of every stop), the power `cruise_power_w` with the wind as a headwind (the safe
-    side); acceleration transients are neglected.
+    side); acceleration transients are neglected. wp_radius_m: the points are flown as an
+    ArduCopter mission (the SITL): every point without a hover is a fast waypoint, turned at
+    the corner speed for this WPNAV_RADIUS (sim.guidance.corner_speed_m_s); None: the paper's
+    corner rule of the in-process simulation (sim.loop).
     """
     pts = np.asarray(points_enu, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1:
@@ -196,7 +201,7 @@ def sortie_energy_wh(
     config = GuidanceConfig() if guidance is None else guidance
     if n == 1 and takeoff_up_m is None:
         return float(hover_power_w(airframe, tank_l=tank_l) * holds[0] / 3600.0)
-    path = _sortie_path(pts, holds, sprays, speed_m_s, takeoff_up_m, config)
+    path = _sortie_path(pts, holds, sprays, speed_m_s, takeoff_up_m, config, wp_radius_m)
     tank = airframe.tank_capacity_l if tank_l is None else float(tank_l)
     # the tank level on each enriched segment: it drops at every spraying waypoint passed
     seg_s = 0.5 * (path.s_m[:-1] + path.s_m[1:])
@@ -223,9 +228,9 @@ def sortie_energy_wh(
         )
         energy_j += power * float(dt[i])
     # settling into each stop's acceptance radius (about half a second in the simulator)
-    energy_j += (
-        hover_power_w(airframe, tank_l=tank) * SETTLE_S_PER_STOP * float(np.sum(path.wp_stop))
-    )
+    overlap = _hold_overlap_s(path, config) if wp_radius_m is not None else None
+    settles = _settling_stops(path, overlap)
+    energy_j += hover_power_w(airframe, tank_l=tank) * SETTLE_S_PER_STOP * settles
     for k in range(len(path.wp_ned)):
         if path.wp_hold_s[k] > 0.0:
             litres_before = float(np.sum(sprayed[seg_s < path.wp_s_m[k]][-1:]))
@@ -236,7 +241,8 @@ def sortie_energy_wh(
                 wind_m_s=wind_m_s,
                 pumping=pumping,
             )
-            energy_j += hover * float(path.wp_hold_s[k])
+            hold = float(path.wp_hold_s[k]) - (0.0 if overlap is None else float(overlap[k]))
+            energy_j += hover * hold
     return energy_j / 3600.0
 
 
@@ -247,9 +253,19 @@ def _sortie_path(
     speed_m_s: float,
     takeoff_up_m: float | None,
     config: GuidanceConfig,
+    wp_radius_m: float | None = None,
 ) -> GuidancePath:
+    accept = 0.5 if wp_radius_m is None else wp_radius_m
+    if wp_radius_m is not None:
+        config = dataclasses.replace(config, fast_waypoints=True)
     waypoints = [
-        Waypoint(pos_enu=tuple(p), speed_m_s=speed_m_s, hold_s=float(h), spray_l=float(q))
+        Waypoint(
+            pos_enu=tuple(p),
+            speed_m_s=speed_m_s,
+            hold_s=float(h),
+            spray_l=float(q),
+            acceptance_m=accept,
+        )
         for p, h, q in zip(pts, holds, sprays, strict=True)
     ]
     start = None
@@ -265,11 +281,13 @@ def sortie_time_s(
     hold_s: float | npt.ArrayLike = 0.0,
     takeoff_up_m: float | None = None,
     guidance: GuidanceConfig | None = None,
+    wp_radius_m: float | None = None,
 ) -> float:
     """Estimated flight time (s) of one sortie through points_enu (n, 3) as the simulator
     flies it: the guidance speed profile (accelerating out of and into every stop, climb and
     descent limits, takeoff and landing when takeoff_up_m is given), the hover times, and the
-    settling at each stop. The same profile as sortie_energy_wh."""
+    settling at each stop. The same profile as sortie_energy_wh (and wp_radius_m as there:
+    the corners of an ArduCopter mission's fast waypoints)."""
     pts = np.asarray(points_enu, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1:
         raise SimulationError("sortie points must be an (n, 3) array")
@@ -280,11 +298,36 @@ def sortie_time_s(
     if n == 1 and takeoff_up_m is None:
         return float(holds[0])
     config = GuidanceConfig() if guidance is None else guidance
-    path = _sortie_path(pts, holds, np.zeros(n), speed_m_s, takeoff_up_m, config)
+    path = _sortie_path(pts, holds, np.zeros(n), speed_m_s, takeoff_up_m, config, wp_radius_m)
     ds = np.linalg.norm(np.diff(path.points_ned, axis=0), axis=1)
     v = np.maximum(0.5 * (path.speed_m_s[:-1] + path.speed_m_s[1:]), config.creep_m_s)
-    settle = SETTLE_S_PER_STOP * float(np.sum(path.wp_stop))
-    return float(np.sum(ds / v)) + float(np.sum(path.wp_hold_s)) + settle
+    overlap = _hold_overlap_s(path, config) if wp_radius_m is not None else None
+    settle = SETTLE_S_PER_STOP * _settling_stops(path, overlap)
+    hover = float(np.sum(path.wp_hold_s)) - (0.0 if overlap is None else float(np.sum(overlap)))
+    return float(np.sum(ds / v)) + hover + settle
+
+
+def _hold_overlap_s(path: GuidancePath, config: GuidanceConfig) -> FloatArray:
+    """(n,) hover time that overlaps the approach at each waypoint with a hover: ArduCopter
+    (and the SITL) start a waypoint's hold time once the vehicle is within WPNAV_RADIUS
+    (ModeAuto::verify_nav_wp), so the last metres of braking count towards it."""
+    out = np.zeros(len(path.wp_ned))
+    v = np.maximum(0.5 * (path.speed_m_s[:-1] + path.speed_m_s[1:]), config.creep_m_s)
+    ds = np.diff(path.s_m)
+    mid = 0.5 * (path.s_m[:-1] + path.s_m[1:])
+    for k in np.flatnonzero(path.wp_hold_s > 0.0):
+        s_k = path.wp_s_m[k]
+        inside = (mid <= s_k) & (mid > s_k - path.wp_accept_m[k])
+        out[k] = min(float(np.sum(ds[inside] / v[inside])), float(path.wp_hold_s[k]))
+    return out
+
+
+def _settling_stops(path: GuidancePath, overlap: FloatArray | None) -> float:
+    """Stops that cost SETTLE_S_PER_STOP: all of them in the in-process simulation; in an
+    ArduCopter mission (overlap given) those whose hold does not start inside the radius."""
+    if overlap is None:
+        return float(np.sum(path.wp_stop))
+    return float(np.sum(path.wp_stop & (path.wp_hold_s <= 0.0)))
 
 
 def battery_left_pct(airframe: Airframe, energy_used_wh: float) -> float:

@@ -7,6 +7,16 @@ enriched points (each leg's speed limit, a climb/descent limit, and an accelerat
 brings the reference to rest at every stop waypoint: targets with a hover, sharp corners, the
 first and the last).
 
+Corners: the paper's rule (the default) stops at a turn sharper than `corner_stop_deg` and slows
+linearly below it. With `fast_waypoints` the corners are flown as ArduCopter (4.1 and later)
+flies a waypoint whose successor is known: it does not stop there. AC_WPNav
+(set_wp_destination_next, advance_wp_target_along_track) and
+SCurve::advance_target_along_track start the next leg's acceleration while the current leg
+decelerates, once the mid point of that blend lies within WPNAV_RADIUS of the waypoint (and
+its speed does not exceed the legs'); the waypoint counts as reached half way through the
+blend. `corner_speed_m_s` is the speed at that mid point for constant-acceleration legs, and
+the profile slows to it at the corner instead of stopping.
+
 At run time `reference_update` (compiled) moves a reference point ("carrot") along the enriched
 points at the profile speed and feeds it, with its velocity, to the position controller. The
 selector is the paper's: the current waypoint counts as visited once the vehicle is inside its
@@ -79,6 +89,7 @@ class GuidanceConfig:
     creep_m_s: float = 0.2  # the reference never crawls slower than this before a stop
     leash_m: float = 3.0
     pump_l_s: float = 0.05  # spray rate when a waypoint sprays without a hover time
+    fast_waypoints: bool = False  # corners as ArduCopter's fast waypoints (corner_speed_m_s)
 
     def __post_init__(self) -> None:
         for name in ("spacing_m", "accel_m_s2", "climb_m_s", "descent_m_s", "takeoff_m_s"):
@@ -150,6 +161,24 @@ def _turn_deg(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
         return 0.0
     cosang = float(np.clip(np.dot(u, v) / (nu * nv), -1.0, 1.0))
     return math.degrees(math.acos(cosang))
+
+
+def corner_speed_m_s(
+    turn_deg: float, radius_m: float, accel_m_s2: float, speed_m_s: float
+) -> float:
+    """Speed (m/s) through a corner turning by `turn_deg` (0: straight on), flown as ArduCopter
+    blends two legs (SCurve::advance_target_along_track): the vehicle decelerates along the
+    incoming leg while it accelerates along the outgoing one, both at `accel_m_s2`. Started when
+    each leg has d metres and v = sqrt(2 a d) of speed left to lose / gain, the blend's mid point
+    is 2 d sin(turn / 2) from the waypoint and moves at 2 v cos(turn / 2); the blend starts as
+    early as that point stays within `radius_m` (WPNAV_RADIUS) and no faster than the leg speed.
+    Straight on: the leg speed; a full reversal: 0 (a stop)."""
+    half = math.radians(min(max(turn_deg, 0.0), 180.0)) / 2.0
+    if half < 1e-6:
+        return speed_m_s
+    # the blend starts at the leg speed at the latest: v <= speed, and within the radius
+    v = min(speed_m_s, math.sqrt(accel_m_s2 * radius_m / math.sin(half)))
+    return min(speed_m_s, 2.0 * v * math.cos(half))
 
 
 def build_path(
@@ -227,12 +256,17 @@ def build_path(
     stop[0] = stop[-1] = True
     if initial_speed_m_s > 0.0:
         stop[0] = False
+    wp_accept = np.array([accept[i] for i in keep], dtype=np.float64)
     for i in range(1, n - 1):
         turn = _turn_deg(wp_ned[i - 1], wp_ned[i], wp_ned[i + 1])
-        if wp_hold[i] > 0.0 or turn > config.corner_stop_deg:
+        leg_v = max(wp_speed[i], wp_speed[i + 1])
+        if config.fast_waypoints and wp_hold[i] <= 0.0:
+            corner_v[i] = corner_speed_m_s(turn, wp_accept[i], config.accel_m_s2, leg_v)
+            stop[i] = bool(corner_v[i] < config.creep_m_s)
+        elif wp_hold[i] > 0.0 or turn > config.corner_stop_deg:
             stop[i] = True
         else:
-            corner_v[i] = max(wp_speed[i], wp_speed[i + 1]) * (1.0 - turn / config.corner_stop_deg)
+            corner_v[i] = leg_v * (1.0 - turn / config.corner_stop_deg)
     points, wp_idx = enrich(wp_ned, config.spacing_m)
     seg_len = np.linalg.norm(np.diff(points, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg_len)])
@@ -270,7 +304,7 @@ def build_path(
         speed_m_s=v,
         wp_ned=wp_ned,
         wp_s_m=s[wp_idx],
-        wp_accept_m=np.array([accept[i] for i in keep], dtype=np.float64),
+        wp_accept_m=wp_accept,
         wp_hold_s=wp_hold,
         wp_spray_l_s=spray_rate,
         wp_stop=stop,

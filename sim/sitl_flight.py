@@ -60,6 +60,7 @@ class FlightExecutor:
     _item_phase: str
     _hold_until_s: float
     _target_enu: np.ndarray | None
+    _next_enu: np.ndarray | None = None  # a fast waypoint's next position (flown through)
     _rtl_phase: str
     _clock_s: float
     _armed: bool
@@ -140,10 +141,19 @@ class FlightExecutor:
         return float(pos[2]) - self.ground_at(float(pos[0]), float(pos[1]))
 
     # -- flight -------------------------------------------------------------------------------
-    def _goto(self, target: np.ndarray) -> None:
+    def _goto(self, target: np.ndarray, *, next_enu: np.ndarray | None = None) -> None:
+        """Fly to `target` and hold there, or with `next_enu` turn towards it at `target`
+        without stopping (a fast waypoint, AC_WPNav::set_wp_destination_next)."""
         self._target_enu = np.asarray(target, dtype=float)
+        self._next_enu = None if next_enu is None else np.asarray(next_enu, dtype=float)
         self._vertical_limits(landing=False)
-        self.model.set_position_target(self._target_enu, speed_m_s=self.speed_m_s)
+        if self._next_enu is None:
+            self.model.set_position_target(self._target_enu, speed_m_s=self.speed_m_s)
+        else:
+            self.model.set_position_target(
+                self._target_enu, speed_m_s=self.speed_m_s, next_enu=self._next_enu,
+                radius_m=self.wp_radius_m,
+            )  # fmt: skip
 
     def _land_here(self) -> None:
         self._vertical_limits(landing=True)

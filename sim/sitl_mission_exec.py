@@ -15,6 +15,12 @@ libraries/AP_Mission/AP_Mission.cpp):
   (`exit_mission`); the mission RTL item completes on the ground (`verify_RTL`).
 - NAV_DELAY holds for param1 seconds; DO_CHANGE_SPEED types 0/1 (horizontal), 2 (climb),
   3 (descent).
+- Fast waypoints (ModeAuto::set_next_wp, AC_WPNav::set_wp_destination_next): a NAV_WAYPOINT
+  without a hold time whose next navigation command is a waypoint or a loiter is not stopped
+  at: the vehicle turns the corner towards the next position (at the corner speed of
+  sim.guidance.corner_speed_m_s for WPNAV_RADIUS) and the item is reached once the corner is
+  turned, with no radius check (AC_WPNav::advance_wp_target_along_track). Any other waypoint is
+  reached within WPNAV_RADIUS and held for its hold time.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ _CONTINUE_AFTER_LAND = 1 << 2  # MIS_OPTIONS bit (AP_Mission::Option::CONTINUE_A
 _TAKEOFFS = frozenset({22, 84, 24})  # NAV_TAKEOFF, NAV_VTOL_TAKEOFF, NAV_TAKEOFF_LOCAL
 _SKIPPABLE = frozenset({93})  # NAV_DELAY (AP_Mission::is_takeoff_next)
 _NAV_LAST = 95  # MAV_CMD_NAV_LAST: commands at or below it are navigation commands
+_FLY_THROUGH_TO = frozenset({16, 17, 19})  # NAV_WAYPOINT, LOITER_UNLIM, LOITER_TIME
 
 
 class MissionExecutor(FlightExecutor):
@@ -97,7 +104,9 @@ class MissionExecutor(FlightExecutor):
             return True
         if cmd in (R.MAV_CMD_NAV_WAYPOINT, R.MAV_CMD_NAV_LOITER_TIME):
             target = self.item_enu(item)
-            self._goto(target if target is not None else pos.copy())
+            target = target if target is not None else pos.copy()
+            nxt = self._next_destination(item, target) if cmd == R.MAV_CMD_NAV_WAYPOINT else None
+            self._goto(target, next_enu=nxt)
             self._item_phase = "goto"
             return True
         if cmd == R.MAV_CMD_NAV_DELAY:
@@ -124,12 +133,28 @@ class MissionExecutor(FlightExecutor):
         self._do(item)
         return False
 
+    def _next_destination(self, item: StoredItem, target: np.ndarray) -> np.ndarray | None:
+        """Where the vehicle flies after `item` without stopping (ModeAuto::set_next_wp): the
+        next navigation command's position when `item` has no hold time and that command is a
+        waypoint or a loiter (a position of 0, 0 means the same place); else None."""
+        if math.isfinite(item.param1) and item.param1 > 0:
+            return None
+        items = self._items()
+        for later in items[self.current_seq + 1 :]:
+            if later.command > _NAV_LAST:
+                continue
+            if later.command not in _FLY_THROUGH_TO:
+                return None
+            there = self.item_enu(later)
+            return target.copy() if there is None else there
+        return None
+
     def change_speed(self, speed_type: int, speed_m_s: float) -> None:
         """DO_CHANGE_SPEED: type 0/1 horizontal, 2 climb, 3 descent (Mode::set_speed_*)."""
         if speed_type in (0, 1):
             self.speed_m_s = speed_m_s
             if self._target_enu is not None and self._armed and not self.model.landed:
-                self._goto(self._target_enu)
+                self._goto(self._target_enu, next_enu=self._next_enu)
         elif speed_type == 2:
             self.climb_override_m_s = speed_m_s
         elif speed_type == 3:
@@ -167,7 +192,9 @@ class MissionExecutor(FlightExecutor):
             if abs(pos[2] - target[2]) <= self.config.takeoff_tolerance_m:
                 self._advance()
         elif phase == "goto":
-            if float(np.linalg.norm(pos - target)) <= self.wp_radius_m:
+            if self._next_enu is not None and getattr(self.model, "target_passed", False):
+                self._advance()  # a fast waypoint: the corner is turned (no hold time)
+            elif float(np.linalg.norm(pos - target)) <= self.wp_radius_m:
                 hold = item.param1 if math.isfinite(item.param1) and item.param1 > 0 else 0.0
                 self._hold_until_s = self.t_s + hold
                 self._item_phase = "hold"

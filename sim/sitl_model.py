@@ -16,6 +16,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from sim.guidance import corner_speed_m_s
+
 FloatArray = npt.NDArray[np.float64]
 
 __all__ = ["FlightModel", "KinematicModel"]
@@ -54,8 +56,16 @@ class FlightModel(Protocol):
     def arm(self) -> None: ...
     def disarm(self) -> None: ...
     def set_position_target(
-        self, pos_enu: FloatArray, *, speed_m_s: float, yaw_deg: float | None = None
+        self,
+        pos_enu: FloatArray,
+        *,
+        speed_m_s: float,
+        yaw_deg: float | None = None,
+        next_enu: FloatArray | None = None,
+        radius_m: float = ...,
     ) -> None: ...
+    @property
+    def target_passed(self) -> bool: ...  # a target given with next_enu is turned
     def land(self) -> None: ...
     def set_spray(self, on: bool, *, rate_l_s: float = ...) -> None: ...
     def advance(self, duration_s: float) -> None: ...
@@ -102,6 +112,7 @@ class KinematicModel:
         self._ground = ground_m
         self._target: FloatArray = self.pos_enu.copy()
         self._speed_m_s = 5.0
+        self._pass_m_s = 0.0  # speed at the target when it is flown through (a fast waypoint)
         self._landing = False
         self._yaw_rad = 0.0
         self._yaw_turn_rad = 0.0  # left of a commanded turn (turn_yaw), signed
@@ -130,15 +141,43 @@ class KinematicModel:
         self.vel_enu[:] = 0.0
 
     def set_position_target(
-        self, pos_enu: FloatArray, *, speed_m_s: float, yaw_deg: float | None = None
+        self,
+        pos_enu: FloatArray,
+        *,
+        speed_m_s: float,
+        yaw_deg: float | None = None,
+        next_enu: FloatArray | None = None,
+        radius_m: float = 0.5,
     ) -> None:
+        """Fly to `pos_enu`; with `next_enu` pass it at the corner speed of
+        sim.guidance.corner_speed_m_s (a fast waypoint) instead of stopping there."""
         self._target = np.asarray(pos_enu, dtype=float).copy()
         self._speed_m_s = max(float(speed_m_s), 0.1)
+        self._pass_m_s = 0.0
+        if next_enu is not None:
+            after = np.asarray(next_enu, dtype=float)
+            here = self.pos_enu
+            u, w = self._target - here, after - self._target
+            nu, nw = float(np.linalg.norm(u)), float(np.linalg.norm(w))
+            if nu > 1e-6 and nw > 1e-6:
+                cos = float(np.clip(np.dot(u, w) / (nu * nw), -1.0, 1.0))
+                turn = math.degrees(math.acos(cos))
+                self._pass_m_s = corner_speed_m_s(
+                    turn, max(radius_m, 0.05), self.accel_m_s2, self._speed_m_s
+                )
         self._landing = False
         self._yaw_turn_rad = 0.0
         self._yaw_fixed = yaw_deg is not None and math.isfinite(yaw_deg)
         if yaw_deg is not None and math.isfinite(yaw_deg):
             self._yaw_rad = math.radians(yaw_deg)
+
+    @property
+    def target_passed(self) -> bool:
+        """A target flown through (set_position_target's next_enu) is reached."""
+        if self._pass_m_s <= 0.0 or self._landing:
+            return False
+        dist = float(np.linalg.norm(self._target - self.pos_enu))
+        return dist <= max(0.25, 2.0 * float(np.linalg.norm(self.vel_enu)) * self.dt_s)
 
     def turn_yaw(self, offset_deg: float, rate_deg_s: float) -> None:
         """Turn the heading by `offset_deg` (positive clockwise) at `rate_deg_s`, then hold it
@@ -176,8 +215,8 @@ class KinematicModel:
         delta = target - self.pos_enu
         horiz = delta[:2]
         dist = float(np.hypot(*horiz))
-        # stop in time: v = sqrt(2 a d), capped by the commanded speed
-        v_h = min(self._speed_m_s, math.sqrt(2.0 * self.accel_m_s2 * dist))
+        # stop (or slow to the corner speed) in time: v = sqrt(v_c^2 + 2 a d), capped
+        v_h = min(self._speed_m_s, math.sqrt(self._pass_m_s**2 + 2.0 * self.accel_m_s2 * dist))
         want = np.zeros(3)
         if dist > 1e-6:
             want[:2] = horiz / dist * v_h

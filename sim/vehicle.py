@@ -30,6 +30,7 @@ start height.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from enum import Enum
 from typing import TYPE_CHECKING
@@ -41,9 +42,12 @@ from sim.control import N_MEM, Gains, gains_for
 from sim.energy import energy_params
 from sim.errors import SimulationError
 from sim.guidance import (
+    GS_K,
     GS_PHASE,
+    GS_S,
     N_GS,
     PHASE_DONE,
+    PHASE_FOLLOW,
     GuidanceConfig,
     GuidancePath,
     Waypoint,
@@ -121,6 +125,10 @@ def _enu_to_ned(p: npt.ArrayLike) -> FloatArray:
     return np.array([v[1], v[0], -v[2]])
 
 
+def _ned_to_enu_1(p: FloatArray) -> FloatArray:
+    return np.array([p[1], p[0], -p[2]])
+
+
 class Vehicle:
     """A simulated quadrotor you can arm, send to positions, land and advance in time."""
 
@@ -195,6 +203,8 @@ class Vehicle:
         self._cf[CF_NAV_EVERY] = max(1, round(nav_period_s / self.dt_s))
         self.yaw_to_waypoint = yaw_to_waypoint
         self._path: GuidancePath | None = None
+        self._through_index = -1  # path index of a target flown through (set_position_target)
+        self._through_next: FloatArray | None = None
         self._wp_min = np.zeros(0)
         self._empty_path = self._hold_path()
         self._log_every = 0
@@ -352,39 +362,66 @@ class Vehicle:
         self._vs[VS_TOUCHDOWN] = 0.0
 
     def set_position_target(
-        self, pos_enu: npt.ArrayLike, *, speed_m_s: float, yaw_deg: float | None = None
+        self,
+        pos_enu: npt.ArrayLike,
+        *,
+        speed_m_s: float,
+        yaw_deg: float | None = None,
+        next_enu: npt.ArrayLike | None = None,
+        radius_m: float = 0.5,
     ) -> None:
         """Fly in a straight line to `pos_enu` at up to `speed_m_s` and hold there. From the
-        ground the vehicle first climbs vertically to the target's height."""
+        ground the vehicle first climbs vertically to the target's height.
+
+        `next_enu`: the position after this one is known (ArduCopter's fast waypoint): the
+        vehicle does not stop at `pos_enu` but turns towards `next_enu` at the corner speed of
+        sim.guidance.corner_speed_m_s for the radius `radius_m` (WPNAV_RADIUS), and holds at
+        `next_enu` unless given a new target; `target_passed` says when the corner is turned.
+        A target that continues the path being flown (it is that path's `next_enu`) starts from
+        the reference point, at its speed, so the motion through the corner is continuous."""
         target = np.asarray(pos_enu, dtype=np.float64)
         if target.shape != (3,) or not np.all(np.isfinite(target)):
             raise SimulationError(f"position target must be 3 finite ENU numbers, got {pos_enu!r}")
         if not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
             raise SimulationError(f"target speed must be > 0 m/s, got {speed_m_s}")
+        after = None if next_enu is None else np.asarray(next_enu, dtype=np.float64)
+        if after is not None and (after.shape != (3,) or not np.all(np.isfinite(after))):
+            raise SimulationError(f"next target must be 3 finite ENU numbers, got {next_enu!r}")
         here = self.pos_enu
-        if float(np.linalg.norm(target - here)) < 0.05:
+        carried = self._continuation(target)
+        self._through_index = -1
+        if carried is None and float(np.linalg.norm(target - here)) < 0.05:
             self._path = None
             self._vs[VS_MODE] = MODE_HOLD
             self._vs[VS_HOLD_N : VS_HOLD_D + 1] = _enu_to_ned(target)
         else:
-            wps = [Waypoint(pos_enu=tuple(here), acceptance_m=0.5, speed_m_s=speed_m_s)]
-            if self.landed and target[2] > here[2] + 0.5:
+            start = here if carried is None else carried[0]
+            wps = [Waypoint(pos_enu=tuple(start), acceptance_m=0.5, speed_m_s=speed_m_s)]
+            if carried is None and self.landed and target[2] > here[2] + 0.5:
                 climb = (here[0], here[1], target[2])
                 wps.append(Waypoint(pos_enu=climb, speed_m_s=self.guidance.takeoff_m_s))
-            wps.append(Waypoint(pos_enu=tuple(target), acceptance_m=0.5, speed_m_s=speed_m_s))
-            # moving towards the new target already: start the reference at that speed
-            vel = self.vel_enu
-            direction = (target - here) / float(np.linalg.norm(target - here))
-            along = float(np.dot(vel, direction)) if not self.landed else 0.0
-            self.follow(
-                build_path(
-                    wps,
-                    start_enu=None,
-                    land_ground_up_m=None,
-                    config=self.guidance,
-                    initial_speed_m_s=max(along, 0.0) if along > 0.3 else 0.0,
-                )
-            )
+            radius = max(float(radius_m), 0.05)
+            wps.append(Waypoint(pos_enu=tuple(target), acceptance_m=radius, speed_m_s=speed_m_s))
+            config = self.guidance
+            if after is not None and float(np.linalg.norm(after - target)) > 1e-3:
+                wps.append(Waypoint(pos_enu=tuple(after), acceptance_m=0.5, speed_m_s=speed_m_s))
+                config = dataclasses.replace(config, fast_waypoints=True)
+            if carried is not None:
+                initial = carried[1]
+            else:  # moving towards the new target already: start the reference at that speed
+                vel = self.vel_enu
+                direction = (target - here) / float(np.linalg.norm(target - here))
+                along = float(np.dot(vel, direction)) if not self.landed else 0.0
+                initial = max(along, 0.0) if along > 0.3 else 0.0
+            path = build_path(
+                wps, start_enu=None, land_ground_up_m=None, config=config,
+                initial_speed_m_s=initial,
+            )  # fmt: skip
+            self.follow(path)
+            if config.fast_waypoints:
+                at = np.flatnonzero(path.mission_index == len(wps) - 2)
+                self._through_index = int(at[0]) if len(at) else -1
+        self._through_next = after if self._through_index >= 0 else None
         if yaw_deg is not None:
             self._vs[VS_YAW_MODE] = 0.0
             self._vs[VS_YAW_REF] = math.radians(yaw_deg)
@@ -393,6 +430,26 @@ class Vehicle:
         else:
             self._vs[VS_YAW_MODE] = 0.0
             self._vs[VS_YAW_REF] = self._x[8]
+
+    @property
+    def target_passed(self) -> bool:
+        """The reference has turned the corner of a target given with `next_enu`."""
+        return self._path is not None and 0 <= self._through_index < self._gs[GS_K]
+
+    def _continuation(self, target: FloatArray) -> tuple[FloatArray, float] | None:
+        """(reference position ENU, reference speed) when `target` is the next position of the
+        path being flown and its corner is turned; else None."""
+        path, nxt = self._path, self._through_next
+        if path is None or nxt is None or not self.target_passed:
+            return None
+        if float(np.linalg.norm(nxt - target)) > 1e-3 or self._gs[GS_PHASE] != PHASE_FOLLOW:
+            return None
+        s = float(self._gs[GS_S])
+        ref_ned = np.array([np.interp(s, path.s_m, path.points_ned[:, c]) for c in range(3)])
+        if float(np.linalg.norm(_enu_to_ned(target) - ref_ned)) < 0.05:
+            return None
+        speed = float(np.interp(s, path.s_m, path.speed_m_s))
+        return _ned_to_enu_1(ref_ned), speed
 
     def hold_at(self, pos_enu: npt.ArrayLike) -> None:
         """Jump the position setpoint to `pos_enu` with no reference trajectory: the position
