@@ -449,8 +449,11 @@ def stale_missions(output: Path, drones: int) -> tuple[Path, ...]:
 
 
 def request_inputs(request: PlanRequest) -> list[tuple[str, Path | None]]:
-    """The files a plan reads, named as the operator gave them (for check_distinct)."""
-    return [
+    """The files a plan reads, named as the operator gave them (for check_distinct); a
+    vector input counts with its layer suffix removed and a shapefile's side files."""
+    from planner.vector_io import input_files
+
+    named = [
         ("DEM (--dem)", request.dem),
         ("targets file (--targets)", request.targets),
         ("field file (--field)", request.field),
@@ -458,6 +461,7 @@ def request_inputs(request: PlanRequest) -> list[tuple[str, Path | None]]:
         ("plants file (--plants)", request.plants),
         ("obstacles file (--obstacles)", request.obstacles),
     ]
+    return [(what, f) for what, path in named for f in (input_files(path) if path else [None])]
 
 
 def write_missions_into(

@@ -46,6 +46,7 @@ __all__ = [
     "MAX_FEATURES",
     "MAX_VERTICES",
     "VECTOR_SUFFIXES",
+    "input_files",
     "is_vector_path",
     "load_features_any",
     "read_vector_features",
@@ -72,6 +73,7 @@ _SYNONYMS = {
 }
 _GEOMETRY_WORDS = {"point": "Point", "line": "LineString", "polygon": "Polygon"}
 _DOSE_NAMES = 5
+_SHAPEFILE_SIDES = (".shx", ".dbf", ".prj", ".cpg", ".qix", ".sbn", ".sbx", ".qmd", ".shp.xml")
 
 
 def split_layer(path: str | Path) -> tuple[Path, str | None]:
@@ -83,6 +85,18 @@ def split_layer(path: str | Path) -> tuple[Path, str | None]:
     if match:
         return Path(match["file"]), match["layer"]
     return Path(text), None
+
+
+def input_files(path: str | Path) -> list[Path]:
+    """The files a read of `path` uses: the file without its layer suffix, and a shapefile's
+    side files (so no output can be written over one of them)."""
+    file = split_layer(path)[0]
+    if file.suffix.lower() != ".shp":
+        return [file]
+    stem = file.with_suffix("")
+    return [file] + [Path(f"{stem}{side}") for side in _SHAPEFILE_SIDES] + [
+        Path(f"{stem}{side.upper()}") for side in _SHAPEFILE_SIDES
+    ]
 
 
 def is_vector_path(path: str | Path) -> bool:

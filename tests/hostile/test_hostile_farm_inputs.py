@@ -25,10 +25,13 @@ from farm_writers import (
     write_dose_tiff,
     write_vector,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from rasterio.transform import from_origin
 
 from gcs.cli import main
 from planner.targets import read_targets
+from planner.vector_io import _WkbError, _WkbReader
 from planner.vineyard import CRS_EPSG, _site_utm
 
 Builder = Callable[[Path, dict[str, Any]], tuple[list[str], str]]
@@ -231,6 +234,20 @@ def _(folder: Path, demo: dict[str, Any]) -> tuple[list[str], str]:
     return [*_targets(folder, demo, shp), "--plants", str(shp)], "--plants goes with"
 
 
+@case("report over the GeoPackage the targets come from")
+def _(folder: Path, demo: dict[str, Any]) -> tuple[list[str], str]:
+    gpkg = write_vector(folder / "farm.gpkg", _points(demo), {"name": demo["ids"]}, layer="a")
+    argv = [*_targets(folder, demo, f"{gpkg}:a"), "--report", str(gpkg)]
+    return argv, "farm.gpkg: is the targets file (--targets) this command reads"
+
+
+@case("report over a shapefile's .dbf")
+def _(folder: Path, demo: dict[str, Any]) -> tuple[list[str], str]:
+    shp = _shp(folder, demo)
+    argv = [*_targets(folder, demo, shp), "--report", str(shp.with_suffix(".dbf"))]
+    return argv, "plants.dbf: is the targets file (--targets) this command reads"
+
+
 # --- obstacles and fields ----------------------------------------------------------------------
 
 
@@ -403,5 +420,20 @@ def test_gdal_says_nothing_else_on_the_real_stderr(demo, tmp_path: Path) -> None
         assert len(lines) == 1 and says in lines[0], (name, run.stderr)
 
 
-def test_struct_helper_is_little_endian() -> None:
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200), st.sampled_from([b"", b"\x01\x01\x00\x00\x00",
+                                                 b"\x01\x06\x00\x00\x00", b"\x00\x00\x00\x00\x07"]))
+def test_wkb_reader_gives_a_geometry_or_its_error(tail: bytes, head: bytes) -> None:
+    """Hostile geometry blobs (a GeoPackage stores them as it was given them)."""
+    parts: list[np.ndarray] = []
+    try:
+        geom = _WkbReader(head + tail, parts, [10_000]).geometry()
+    except _WkbError:
+        return
+    assert geom["type"] in ("Point", "LineString", "Polygon", "MultiPoint", "MultiLineString",
+                            "MultiPolygon", "GeometryCollection")  # fmt: skip
+    assert sum(len(p) for p in parts) <= 10_000
+
+
+def test_wkb_point_helper_is_little_endian_iso() -> None:
     assert wkb_point(1.0, 2.0) == struct.pack("<BIdd", 1, 1, 1.0, 2.0)
