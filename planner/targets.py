@@ -195,7 +195,7 @@ def _read_csv(file: Path, crs: str | None) -> TargetSet:
 
 
 def _read_geojson(file: Path, crs: str | None = None) -> TargetSet:
-    features, crs_name = load_features_any(file, geometry="point", crs=crs)
+    features, crs_name = load_features_any(file, geometry="point", crs=crs, doses=True)
     ids: list[str] = []
     coords: list[list[float]] = []
     dose: list[float] = []

@@ -16,9 +16,10 @@ one (`crs`).
 
 Attributes are lower-cased, and common farm names are copied to the names the readers know:
 `dose`, `rate_l`, `litres`, `volume_l` -> `dose_l`; `height` -> `height_m`; `type`/`class` ->
-`kind`; `plant_id`/`vine_id` -> `id`. An empty (null or NaN) dose means "no dose" (the
-planner's default applies) only when no feature of the file has one; a file where some
-features have a dose and others not is refused, naming them (a prescription with holes).
+`kind`; `plant_id`/`vine_id` -> `id`. For targets (`doses=True`) an empty (null or NaN) dose
+means "no dose" (the planner's default applies) only when no feature of the file has one; a
+file where some features have a dose and others not is refused, naming them (a prescription
+with holes).
 
 Bounded: at most MAX_FEATURES features and MAX_VERTICES vertices are read.
 """
@@ -64,7 +65,7 @@ _LAYER_RE = re.compile(
     r"^(?P<file>.+\.(?:gpkg|kml|kmz|zip|shp))(?:\|layername=|:)(?P<layer>[^/\\]+)$", re.IGNORECASE
 )
 _SYNONYMS = {
-    "dose_l": ("dose", "rate_l", "rate", "litres", "liters", "volume_l", "dose_litre"),
+    "dose_l": ("dose", "rate_l", "litres", "liters", "volume_l", "dose_litre"),
     "height_m": ("height", "hgt", "height_mt"),
     "width_m": ("width",),
     "radius_m": ("radius",),
@@ -105,12 +106,12 @@ def is_vector_path(path: str | Path) -> bool:
 
 
 def load_features_any(
-    path: str | Path, *, geometry: Geometry = "any", crs: str | None = None
+    path: str | Path, *, geometry: Geometry = "any", crs: str | None = None, doses: bool = False
 ) -> tuple[list[dict[str, Any]], str | None]:
     """(features, crs name) as `planner.geojson.load_features` gives them, for GeoJSON and for
     the vector formats here (whose coordinates come back in WGS84: crs name None)."""
     if is_vector_path(path):
-        return read_vector_features(path, geometry=geometry, crs=crs), None
+        return read_vector_features(path, geometry=geometry, crs=crs, doses=doses), None
     return load_features(path)
 
 
@@ -198,11 +199,12 @@ def _layers(file: Path, layer: str | None, geometry: Geometry) -> list[str | Non
 
 
 def read_vector_features(
-    path: str | Path, *, geometry: Geometry = "any", crs: str | None = None
+    path: str | Path, *, geometry: Geometry = "any", crs: str | None = None, doses: bool = False
 ) -> list[dict[str, Any]]:
     """GeoJSON-like features (geometry with WGS84 lon/lat lists, lower-cased properties) of a
     Shapefile, zipped Shapefile, GeoPackage or KML/KMZ; InputFileError naming the file for
-    anything unreadable, too large or without a CRS."""
+    anything unreadable, too large or without a CRS (and, with `doses`, for doses given on
+    some features only)."""
     file, layer = split_layer(path)
     _check_file(file)
     features: list[dict[str, Any]] = []
@@ -210,7 +212,8 @@ def read_vector_features(
         features += _read_layer(file, name, crs, len(features))
     if not features:
         raise InputFileError(file, "no features (the layer is empty)")
-    _check_doses(file, features)
+    if doses:
+        _check_doses(file, features)
     return features
 
 

@@ -242,3 +242,13 @@ def test_features_carry_lower_cased_attributes(tmp_path: Path) -> None:
     assert feature["properties"]["name"] == "walnut"
     assert feature["properties"]["height_m"] == 9.0 and feature["properties"]["kind"] == "tree"
     assert feature["geometry"] == {"type": "Point", "coordinates": [7.9, 44.6]}
+
+
+def test_the_dose_rule_is_for_targets_only(tmp_path: Path) -> None:
+    pts = [wkb_point(7.9, 44.6), wkb_point(7.9005, 44.6)]
+    gpkg = write_vector(tmp_path / "trees.gpkg", pts, {"name": ["oak", "elm"], "kind": ["tree"] * 2,
+                        "dose_l": [0.5, float("nan")]})  # fmt: skip
+    origin = GeoOrigin(lat_deg=44.6, lon_deg=7.9, alt_m=0.0)
+    assert [o.name for o in read_obstacles(gpkg, origin).items] == ["oak", "elm"]
+    with pytest.raises(InputFileError, match="have no dose"):
+        read_targets(gpkg)
