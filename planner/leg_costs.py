@@ -30,7 +30,7 @@ from planner.geo import FloatArray
 from planner.los import axis_start, segment_free, segments_free_pairs
 from planner.paths import attach_ends, drop_collinear, polyline_length, string_pull
 from planner.search import search, search_window
-from planner.search_kernels import Workspace
+from planner.search_kernels import Workspace, WorkspacePool
 from planner.voxels import VoxelGrid
 
 log = logging.getLogger(__name__)
@@ -251,12 +251,14 @@ def blocked_leg(
     workspace: Workspace | None,
     precheck: bool,
     may_search: bool = True,
+    pool: WorkspacePool | None = None,
     **options: Any,
 ) -> BlockedLeg | None:
     """The path from a to b (ENU; voxels a_idx, b_idx), which do not see each other: the
     vertical-plane path when it is within plane_tolerance of straight, else the shorter of it
     and the searched path (string-pulled, exact ends). workspace None searches a window of the
-    grid around the pair (planner.search_window), for grids too big for a whole workspace.
+    grid around the pair (planner.search_window, its buffers lent by pool), for grids too big
+    for a whole workspace.
     may_search=False: None where a search would be needed."""
     plane = _plane_candidate(grid, floor_k, a, b)
     straight = float(np.linalg.norm(b - a))
@@ -267,7 +269,9 @@ def blocked_leg(
     if not may_search:
         return None
     if workspace is None:
-        res = search_window(grid.occupied, a_idx, b_idx, method=method, **options)
+        res = search_window(
+            grid.occupied, a_idx, b_idx, method=method, precheck=precheck, pool=pool, **options
+        )
     else:
         res = search(
             grid.occupied,

@@ -34,7 +34,7 @@ from planner.geo import FloatArray
 from planner.leg_costs import PLANE_TOLERANCE, blocked_leg
 from planner.los import segments_free_pairs
 from planner.progress import Progress, silent, steps
-from planner.search_kernels import Workspace
+from planner.search_kernels import Workspace, WorkspacePool
 from planner.voxels import VoxelGrid
 
 log = logging.getLogger(__name__)
@@ -187,6 +187,7 @@ class LazyLegCosts:
         self._paths: dict[tuple[int, int], FloatArray | None] = {}
         self._floor_k: IntArray | None = None
         self._workspace: Workspace | None = None
+        self._pool = WorkspacePool()
         self.searches = 0
         self.expansions = 0
         self.plane_pairs = 0
@@ -267,6 +268,7 @@ class LazyLegCosts:
             workspace=self._workspace,
             precheck=self.regions is None,
             may_search=search,
+            pool=self._pool,
             **self._options,
         )
         if leg is None:

@@ -35,6 +35,7 @@ from planner.search_kernels import (
     STATUS_BUDGET,
     STATUS_FOUND,
     Workspace,
+    WorkspacePool,
     flood_reaches,
     search_kernel,
 )
@@ -239,25 +240,34 @@ def search_window(
     method: str = "theta",
     margin_voxels: int = WINDOW_MARGIN_VOXELS,
     max_window_cells: int = 40_000_000,
+    pool: WorkspacePool | None = None,
     **options: Any,
 ) -> SearchResult:
-    """`search` in a box of the grid around start and goal (full height), with its own small
-    workspace: memory follows the leg, not the field. The box grows by a margin of
-    margin_voxels plus half the pair's horizontal span; when no path is found inside it, it
-    doubles until it holds the whole grid or max_window_cells (then the last result stands:
-    a path that leaves so wide a box is not worth flying)."""
+    """`search` in a box of the grid around start and goal, with a workspace of the box's
+    size: memory follows the leg, not the field. The box grows by a margin of margin_voxels
+    plus half the pair's horizontal span and holds the layers that have a free voxel in it;
+    when no path is found inside it, it doubles until it holds the whole grid or
+    max_window_cells (then the last result stands: a path that leaves so wide a box is not
+    worth flying). pool: one buffer reused by every window of a batch."""
     occ = _grid(occupied)
     s = np.asarray(_cell(occ, start, "start"), dtype=np.int64)
     g = np.asarray(_cell(occ, goal, "goal"), dtype=np.int64)
     shape = np.array(occ.shape[:2], dtype=np.int64)
     margin = int(margin_voxels + 0.5 * float(np.abs(s[:2] - g[:2]).max()))
+    pool = pool if pool is not None else WorkspacePool()
     while True:
         lo = np.maximum(np.minimum(s[:2], g[:2]) - margin, 0)
         hi = np.minimum(np.maximum(s[:2], g[:2]) + margin + 1, shape)
         whole = bool((lo == 0).all() and (hi == shape).all())
-        sub = np.ascontiguousarray(occ[lo[0] : hi[0], lo[1] : hi[1], :])
-        offset = np.array([lo[0], lo[1], 0], dtype=np.int64)
-        res = search(sub, s - offset, g - offset, method=method, **options)
+        box = occ[lo[0] : hi[0], lo[1] : hi[1], :]
+        layers = np.flatnonzero(~box.all(axis=(0, 1)))  # all-solid layers cannot matter
+        z0, z1 = int(layers[0]), int(layers[-1]) + 1
+        sub = np.ascontiguousarray(box[:, :, z0:z1])
+        offset = np.array([lo[0], lo[1], z0], dtype=np.int64)
+        res = search(
+            sub, s - offset, g - offset, method=method, workspace=pool.for_shape(sub.shape),
+            **options,
+        )  # fmt: skip
         if res.path is not None:
             return SearchResult(
                 method=res.method,

@@ -180,6 +180,39 @@ class Workspace:
         return self.gen
 
 
+class WorkspacePool:
+    """One growing buffer lending Workspaces of any shape (search windows of a batch): the
+    marks are generation numbers counted by the pool, so a buffer used by an earlier window
+    needs no clearing."""
+
+    def __init__(self) -> None:
+        self.buffer = np.zeros(0, np.float64)
+        self.gen = 0
+
+    def for_shape(self, shape: tuple[int, ...]) -> Workspace:
+        need = 3 * int(np.prod(np.asarray(shape, dtype=np.int64)))
+        if need > self.buffer.size:
+            self.buffer = np.zeros(max(need, 2 * self.buffer.size), np.float64)
+        return _PooledWorkspace(self, tuple(int(v) for v in shape), self.buffer[:need])
+
+
+class _PooledWorkspace(Workspace):
+    def __init__(self, pool: WorkspacePool, shape: tuple[int, ...], node: np.ndarray) -> None:
+        self.shape = shape
+        self.node = node
+        self._pool = pool
+        self.gen = pool.gen
+
+    def next_gen(self) -> int:
+        pool = self._pool
+        pool.gen += 1
+        if pool.gen >= 2**40:
+            pool.buffer[0::3] = 0.0
+            pool.gen = 1
+        self.gen = pool.gen
+        return self.gen
+
+
 @njit(cache=True)
 def search_kernel(  # type: ignore[no-untyped-def]
     occ, sx, sy, sz, gx, gy, gz, mode, alpha, no_vertical, max_expansions, node, gen

@@ -256,3 +256,18 @@ def test_more_targets_than_one_plan_holds_are_refused_with_the_memory() -> None:
     )
     with pytest.raises(CapacityError, match=r"about \d+ GiB .* at most 10000"):
         plan_route(terrain, targets, Obstacles(), RouteOptions())
+
+
+def test_a_pooled_workspace_searches_like_a_fresh_one_across_shapes() -> None:
+    from planner.search_kernels import WorkspacePool
+
+    rng = np.random.default_rng(8)
+    pool = WorkspacePool()
+    for shape in [(30, 20, 6), (12, 40, 5), (30, 20, 6), (25, 25, 4), (8, 8, 8)] * 2:
+        occ = rng.random(shape) < 0.2
+        start, goal = (0, 0, 1), (shape[0] - 1, shape[1] - 1, shape[2] - 2)
+        occ[start] = occ[goal] = False
+        fresh = search(occ, start, goal)
+        pooled = search(occ, start, goal, workspace=pool.for_shape(shape))
+        assert pooled.status == fresh.status
+        assert pooled.length == pytest.approx(fresh.length)
