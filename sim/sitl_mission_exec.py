@@ -136,7 +136,7 @@ class MissionExecutor(FlightExecutor):
     def _next_destination(self, item: StoredItem, target: np.ndarray) -> np.ndarray | None:
         """Where the vehicle flies after `item` without stopping (ModeAuto::set_next_wp): the
         next navigation command's position when `item` has no hold time and that command is a
-        waypoint or a loiter (a position of 0, 0 means the same place); else None."""
+        waypoint or a loiter at another place; else None."""
         if math.isfinite(item.param1) and item.param1 > 0:
             return None
         items = self._items()
@@ -146,7 +146,9 @@ class MissionExecutor(FlightExecutor):
             if later.command not in _FLY_THROUGH_TO:
                 return None
             there = self.item_enu(later)
-            return target.copy() if there is None else there
+            if there is None or float(np.linalg.norm(there - target)) <= 1e-3:
+                return None  # the same place: no corner to turn, the vehicle stops there
+            return there
         return None
 
     def change_speed(self, speed_type: int, speed_m_s: float) -> None:
@@ -192,9 +194,11 @@ class MissionExecutor(FlightExecutor):
             if abs(pos[2] - target[2]) <= self.config.takeoff_tolerance_m:
                 self._advance()
         elif phase == "goto":
-            if self._next_enu is not None and getattr(self.model, "target_passed", False):
-                self._advance()  # a fast waypoint: the corner is turned (no hold time)
-            elif float(np.linalg.norm(pos - target)) <= self.wp_radius_m:
+            dist = float(np.linalg.norm(pos - target))
+            if self._next_enu is not None:  # a fast waypoint: done once the corner is turned
+                if self.model.target_passed:
+                    self._advance()
+            elif dist <= self.wp_radius_m:
                 hold = item.param1 if math.isfinite(item.param1) and item.param1 > 0 else 0.0
                 self._hold_until_s = self.t_s + hold
                 self._item_phase = "hold"

@@ -113,6 +113,7 @@ class KinematicModel:
         self._target: FloatArray = self.pos_enu.copy()
         self._speed_m_s = 5.0
         self._pass_m_s = 0.0  # speed at the target when it is flown through (a fast waypoint)
+        self._through = False  # the target was given with the next one (flown through)
         self._landing = False
         self._yaw_rad = 0.0
         self._yaw_turn_rad = 0.0  # left of a commanded turn (turn_yaw), signed
@@ -154,6 +155,7 @@ class KinematicModel:
         self._target = np.asarray(pos_enu, dtype=float).copy()
         self._speed_m_s = max(float(speed_m_s), 0.1)
         self._pass_m_s = 0.0
+        self._through = next_enu is not None
         if next_enu is not None:
             after = np.asarray(next_enu, dtype=float)
             here = self.pos_enu
@@ -174,7 +176,7 @@ class KinematicModel:
     @property
     def target_passed(self) -> bool:
         """A target flown through (set_position_target's next_enu) is reached."""
-        if self._pass_m_s <= 0.0 or self._landing:
+        if not self._through or self._landing:
             return False
         dist = float(np.linalg.norm(self._target - self.pos_enu))
         return dist <= max(0.25, 2.0 * float(np.linalg.norm(self.vel_enu)) * self.dt_s)

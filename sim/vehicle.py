@@ -205,6 +205,7 @@ class Vehicle:
         self._path: GuidancePath | None = None
         self._through_index = -1  # path index of a target flown through (set_position_target)
         self._through_next: FloatArray | None = None
+        self._at_target = False  # a target given with next_enu was already reached
         self._wp_min = np.zeros(0)
         self._empty_path = self._hold_path()
         self._log_every = 0
@@ -355,6 +356,7 @@ class Vehicle:
 
     def follow(self, path: GuidancePath) -> None:
         """Fly `path` from its start (the reference starts at its first point)."""
+        self._through_index, self._through_next, self._at_target = -1, None, False
         self._path = path
         self._wp_min = np.full(path.wp_ned.shape[0], np.inf)
         self._gs[:] = 0.0
@@ -387,10 +389,14 @@ class Vehicle:
         after = None if next_enu is None else np.asarray(next_enu, dtype=np.float64)
         if after is not None and (after.shape != (3,) or not np.all(np.isfinite(after))):
             raise SimulationError(f"next target must be 3 finite ENU numbers, got {next_enu!r}")
+        if after is not None and float(np.linalg.norm(after - target)) <= 1e-3:
+            after = None  # no corner: a plain target
         here = self.pos_enu
         carried = self._continuation(target)
         self._through_index = -1
+        self._at_target = False
         if carried is None and float(np.linalg.norm(target - here)) < 0.05:
+            self._at_target = after is not None  # a fast target reached already: passed
             self._path = None
             self._vs[VS_MODE] = MODE_HOLD
             self._vs[VS_HOLD_N : VS_HOLD_D + 1] = _enu_to_ned(target)
@@ -403,7 +409,7 @@ class Vehicle:
             radius = max(float(radius_m), 0.05)
             wps.append(Waypoint(pos_enu=tuple(target), acceptance_m=radius, speed_m_s=speed_m_s))
             config = self.guidance
-            if after is not None and float(np.linalg.norm(after - target)) > 1e-3:
+            if after is not None:
                 wps.append(Waypoint(pos_enu=tuple(after), acceptance_m=0.5, speed_m_s=speed_m_s))
                 config = dataclasses.replace(config, fast_waypoints=True)
             if carried is not None:
@@ -434,6 +440,8 @@ class Vehicle:
     @property
     def target_passed(self) -> bool:
         """The reference has turned the corner of a target given with `next_enu`."""
+        if self._at_target:
+            return True
         return self._path is not None and 0 <= self._through_index < self._gs[GS_K]
 
     def _continuation(self, target: FloatArray) -> tuple[FloatArray, float] | None:
@@ -457,6 +465,7 @@ class Vehicle:
         target = np.asarray(pos_enu, dtype=np.float64)
         if target.shape != (3,) or not np.all(np.isfinite(target)):
             raise SimulationError(f"hold position must be 3 finite ENU numbers, got {pos_enu!r}")
+        self._through_index, self._through_next, self._at_target = -1, None, False
         self._path = None
         self._vs[VS_MODE] = MODE_HOLD
         self._vs[VS_HOLD_N : VS_HOLD_D + 1] = _enu_to_ned(target)
