@@ -95,9 +95,11 @@ def input_files(path: str | Path) -> list[Path]:
     if file.suffix.lower() != ".shp":
         return [file]
     stem = file.with_suffix("")
-    return [file] + [Path(f"{stem}{side}") for side in _SHAPEFILE_SIDES] + [
-        Path(f"{stem}{side.upper()}") for side in _SHAPEFILE_SIDES
-    ]
+    return (
+        [file]
+        + [Path(f"{stem}{side}") for side in _SHAPEFILE_SIDES]
+        + [Path(f"{stem}{side.upper()}") for side in _SHAPEFILE_SIDES]
+    )
 
 
 def is_vector_path(path: str | Path) -> bool:
@@ -243,19 +245,27 @@ def _read_layer(
     names = [str(n).lower() for n in meta.get("fields", [])]
     parts: list[np.ndarray] = []
     geometries: list[dict[str, Any] | None] = []
-    budget = [MAX_VERTICES]
-    for index, wkb in enumerate(wkbs):
-        if wkb is None:
-            geometries.append(None)
-            continue
-        try:
-            geometries.append(_WkbReader(bytes(wkb), parts, budget).geometry())
-        except _WkbError as exc:
-            raise InputFileError(where, f"feature {index + 1}: {exc}") from None
+    points = _simple_points(wkbs)
+    if points is not None:  # the usual plant layer: one vectorised read, no parser
+        parts.append(points)
+    else:
+        budget = [MAX_VERTICES]
+        for index, wkb in enumerate(wkbs):
+            if wkb is None:
+                geometries.append(None)
+                continue
+            try:
+                geometries.append(_WkbReader(bytes(wkb), parts, budget).geometry())
+            except _WkbError as exc:
+                raise InputFileError(where, f"feature {index + 1}: {exc}") from None
     _to_wgs84(where, parts, str(file_crs))
+    if points is not None:
+        geometries = [{"type": "Point", "coordinates": p} for p in points.tolist()]
+    columns = [list(column.tolist()) if isinstance(column, np.ndarray) else list(column)
+               for column in field_data]  # fmt: skip
     out: list[dict[str, Any]] = []
     for index, geom in enumerate(geometries):
-        props = {names[k]: _plain(field_data[k][index]) for k in range(len(names))}
+        props = {names[k]: _plain(columns[k][index]) for k in range(len(names))}
         for canonical, synonyms in _SYNONYMS.items():
             if props.get(canonical) is None:
                 for synonym in synonyms:
@@ -264,6 +274,23 @@ def _read_layer(
                         break
         out.append({"type": "Feature", "geometry": _as_lists(geom), "properties": props})
     return out
+
+
+_POINT_HEADER = np.array([1, 1, 0, 0, 0], dtype=np.uint8)  # little-endian ISO 2-D Point
+
+
+def _simple_points(wkbs: Any) -> np.ndarray | None:
+    """(n, 2) coordinates when every geometry is a non-empty little-endian 2-D point (what
+    GDAL gives for a point layer with force_2d), else None (the general parser reads it)."""
+    if len(wkbs) == 0 or len(wkbs) > MAX_VERTICES:
+        return None
+    if any(w is None or len(w) != 21 for w in wkbs):
+        return None
+    raw = np.frombuffer(b"".join(bytes(w) for w in wkbs), dtype=np.uint8).reshape(-1, 21)
+    if not (raw[:, :5] == _POINT_HEADER).all():
+        return None
+    xy = np.ascontiguousarray(raw[:, 5:]).view("<f8").astype(np.float64)
+    return None if np.isnan(xy).any() else xy
 
 
 def _plain(value: Any) -> Any:
@@ -319,6 +346,8 @@ def _as_lists(geom: dict[str, Any] | None) -> dict[str, Any] | None:
         return c.tolist() if isinstance(c, np.ndarray) else [conv(x) for x in c]
 
     coords = geom["coordinates"]
+    if isinstance(coords, list) and geom["type"] == "Point":
+        return geom  # from the vectorised point read, already plain
     if geom["type"] == "Point":
         return {"type": "Point", "coordinates": coords[0].tolist() if len(coords) else []}
     if geom["type"] == "MultiPoint":

@@ -252,3 +252,12 @@ def test_the_dose_rule_is_for_targets_only(tmp_path: Path) -> None:
     assert [o.name for o in read_obstacles(gpkg, origin).items] == ["oak", "elm"]
     with pytest.raises(InputFileError, match="have no dose"):
         read_targets(gpkg)
+
+
+def test_mixed_point_layers_take_the_general_parser(tmp_path: Path) -> None:
+    multi = struct.pack("<BII", 1, 4, 2) + wkb_point(7.9002, 44.6) + wkb_point(7.9003, 44.6)
+    gpkg = write_vector(tmp_path / "mixed.gpkg", [wkb_point(7.9001, 44.6), multi],
+                        {"name": ["a", "b"]}, geometry_type="Unknown")  # fmt: skip
+    ts = read_targets(gpkg)
+    assert ts.ids == ("a", "b#0", "b#1")
+    assert np.allclose(ts.lon_deg, [7.9001, 7.9002, 7.9003]) and np.allclose(ts.lat_deg, 44.6)
