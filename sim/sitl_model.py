@@ -114,6 +114,7 @@ class KinematicModel:
         self._speed_m_s = 5.0
         self._pass_m_s = 0.0  # speed at the target when it is flown through (a fast waypoint)
         self._through = False  # the target was given with the next one (flown through)
+        self._turn_start_m = 0.0  # distance before a flown-through target where the turn starts
         self._landing = False
         self._yaw_rad = 0.0
         self._yaw_turn_rad = 0.0  # left of a commanded turn (turn_yaw), signed
@@ -155,6 +156,7 @@ class KinematicModel:
         self._target = np.asarray(pos_enu, dtype=float).copy()
         self._speed_m_s = max(float(speed_m_s), 0.1)
         self._pass_m_s = 0.0
+        self._turn_start_m = 0.0
         self._through = next_enu is not None
         if next_enu is not None:
             after = np.asarray(next_enu, dtype=float)
@@ -167,6 +169,11 @@ class KinematicModel:
                 self._pass_m_s = corner_speed_m_s(
                     turn, max(radius_m, 0.05), self.accel_m_s2, self._speed_m_s
                 )
+                # the turn starts where an arc at the corner speed and the acceleration limit
+                # is tangent to both legs, so it cuts inside the corner as ArduCopter's blend
+                arc_m = self._pass_m_s**2 / self.accel_m_s2
+                self._turn_start_m = min(arc_m * math.tan(math.radians(min(turn, 179.0)) / 2.0),
+                                         0.5 * nu, 0.5 * nw)  # fmt: skip
         self._landing = False
         self._yaw_turn_rad = 0.0
         self._yaw_fixed = yaw_deg is not None and math.isfinite(yaw_deg)
@@ -179,7 +186,8 @@ class KinematicModel:
         if not self._through or self._landing:
             return False
         dist = float(np.linalg.norm(self._target - self.pos_enu))
-        return dist <= max(0.25, 2.0 * float(np.linalg.norm(self.vel_enu)) * self.dt_s)
+        step_m = 2.0 * float(np.linalg.norm(self.vel_enu)) * self.dt_s
+        return dist <= max(0.25, step_m, self._turn_start_m)
 
     def turn_yaw(self, offset_deg: float, rate_deg_s: float) -> None:
         """Turn the heading by `offset_deg` (positive clockwise) at `rate_deg_s`, then hold it
@@ -219,6 +227,11 @@ class KinematicModel:
         dist = float(np.hypot(*horiz))
         # stop (or slow to the corner speed) in time: v = sqrt(v_c^2 + 2 a d), capped
         v_h = min(self._speed_m_s, math.sqrt(self._pass_m_s**2 + 2.0 * self.accel_m_s2 * dist))
+        if self._through and abs(delta[2]) > 0.05 and dist > 1e-6:
+            # along a straight 3-D leg the climb limit caps the horizontal speed too
+            # (SCurve's kinematic_limit), so a target flown through is met in height as well
+            z_max = self.climb_m_s if delta[2] > 0.0 else self.descent_m_s
+            v_h = min(v_h, z_max * dist / abs(delta[2]))
         want = np.zeros(3)
         if dist > 1e-6:
             want[:2] = horiz / dist * v_h

@@ -19,6 +19,7 @@ from gcs.planning import (
     PlanInputs,
     PlanRequest,
     PlanResult,
+    battery_summary,
     load_inputs,
     plan,
     plan_report,
@@ -60,7 +61,10 @@ def read_inputs(request: PlanRequest) -> PlanInputs:
 
 def make_plan(request: PlanRequest, progress: Progress | None = None) -> Planned:
     result = plan(request, progress=progress)
-    report = plan_report(result.route, result.missions, result.inputs, ())
+    report = plan_report(
+        result.route, result.missions, result.inputs, (), result.energy_wh,
+        battery_summary(result), result.flight_time_s,
+    )  # fmt: skip  (the same times and energies as gcs plan's report)
     return Planned(request=request, result=result, report=report)
 
 

@@ -62,7 +62,9 @@ def validate_text(
     from gcs.validate import validate_mission
 
     result = planned.result
-    expected_s = sum(s.flight_time_s for s in result.route.sorties_of(drone)) or 1.0
+    sorties = result.route.sorties
+    times = result.flight_time_s or tuple(s.flight_time_s for s in sorties)
+    expected_s = sum(t for s, t in zip(sorties, times, strict=True) if s.drone == drone) or 1.0
 
     def report(stage: str, value: float) -> None:
         if cancel is not None and cancel.is_set():
