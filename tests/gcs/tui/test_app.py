@@ -50,6 +50,9 @@ async def test_demo_plan_table_totals_map_and_save(tmp_path: Path) -> None:
         await settle(app, pilot)
         assert loading == [True, False]  # the loading indicator while planning
         assert errors(app) == []
+        bar = app.query_one("#progress")  # the planner's stages drove the progress panel
+        assert "plan: paths" in str(app.query_one("#progress-label").render())
+        assert bar.progress == bar.total > 1
         planned = app.planned
         assert planned is not None and not field_map.loading
 
@@ -155,7 +158,7 @@ async def test_bad_parameter_is_one_error_line_and_the_app_lives_on(
         # an unexpected failure below the UI (a bug) is one line too, never a traceback
         from gcs.tui import jobs
 
-        def broken(request: PlanRequest) -> jobs.Planned:
+        def broken(request: PlanRequest, progress: object = None) -> jobs.Planned:
             raise ZeroDivisionError("float division by zero")
 
         monkeypatch.setattr(jobs, "make_plan", broken)
