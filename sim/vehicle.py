@@ -33,7 +33,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -216,22 +216,22 @@ class Vehicle:
     def _set_terrain(self, terrain: Terrain | None, start_enu: npt.ArrayLike | None) -> None:
         if terrain is None:
             z0 = 0.0 if start_enu is None else float(np.asarray(start_enu, dtype=np.float64)[2])
-            self._heights = np.full((2, 2), z0)
+            self._heights = _frozen(np.full((2, 2), z0))
             self._tx0 = self._ty0 = -1.0e6
             self._tcell = 2.0e6
             return
-        self._heights = np.ascontiguousarray(terrain.heights_m, dtype=np.float64)
+        self._heights = _frozen(np.ascontiguousarray(terrain.heights_m, dtype=np.float64))
         self._tx0 = float(terrain.x0_m)
         self._ty0 = float(terrain.y0_m)
         self._tcell = float(terrain.cell_m)
 
     def _set_solid(self, solid: VoxelGrid | None) -> None:
         if solid is None:
-            self._solid = np.zeros((0, 0, 0), dtype=np.bool_)
+            self._solid = _frozen(np.zeros((0, 0, 0), dtype=np.bool_))
             self._s_origin = np.zeros(3)
             self._voxel_m = 1.0
             return
-        self._solid = np.ascontiguousarray(solid.solid, dtype=np.bool_)
+        self._solid = _frozen(np.ascontiguousarray(solid.solid, dtype=np.bool_))
         self._s_origin = np.asarray(solid.origin_enu, dtype=np.float64).copy()
         self._voxel_m = float(solid.voxel_m)
 
@@ -569,6 +569,14 @@ class Vehicle:
         )
         if written:
             self._log_chunks.append(log[:written])
+
+
+def _frozen(array: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    """A read-only view: the compiled step takes its world arrays as read-only whatever the
+    caller passed (numba compiles a separate copy for each flag, ~14 s on a first run)."""
+    view = array.view()
+    view.setflags(write=False)
+    return view
 
 
 def make_vehicle(
