@@ -45,6 +45,13 @@ NEIGHBOURS = 10
 #: ones search a window around each leg
 WHOLE_WORKSPACE_CELLS = 8_000_000
 MAX_ROUNDS = 40
+#: legs longer than this are searched with heuristic weight LONG_LEG_ALPHA: across open field
+#: the weighted search keeps to the straight line and goes round what blocks it (lengths at
+#: most LONG_LEG_ALPHA times the best; 19 such legs took 16 s of 25 s on 10 ha with poplars)
+LONG_LEG_M = 50.0
+LONG_LEG_ALPHA = 1.2
+#: stop re-solving once exact legs add less than this to the solution (0.1 %)
+GAP_TOLERANCE = 1e-3
 
 Plan = TypeVar("Plan")
 
@@ -256,6 +263,9 @@ class LazyLegCosts:
             self._floor_k = column_runs(grid.occupied)[0]
             if grid.occupied.size <= WHOLE_WORKSPACE_CELLS:
                 self._workspace = Workspace(grid.shape)
+        options = self._options
+        if "alpha" not in options and self._lengths[i, j] > LONG_LEG_M:
+            options = options | {"alpha": LONG_LEG_ALPHA}
         leg = blocked_leg(
             grid,
             self._floor_k,
@@ -269,7 +279,7 @@ class LazyLegCosts:
             precheck=self.regions is None,
             may_search=search,
             pool=self._pool,
-            **self._options,
+            **options,
         )
         if leg is None:
             return False
@@ -305,17 +315,32 @@ def solve_exactly(
     legs_of: Callable[[Plan], IntArray],
     *,
     max_rounds: int = MAX_ROUNDS,
+    tolerance: float = GAP_TOLERANCE,
     progress: Progress | None = None,
 ) -> tuple[Plan, int]:
-    """Solve on the current lengths until every leg of the solution is exact (or max_rounds
-    solves); returns the last solution and the number of solves. progress hears "sorties"
-    once per solve (the total is not known in advance: it grows with each round)."""
+    """Solve on the current lengths, make the solution's legs exact, and solve again until
+    they no longer grow by more than `tolerance` (relative, over the whole solution) or
+    max_rounds solves; returns the last solution (its legs exact) and the number of solves.
+
+    Why the tolerance is safe: the solution P was the best found on the bounds B, and every
+    other solution Q costs at least B(Q) >= B(P); so P's exact cost C(P) exceeds the best
+    possible by at most C(P) - B(P). progress hears "sorties" once per solve."""
     report = progress or silent
     for rounds in range(1, max_rounds + 1):
         report("sorties", rounds - 1, rounds)
         plan = solve(costs.lengths_m)
-        if costs.ensure(legs_of(plan)) == 0:
-            report("sorties", rounds, rounds)
-            return plan, rounds
-    log.warning("legs still changing after %d solves; keeping the last solution", max_rounds)
-    return plan, max_rounds
+        legs = legs_of(plan)
+        bound = float(costs.lengths_m[legs[:, 0], legs[:, 1]].sum())
+        if costs.ensure(legs) == 0:
+            break
+        exact = float(costs.lengths_m[legs[:, 0], legs[:, 1]].sum())
+        if exact <= bound * (1.0 + tolerance):
+            log.debug(
+                "solution within %.3f %% of its bound after %d solves", 100 * tolerance, rounds
+            )
+            break
+    else:
+        log.warning("legs still changing after %d solves; keeping the last solution", max_rounds)
+        return plan, max_rounds
+    report("sorties", rounds, rounds)
+    return plan, rounds

@@ -144,11 +144,13 @@ def write_vineyard(
     canopy_m: float = 1.8,
     dose_l: float = DEMO_DOSE_L,
     hill_length_m: float = 50.0,
+    tall_trees: int = 0,
 ) -> ScenarioFiles:
     """Write the Section V-B vineyard: dem.tif, rows.geojson (rows, two trees and a shed) and
     targets.csv (n_targets plants picked at random with seed). Returns the paths and home.
     hill_length_m: the horizontal length of the slope (the paper's 50 m; a farm-sized field
-    uses its own size so the relief spans it)."""
+    uses its own size so the relief spans it). tall_trees: that many 14 m poplars between the
+    rows, each at least 3 m from every picked plant (the planner must fly around them)."""
     rows = math.floor(size_m / row_spacing_m + 1e-9) + 1
     per_row = math.floor(size_m / plant_spacing_m + 1e-9) + 1
     if not 1 <= n_targets <= rows * per_row:
@@ -194,10 +196,12 @@ def write_vineyard(
     features.append(
         _polygon_feature(shed_e, shed_n, {"kind": "building", "name": "tool shed", "height_m": 4.0})
     )
-    _write_geojson(out / "rows.geojson", features)
-
     plants = [(r, p, x, y) for r, y in enumerate(rows_y) for p, x in enumerate(plants_x)]
     picked = sorted(rng.choice(len(plants), size=n_targets, replace=False))
+    if tall_trees:
+        chosen = np.array([plants[i][2:] for i in picked], dtype=float)
+        features += _poplars(west0, south0, size_m, row_spacing_m, chosen, tall_trees, seed)
+    _write_geojson(out / "rows.geojson", features)
     east = np.array([west0 + plants[i][2] for i in picked])
     nrth = np.array([south0 + plants[i][3] for i in picked])
     lon, lat = _to_lonlat(east, nrth)
@@ -218,6 +222,39 @@ def write_vineyard(
         home_lon_deg=float(home_lon[0]),
         n_targets=n_targets,
     )
+
+
+def _poplars(
+    west0: float,
+    south0: float,
+    size_m: float,
+    row_spacing_m: float,
+    plants_xy: FloatArray,
+    count: int,
+    seed: int,
+) -> list[dict[str, object]]:
+    """count tall trees midway between rows, each at least 3 m from every plant in plants_xy."""
+    rng = np.random.default_rng(seed + 1000)
+    trees: list[dict[str, object]] = []
+    for _ in range(100 * count):
+        if len(trees) == count:
+            break
+        x, y = rng.uniform(0.0, size_m, 2)
+        y = (math.floor(y / row_spacing_m) + 0.5) * row_spacing_m
+        if y > size_m or np.hypot(*(plants_xy - [x, y]).T).min() < 3.0:
+            continue
+        lon, lat = _to_lonlat(np.array([west0 + x]), np.array([south0 + y]))
+        props = {"kind": "tree", "name": f"poplar {len(trees) + 1}", "height_m": 14.0}
+        trees.append(
+            {
+                "type": "Feature",
+                "properties": props | {"radius_m": 0.8},
+                "geometry": {"type": "Point", "coordinates": [float(lon[0]), float(lat[0])]},
+            }
+        )
+    if len(trees) < count:
+        raise PlanningError(f"room for only {len(trees)} of {count} tall trees between the rows")
+    return trees
 
 
 def write_grid_field(

@@ -23,16 +23,21 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "bench-out" / "farm.json"
 FIELDS = ROOT / "bench-out" / "farm"
 
-# name, side (m), relief (m), slope length (m), plants, leg costs
-CASES: tuple[tuple[str, float, float, float, int, str], ...] = (
-    ("1 ha steep", 100.0, 26.0, 50.0, 100, "lazy"),
-    ("1 ha steep", 100.0, 26.0, 50.0, 100, "full"),
-    ("3 ha rolling", 173.0, 20.0, 173.0, 300, "lazy"),
-    ("3 ha rolling", 173.0, 20.0, 173.0, 300, "full"),
-    ("10 ha rolling", 316.0, 30.0, 316.0, 1000, "lazy"),
-    ("25 ha", 500.0, 40.0, 500.0, 1000, "lazy"),
-    ("25 ha", 500.0, 40.0, 500.0, 2000, "lazy"),
-    ("25 ha", 500.0, 40.0, 500.0, 5000, "lazy"),
+# name, side (m), relief (m), slope length (m), plants, leg costs, tall trees (14 m poplars
+# between the rows: legs the vertical plane cannot settle, so they are searched)
+Case = tuple[str, float, float, float, int, str, int]
+CASES: tuple[Case, ...] = (
+    ("1 ha steep", 100.0, 26.0, 50.0, 100, "lazy", 0),
+    ("1 ha steep", 100.0, 26.0, 50.0, 100, "full", 0),
+    ("1 ha poplars", 100.0, 10.0, 100.0, 100, "lazy", 40),
+    ("1 ha poplars", 100.0, 10.0, 100.0, 100, "full", 40),
+    ("3 ha rolling", 173.0, 20.0, 173.0, 300, "lazy", 0),
+    ("3 ha rolling", 173.0, 20.0, 173.0, 300, "full", 0),
+    ("10 ha rolling", 316.0, 30.0, 316.0, 1000, "lazy", 0),
+    ("10 ha poplars", 316.0, 30.0, 316.0, 1000, "lazy", 400),
+    ("25 ha", 500.0, 40.0, 500.0, 1000, "lazy", 0),
+    ("25 ha", 500.0, 40.0, 500.0, 2000, "lazy", 0),
+    ("25 ha", 500.0, 40.0, 500.0, 5000, "lazy", 0),
 )
 GOALS = {("1 ha steep", 100): (3.0, None), ("10 ha rolling", 1000): (10.0, 1.0)}
 GOALS[("25 ha", 5000)] = (60.0, 2.0)
@@ -47,7 +52,9 @@ def _peak_mb() -> float:
     return math.nan
 
 
-def one(side_m: float, relief_m: float, slope_m: float, plants: int, leg_costs: str) -> None:
+def one(
+    side_m: float, relief_m: float, slope_m: float, plants: int, leg_costs: str, trees: int
+) -> None:
     """Plan one case in this process and print its measurements as one JSON line."""
     sys.path.insert(0, str(ROOT))
     import dataclasses
@@ -56,7 +63,7 @@ def one(side_m: float, relief_m: float, slope_m: float, plants: int, leg_costs: 
     from planner.route import plan_route
     from planner.vineyard import write_vineyard
 
-    folder = FIELDS / f"{int(side_m)}m_{int(relief_m)}r_{int(slope_m)}s_{plants}"
+    folder = FIELDS / f"{int(side_m)}m_{int(relief_m)}r_{int(slope_m)}s_{plants}p_{trees}t"
     files = write_vineyard(
         folder,
         n_targets=plants,
@@ -64,6 +71,7 @@ def one(side_m: float, relief_m: float, slope_m: float, plants: int, leg_costs: 
         size_m=side_m,
         relief_m=relief_m,
         hill_length_m=slope_m,
+        tall_trees=trees,
     )
 
     def routed(*args: Any, **kwargs: Any) -> Any:
@@ -91,14 +99,15 @@ def one(side_m: float, relief_m: float, slope_m: float, plants: int, leg_costs: 
                 "path_time_s": route.path_time_s,
                 "tsp_time_s": route.tsp_time_s,
                 "solver": route.solver,
+                "detoured_legs": route.detoured_legs,
             }
         )
     )
 
 
-def _run(case: tuple[str, float, float, float, int, str], timeout_s: float) -> dict[str, Any]:
-    name, side, relief, slope, plants, costs = case
-    args = [str(side), str(relief), str(slope), str(plants), costs]
+def _run(case: Case, timeout_s: float) -> dict[str, Any]:
+    name, side, relief, slope, plants, costs, trees = case
+    args = [str(side), str(relief), str(slope), str(plants), costs, str(trees)]
     cmd = [sys.executable, __file__, "--one", *args]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=ROOT)
@@ -110,7 +119,7 @@ def _run(case: tuple[str, float, float, float, int, str], timeout_s: float) -> d
 
 
 def main() -> dict[str, Any]:
-    _run(("warm-up", 60.0, 10.0, 50.0, 20, "lazy"), 600.0)  # compile the caches
+    _run(("warm-up", 60.0, 10.0, 50.0, 20, "lazy", 3), 600.0)  # compile the caches
     rows: list[dict[str, Any]] = []
     header = (
         f"{'field':>14} {'plants':>6} {'costs':>5} {'time s':>7} {'peak MB':>8} "
@@ -118,9 +127,9 @@ def main() -> dict[str, Any]:
     )
     print(header)
     for case in CASES:
-        name, side, relief, slope, plants, costs = case
+        name, side, relief, slope, plants, costs, trees = case
         got = _run(case, 900.0)
-        row = {"field": name, "ha": round(side * side / 1e4, 1), "plants": plants}
+        row = {"field": name, "ha": round(side * side / 1e4, 1), "plants": plants, "trees": trees}
         row |= {"leg_costs": costs, **got}
         if costs == "full":  # the lazy case of the same field ran just before
             lazy = next(r for r in rows if r["field"] == name and r["plants"] == plants)
@@ -170,6 +179,6 @@ def _print(row: dict[str, Any]) -> None:
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--one":
         a = sys.argv[2:]
-        one(float(a[0]), float(a[1]), float(a[2]), int(a[3]), a[4])
+        one(float(a[0]), float(a[1]), float(a[2]), int(a[3]), a[4], int(a[5]))
     else:
         main()

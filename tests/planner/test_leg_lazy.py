@@ -111,7 +111,7 @@ def test_solve_exactly_resolves_until_no_leg_grows(hillside) -> None:
     def legs(order: np.ndarray) -> np.ndarray:
         return np.array(list(itertools.pairwise([*order, order[0]])))
 
-    order, rounds = solve_exactly(lazy, tour_of, legs)
+    order, rounds = solve_exactly(lazy, tour_of, legs, tolerance=0.0)
     assert rounds == len(calls) and rounds >= 2
     assert calls == sorted(calls)  # bounds only grow
     for i, j in legs(order):
@@ -119,6 +119,21 @@ def test_solve_exactly_resolves_until_no_leg_grows(hillside) -> None:
     exact_len = sum(lazy.lengths_m[i, j] for i, j in legs(order))
     full = leg_cost_matrix(grid, nodes)
     assert exact_len == pytest.approx(sum(full.lengths_m[i, j] for i, j in legs(order)))
+
+    # with the default tolerance it stops once the exact legs add less than 0.1 %
+    fresh = LazyLegCosts(grid, nodes, neighbours=1)
+    seen: list[float] = []
+
+    def bound_of(cost: np.ndarray) -> np.ndarray:
+        order = solve(cost, is_cost=True, seed=0).order
+        seen.append(float(sum(cost[i, j] for i, j in legs(order))))
+        return order
+
+    order, rounds = solve_exactly(fresh, bound_of, legs)
+    exact_len = sum(fresh.lengths_m[i, j] for i, j in legs(order))
+    assert rounds <= len(calls)
+    assert all(fresh.exact[i, j] for i, j in legs(order))
+    assert exact_len <= seen[-1] * 1.001  # exact cost within 0.1 % of what it was chosen at
 
 
 def test_column_runs_and_regions_agree_with_3d_labels() -> None:
@@ -271,3 +286,24 @@ def test_a_pooled_workspace_searches_like_a_fresh_one_across_shapes() -> None:
         pooled = search(occ, start, goal, workspace=pool.for_shape(shape))
         assert pooled.status == fresh.status
         assert pooled.length == pytest.approx(fresh.length)
+
+
+def test_a_long_leg_round_a_tall_tree_is_as_short_as_the_unweighted_search() -> None:
+    from planner.leg_lazy import LONG_LEG_M
+
+    terrain = Terrain(
+        origin=ORIGIN, x0_m=-10.0, y0_m=-20.0, cell_m=1.0, heights_m=np.zeros((41, 141))
+    )
+    poplar = Obstacle(
+        kind="tree", name="poplar", height_m=14.0, point_enu=np.array([30.0, 0.3]), radius_m=0.8
+    )
+    grid = voxelize(terrain, Obstacles(items=(poplar,)), voxel_m=0.5, top_m=20.0)
+    pts = np.array([[0.0, 0.0, 4.0], [58.0, 0.5, 4.0]])  # over the top would be 3 % longer
+    assert np.linalg.norm(pts[1] - pts[0]) > LONG_LEG_M
+    lazy = LazyLegCosts(grid, pts)
+    full = leg_cost_matrix(grid, pts, plane_tolerance=0.0)  # unweighted Theta*
+    assert not full.direct[0, 1] and lazy.searches == 1
+    assert lazy.lengths_m[0, 1] <= full.lengths_m[0, 1] * 1.002
+    path = lazy.path(0, 1)
+    coords = grid.to_index_coords(path)
+    assert all(segment_free(grid.occupied, *a, *b) for a, b in itertools.pairwise(coords))
