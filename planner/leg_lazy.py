@@ -47,7 +47,9 @@ WHOLE_WORKSPACE_CELLS = 8_000_000
 MAX_ROUNDS = 40
 #: legs longer than this are searched with heuristic weight LONG_LEG_ALPHA: across open field
 #: the weighted search keeps to the straight line and goes round what blocks it (lengths at
-#: most LONG_LEG_ALPHA times the best; 19 such legs took 16 s of 25 s on 10 ha with poplars)
+#: most LONG_LEG_ALPHA times the best; 19 such legs took 16 s of 25 s on 10 ha with poplars),
+#: in pieces of at most LONG_LEG_M through free points near the straight line (planner.search
+#: search_window: the boxes, and so the memory, of a few short legs, not of the whole field)
 LONG_LEG_M = 50.0
 LONG_LEG_ALPHA = 1.2
 #: stop re-solving once exact legs add less than this to the solution (0.1 %)
@@ -266,6 +268,8 @@ class LazyLegCosts:
         options = self._options
         if "alpha" not in options and self._lengths[i, j] > LONG_LEG_M:
             options = options | {"alpha": LONG_LEG_ALPHA}
+            if self._workspace is None:  # windowed searches
+                options["split_span_voxels"] = int(LONG_LEG_M / grid.voxel_m)
         leg = blocked_leg(
             grid,
             self._floor_k,

@@ -230,6 +230,8 @@ def lazy_theta_star(
 
 
 WINDOW_MARGIN_VOXELS = 24
+WINDOW_SPAN_FRACTION = 0.15  # of the pair's horizontal span, added to the margin
+SPLIT_CELLS = 8_000_000  # a box above this (a 190 MB workspace) may be split in two halves
 
 
 def search_window(
@@ -241,20 +243,34 @@ def search_window(
     margin_voxels: int = WINDOW_MARGIN_VOXELS,
     max_window_cells: int = 40_000_000,
     pool: WorkspacePool | None = None,
+    split_span_voxels: int = 1_000_000,
     **options: Any,
 ) -> SearchResult:
     """`search` in a box of the grid around start and goal, with a workspace of the box's
     size: memory follows the leg, not the field. The box grows by a margin of margin_voxels
-    plus half the pair's horizontal span and holds the layers that have a free voxel in it;
-    when no path is found inside it, it doubles until it holds the whole grid or
-    max_window_cells (then the last result stands: a path that leaves so wide a box is not
-    worth flying). pool: one buffer reused by every window of a batch."""
+    plus WINDOW_SPAN_FRACTION of the pair's horizontal span and holds the layers that have a
+    free voxel in it; when no path is found inside it, it doubles until it holds the whole
+    grid or max_window_cells (then the last result stands: a path that leaves so wide a box
+    is not worth flying). pool: one buffer reused by every window of a batch.
+
+    A pair further apart than split_span_voxels whose box would exceed SPLIT_CELLS is
+    searched in two halves through the free voxel nearest the middle of its straight line,
+    so that a long diagonal leg does not need the box of the whole field (the caller
+    string-pulls the corner away; measured on 10 ha: +0.2 % mean, +2.3 % worst leg)."""
     occ = _grid(occupied)
     s = np.asarray(_cell(occ, start, "start"), dtype=np.int64)
     g = np.asarray(_cell(occ, goal, "goal"), dtype=np.int64)
     shape = np.array(occ.shape[:2], dtype=np.int64)
-    margin = int(margin_voxels + 0.5 * float(np.abs(s[:2] - g[:2]).max()))
+    span = float(np.abs(s[:2] - g[:2]).max())
+    margin = int(margin_voxels + WINDOW_SPAN_FRACTION * span)
     pool = pool if pool is not None else WorkspacePool()
+    box = (np.minimum(np.maximum(s[:2], g[:2]) + margin + 1, shape)
+           - np.maximum(np.minimum(s[:2], g[:2]) - margin, 0)).prod() * occ.shape[2]  # fmt: skip
+    if span > split_span_voxels and box > SPLIT_CELLS:
+        halves = _split_search(occ, s, g, method, margin_voxels, max_window_cells, pool,
+                               split_span_voxels, options)  # fmt: skip
+        if halves is not None:
+            return halves
     while True:
         lo = np.maximum(np.minimum(s[:2], g[:2]) - margin, 0)
         hi = np.minimum(np.maximum(s[:2], g[:2]) + margin + 1, shape)
@@ -281,3 +297,42 @@ def search_window(
         if whole or res.status == "budget" or grown > max_window_cells:
             return res
         margin *= 2
+
+
+def _split_search(
+    occ: npt.NDArray[np.bool_],
+    s: IntArray,
+    g: IntArray,
+    method: str,
+    margin_voxels: int,
+    max_window_cells: int,
+    pool: WorkspacePool,
+    split_span_voxels: int,
+    options: dict[str, Any],
+) -> SearchResult | None:
+    """search_window from s to g through a free voxel near the middle, or None."""
+    mid = np.rint((s + g) / 2.0).astype(np.int64)
+    free = np.flatnonzero(~occ[mid[0], mid[1], :])
+    if free.size == 0:
+        return None
+    mid[2] = free[np.argmin(np.abs(free - mid[2]))]  # the nearest free height in that column
+    if (mid == s).all() or (mid == g).all():
+        return None
+    parts = []
+    for a, b in ((s, mid), (mid, g)):
+        res = search_window(occ, a, b, method=method, margin_voxels=margin_voxels,
+                            max_window_cells=max_window_cells, pool=pool,
+                            split_span_voxels=split_span_voxels, **options)  # fmt: skip
+        if res.path is None:
+            return None
+        parts.append(res)
+    first, second = parts
+    assert first.path is not None and second.path is not None
+    return SearchResult(
+        method=first.method,
+        path=np.vstack([first.path, second.path[1:]]),
+        status="found",
+        expansions=first.expansions + second.expansions,
+        los_checks=first.los_checks + second.los_checks,
+        time_s=first.time_s + second.time_s,
+    )

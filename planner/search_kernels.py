@@ -192,7 +192,7 @@ class WorkspacePool:
     def for_shape(self, shape: tuple[int, ...]) -> Workspace:
         need = 3 * int(np.prod(np.asarray(shape, dtype=np.int64)))
         if need > self.buffer.size:
-            self.buffer = np.zeros(max(need, 2 * self.buffer.size), np.float64)
+            self.buffer = np.zeros(need, np.float64)
         return _PooledWorkspace(self, tuple(int(v) for v in shape), self.buffer[:need])
 
 

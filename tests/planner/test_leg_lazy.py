@@ -307,3 +307,22 @@ def test_a_long_leg_round_a_tall_tree_is_as_short_as_the_unweighted_search() -> 
     path = lazy.path(0, 1)
     coords = grid.to_index_coords(path)
     assert all(segment_free(grid.occupied, *a, *b) for a, b in itertools.pairwise(coords))
+
+
+def test_a_long_diagonal_leg_is_searched_in_halves_within_a_few_percent() -> None:
+    from planner.search import SPLIT_CELLS
+
+    occ = np.zeros((600, 600, 24), dtype=bool)
+    occ[:, :, :2] = True  # ground
+    occ[:, :, 23] = True  # ceiling
+    for c in (150, 300, 450):  # pillars to the ceiling on the diagonal
+        occ[c - 3 : c + 4, c - 3 : c + 4, :] = True
+    start, goal = (5, 5, 4), (594, 590, 4)
+    assert occ.size > SPLIT_CELLS
+    whole = search_window(occ, start, goal, alpha=1.2)
+    halves = search_window(occ, start, goal, split_span_voxels=100, alpha=1.2)
+    assert whole.path is not None and halves.path is not None
+    assert tuple(halves.path[0]) == start and tuple(halves.path[-1]) == goal
+    coords = halves.path.astype(float)
+    assert all(segment_free(occ, *a, *b) for a, b in itertools.pairwise(coords))
+    assert halves.length <= whole.length * 1.03
