@@ -32,9 +32,12 @@ __all__ = [
     "Mission",
     "MissionItem",
     "SprayAction",
+    "SprayTarget",
     "command_name",
+    "is_spray_on",
     "mission_from_wire",
     "spray_items",
+    "spray_on_indices",
 ]
 
 
@@ -433,6 +436,38 @@ def spray_items(
     raise MissionError(f"unknown spray action {action!r}: use 'sprayer', 'servo' or 'relay'")
 
 
+def is_spray_on(item: MissionItem) -> bool:
+    """True for an item that switches the pump on: DO_SPRAYER 1, DO_SET_SERVO above 1500 us
+    (the servo/pwm_on convention of spray_items) or DO_SET_RELAY 1."""
+    if item.command == MavCmd.DO_SPRAYER:
+        return item.param1 >= 0.5
+    if item.command == MavCmd.DO_SET_SERVO:
+        return item.param2 > 1500.0
+    if item.command == MavCmd.DO_SET_RELAY:
+        return item.param2 >= 0.5
+    return False
+
+
+def spray_on_indices(items: Sequence[MissionItem]) -> list[int]:
+    """0-based indices into `items` of the items that switch the pump on, in order."""
+    return [k for k, item in enumerate(items) if is_spray_on(item)]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SprayTarget:
+    """The plant a spray-on item belongs to: its id and the dose planned there (litres)."""
+
+    target_id: str
+    litres: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "target_id", str(self.target_id))
+        litres = float(self.litres)
+        if not math.isfinite(litres) or litres < 0.0:
+            raise MissionError(f"target {self.target_id}: dose {self.litres} L is invalid")
+        object.__setattr__(self, "litres", litres)
+
+
 def _check_finite(name: str, value: float) -> float:
     number = float(value)
     if not math.isfinite(number):
@@ -446,6 +481,8 @@ class Mission:
 
     `fence` holds geofence items (MAV_CMD 5001..5004, MISSION_TYPE_FENCE) and `rally` rally
     points (5100), both in their wire form, so they can be uploaded as they are.
+    `spray_targets` names the plant of each spray-on item (spray_on_indices), in order, when
+    the mission was planned by this tool (empty otherwise: the vehicle never stores them).
     """
 
     items: tuple[MissionItem, ...]
@@ -458,6 +495,7 @@ class Mission:
     hover_speed_m_s: float = 5.0
     fence: tuple[MissionItem, ...] = field(default=())
     rally: tuple[MissionItem, ...] = field(default=())
+    spray_targets: tuple[SprayTarget, ...] = field(default=(), compare=False)
 
     def __post_init__(self) -> None:
         for name in ("items", "fence", "rally"):
@@ -466,6 +504,7 @@ class Mission:
                 if not isinstance(item, MissionItem):
                     raise MissionError(f"mission {name} must hold MissionItem, got {item!r}")
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "spray_targets", tuple(self.spray_targets))
         lat = _check_finite("home latitude", self.home_lat_deg)
         lon = _check_finite("home longitude", self.home_lon_deg)
         alt = _check_finite("home altitude", self.home_alt_m)

@@ -34,7 +34,16 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.errors import MissionError
-from gcs.mission import FIRMWARES, MavFrame, Mission, MissionItem, SprayAction, spray_items
+from gcs.mission import (
+    FIRMWARES,
+    MavFrame,
+    Mission,
+    MissionItem,
+    SprayAction,
+    SprayTarget,
+    spray_items,
+    spray_on_indices,
+)
 from planner.geo import GeoOrigin, enu_to_geodetic
 
 __all__ = ["AltFrame", "MissionLeg", "build_coverage_mission", "build_mission"]
@@ -254,9 +263,17 @@ def _start(
     )
 
 
-def _finish(b: _Build, *, home_ground_amsl_m: float, firmware: str, vehicle_type: int) -> Mission:
+def _finish(
+    b: _Build,
+    *,
+    home_ground_amsl_m: float,
+    firmware: str,
+    vehicle_type: int,
+    spray_targets: tuple[SprayTarget, ...] = (),
+) -> Mission:
     home_lat, home_lon, _ = enu_to_geodetic(b.writer.origin, b.home)
     return Mission(
+        spray_targets=spray_targets,
         items=tuple(b.writer.items),
         home_lat_deg=float(home_lat),
         home_lon_deg=float(home_lon),
@@ -346,9 +363,12 @@ def build_mission(
     if return_path_enu is not None:
         w.waypoints(_points(return_path_enu, "return path"))
     w.items.append(MissionItem.return_to_launch())
+    targets = tuple(SprayTarget(target_id=leg.target_id, litres=leg.litres) for leg in legs)
+    one_on = len(spray_on_indices(b.spray_on)) == 1  # else the items do not say which is which
     return _finish(
-        b, home_ground_amsl_m=home_ground_amsl_m, firmware=firmware, vehicle_type=vehicle_type
-    )
+        b, home_ground_amsl_m=home_ground_amsl_m, firmware=firmware, vehicle_type=vehicle_type,
+        spray_targets=targets if one_on else (),
+    )  # fmt: skip
 
 
 def build_coverage_mission(

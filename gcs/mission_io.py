@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.errors import GcsError, MissionError, MissionFileError
-from gcs.mission import MavCmd, MavFrame, Mission, MissionItem
+from gcs.mission import MavCmd, MavFrame, Mission, MissionItem, SprayTarget, spray_on_indices
 from planner.atomic import write_text_atomic
 from planner.errors import OutputFileError
 from planner.json_text import JsonTextError, parse_json
@@ -317,12 +317,16 @@ def read_plan_text(text: str, path: str | os.PathLike[str] = "<plan>") -> Missio
     if not isinstance(raw_items, list):
         raise MissionFileError(where, "mission 'items' is not a list")
     items: list[MissionItem] = []
+    tagged: dict[int, SprayTarget] = {}
     for k, raw in enumerate(raw_items):
         label = f"item {k + 1}"
         if isinstance(raw, dict) and raw.get("type") == "ComplexItem":
             items.extend(_complex_items(raw, label, where))
         else:
             items.append(_simple_item(raw, label, where))
+            target = _spray_target(raw.get("sprayTarget"), label, where)
+            if target is not None:
+                tagged[len(items) - 1] = target
     home = mission.get("plannedHomePosition")
     if not isinstance(home, list) or len(home) != 3:
         raise MissionFileError(where, "'plannedHomePosition' is not [lat, lon, alt]")
@@ -341,9 +345,36 @@ def read_plan_text(text: str, path: str | os.PathLike[str] = "<plan>") -> Missio
             hover_speed_m_s=_num(mission.get("hoverSpeed", 5.0), "hoverSpeed", where),
             fence=_fence_items(doc.get("geoFence"), where),
             rally=_rally_items(doc.get("rallyPoints"), where),
+            spray_targets=_spray_targets(items, tagged),
         )
     except MissionError as exc:
         raise MissionFileError(where, str(exc)) from None
+
+
+def _spray_target(raw: Any, where: str, path: Path) -> SprayTarget | None:
+    """An item's "sprayTarget" ({"id": ..., "litres": ...}, written by this tool; QGC ignores
+    keys it does not know), or None."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or not isinstance(raw.get("id"), str | int):
+        raise MissionFileError(path, f"{where} 'sprayTarget' is not an object with an 'id'")
+    try:
+        litres = _num(raw.get("litres", 0.0), f"{where} litres", path)
+        return SprayTarget(target_id=str(raw["id"]), litres=litres)
+    except MissionError as exc:
+        raise MissionFileError(path, f"{where}: {exc}") from None
+
+
+def _spray_targets(
+    items: list[MissionItem], tagged: dict[int, SprayTarget]
+) -> tuple[SprayTarget, ...]:
+    """The plants of the spray-on items, when every one of them is tagged (else none)."""
+    ons = spray_on_indices(items)
+    if not tagged or any(k not in tagged for k in ons):
+        if tagged:
+            log.warning("the plan names the plants of only some spray items: ids ignored")
+        return ()
+    return tuple(tagged[k] for k in ons)
 
 
 def read_plan(path: str | os.PathLike[str]) -> Mission:
@@ -355,7 +386,9 @@ def read_plan(path: str | os.PathLike[str]) -> Mission:
 # .plan writing
 
 
-def _plan_item(item: MissionItem, jump_id: int) -> dict[str, Any]:
+def _plan_item(
+    item: MissionItem, jump_id: int, target: SprayTarget | None = None
+) -> dict[str, Any]:
     out: dict[str, Any] = {}
     mode = _ALTITUDE_MODE.get(item.frame)  # type: ignore[call-overload]
     if mode is not None:
@@ -367,8 +400,17 @@ def _plan_item(item: MissionItem, jump_id: int) -> dict[str, Any]:
     out["doJumpId"] = jump_id
     out["frame"] = item.frame
     out["params"] = [_json_num(v) for v in (*item.params, item.lat_deg, item.lon_deg, item.alt_m)]
+    if target is not None:
+        out["sprayTarget"] = {"id": target.target_id, "litres": _json_num(target.litres)}
     out["type"] = "SimpleItem"
     return out
+
+
+def _targets_by_index(mission: Mission) -> dict[int, SprayTarget]:
+    ons = spray_on_indices(mission.items)
+    if len(ons) != len(mission.spray_targets):
+        return {}
+    return dict(zip(ons, mission.spray_targets, strict=True))
 
 
 def _plan_fence(fence: tuple[MissionItem, ...]) -> dict[str, Any]:
@@ -423,6 +465,7 @@ def plan_to_json(mission: Mission) -> str:
             raise MissionError(f"rally item {k + 1} is not a positioned rally point")
     modes = {_ALTITUDE_MODE.get(i.frame) for i in mission.items if i.has_position}  # type: ignore[call-overload]
     modes.discard(None)
+    targets = _targets_by_index(mission)
     doc = {
         "fileType": "Plan",
         "geoFence": _plan_fence(mission.fence),
@@ -432,7 +475,7 @@ def plan_to_json(mission: Mission) -> str:
             "firmwareType": FIRMWARE_TYPES[mission.firmware],
             "globalPlanAltitudeMode": 1 if modes <= {1} else 0,
             "hoverSpeed": mission.hover_speed_m_s,
-            "items": [_plan_item(it, k + 1) for k, it in enumerate(mission.items)],
+            "items": [_plan_item(it, k + 1, targets.get(k)) for k, it in enumerate(mission.items)],
             "plannedHomePosition": [
                 mission.home_lat_deg,
                 mission.home_lon_deg,

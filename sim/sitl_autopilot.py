@@ -32,6 +32,7 @@ from sim.sitl_commands import CommandHandler
 from sim.sitl_model import FlightModel
 from sim.sitl_modes import Mode
 from sim.sitl_params import ParamStore, config_params
+from sim.sitl_sprayer import SprayEvent
 from sim.sitl_telemetry import Telemetry
 
 __all__ = ["Autopilot", "AutopilotConfig", "Mode"]
@@ -124,6 +125,7 @@ class Autopilot(CommandHandler):
         self.current_seq = 1
         self.mission_state = R.MISSION_STATE_NO_MISSION
         self.reached: list[int] = []
+        self.spray_log: list[SprayEvent] = []  # the sprayer's own record (sim.sitl_sprayer)
         self.events: list[str] = []
         self._outbox: list[Any] = []
         self._item_phase = "idle"  # "goto", "hold", "landing", "climb"

@@ -26,12 +26,14 @@ libraries/AP_Mission/AP_Mission.cpp):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim.mission_server import MISSION, StoredItem
 from sim.sitl_flight import FlightExecutor
+from sim.sitl_sprayer import SprayEvent
 
 __all__ = ["MissionExecutor"]
 
@@ -45,6 +47,9 @@ _FLY_THROUGH_TO = frozenset({16, 17, 19})  # NAV_WAYPOINT, LOITER_UNLIM, LOITER_
 
 class MissionExecutor(FlightExecutor):
     """AUTO: runs the stored mission item by item (mixed into Autopilot)."""
+
+    spray_log: list[SprayEvent]
+    position_geodetic: Callable[[], tuple[float, float, float]]
 
     def _items(self) -> tuple[StoredItem, ...]:
         return self.server.lists[MISSION]
@@ -176,6 +181,13 @@ class MissionExecutor(FlightExecutor):
 
     def _spray(self, on: bool) -> None:
         self.model.set_spray(on, rate_l_s=self.config.spray_rate_l_s)
+        lat, lon, alt = self.position_geodetic()
+        self.spray_log.append(
+            SprayEvent(
+                t_s=self.t_s, on=on, pumping=bool(self.model.spraying), seq=self.current_seq,
+                lat_deg=lat, lon_deg=lon, alt_m=alt,
+            )
+        )  # fmt: skip
         self.statustext("Sprayer on" if on else "Sprayer off")
 
     def _reached(self, seq: int) -> None:
