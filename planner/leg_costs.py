@@ -291,6 +291,30 @@ def blocked_leg(
     return BlockedLeg(found, 1, res.expansions, False, res.status)
 
 
+def checked_points(
+    grid: VoxelGrid,
+    points_enu: npt.ArrayLike,
+    names: Sequence[str] | None,
+    plane_tolerance: float,
+) -> tuple[FloatArray, list[str]]:
+    """The points (n, 3) as floats and their names, or a PathError naming what is wrong: a
+    bad tolerance, a bad shape, points outside the grid or inside the clearance."""
+    if not (math.isfinite(plane_tolerance) and plane_tolerance >= 0):
+        raise PathError(f"plane_tolerance must be >= 0, got {plane_tolerance}")
+    pts = np.asarray(points_enu, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
+        raise PathError(f"points must be finite (n, 3) ENU coordinates, got shape {pts.shape}")
+    labels = list(names) if names is not None else [f"point {i}" for i in range(len(pts))]
+    free = grid.is_free(pts)
+    if not free.all():
+        bad = [labels[int(i)] for i in np.nonzero(~free)[0]]
+        raise PathError(
+            f"{', '.join(bad[:5])} {'is' if len(bad) == 1 else 'are'} outside the planning grid "
+            "or within the safety clearance of the terrain or an obstacle"
+        )
+    return pts, labels
+
+
 def leg_cost_matrix(
     grid: VoxelGrid,
     points_enu: npt.ArrayLike,
@@ -308,21 +332,9 @@ def leg_cost_matrix(
     distance, no 3-D detour can save more, and the pair is not searched. Otherwise the shorter
     of the searched and the vertical-plane path is kept. plane_tolerance=0 searches them all.
     """
-    if not (math.isfinite(plane_tolerance) and plane_tolerance >= 0):
-        raise PathError(f"plane_tolerance must be >= 0, got {plane_tolerance}")
     t0 = time.perf_counter()
-    pts = np.asarray(points_enu, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
-        raise PathError(f"points must be finite (n, 3) ENU coordinates, got shape {pts.shape}")
+    pts, labels = checked_points(grid, points_enu, names, plane_tolerance)
     n = len(pts)
-    labels = names if names is not None else [f"point {i}" for i in range(n)]
-    free = grid.is_free(pts)
-    if not free.all():
-        bad = [labels[int(i)] for i in np.nonzero(~free)[0]]
-        raise PathError(
-            f"{', '.join(bad[:5])} {'is' if len(bad) == 1 else 'are'} outside the planning grid "
-            "or within the safety clearance of the terrain or an obstacle"
-        )
     lengths = np.zeros((n, n))
     direct = np.zeros((n, n), dtype=bool)
     paths: dict[tuple[int, int], FloatArray | None] = {}

@@ -31,7 +31,7 @@ from scipy.spatial.distance import cdist
 
 from planner.errors import PathError
 from planner.geo import FloatArray
-from planner.leg_costs import PLANE_TOLERANCE, blocked_leg
+from planner.leg_costs import PLANE_TOLERANCE, blocked_leg, checked_points
 from planner.los import segments_free_pairs
 from planner.progress import Progress, silent, steps
 from planner.search_kernels import Workspace, WorkspacePool
@@ -169,21 +169,9 @@ class LazyLegCosts:
         progress: Progress | None = None,
         **options: Any,
     ) -> None:
-        if not (math.isfinite(plane_tolerance) and plane_tolerance >= 0):
-            raise PathError(f"plane_tolerance must be >= 0, got {plane_tolerance}")
         t0 = time.perf_counter()
-        pts = np.asarray(points_enu, dtype=np.float64)
-        if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
-            raise PathError(f"points must be finite (n, 3) ENU coordinates, got shape {pts.shape}")
+        pts, self._labels = checked_points(grid, points_enu, names, plane_tolerance)
         n = len(pts)
-        self._labels = list(names) if names is not None else [f"point {i}" for i in range(n)]
-        free = grid.is_free(pts)
-        if not free.all():
-            bad = [self._labels[int(i)] for i in np.nonzero(~free)[0]]
-            raise PathError(
-                f"{', '.join(bad[:5])} {'is' if len(bad) == 1 else 'are'} outside the planning "
-                "grid or within the safety clearance of the terrain or an obstacle"
-            )
         self.grid = grid
         self.points_enu = pts
         self._method = method
