@@ -25,6 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.geo import GeoOrigin, geodetic_to_enu
 from sim.mission_server import MissionServer, StoredItem
+from sim.sitl_fence import FenceMonitor, enforce_fence, rtl_return
 from sim.sitl_model import FlightModel
 from sim.sitl_modes import Mode
 
@@ -67,6 +68,8 @@ class FlightExecutor:
     _idle_since_s: float | None
     climb_override_m_s: float | None = None  # DO_CHANGE_SPEED types 2/3 until the mode changes
     descent_override_m_s: float | None = None
+    fence_monitor: FenceMonitor | None = None  # sim.sitl_fence: breach state
+    _rtl_dest_xy: np.ndarray | None = None  # home or the rally point RTL flies to
 
     @property
     def t_s(self) -> float:
@@ -171,6 +174,7 @@ class FlightExecutor:
         self._goto(pos)
 
     def _run_mode(self) -> None:
+        enforce_fence(self)  # Copter::fence_check (may switch to RTL / LAND)
         in_mission_landing = self.mode == Mode.AUTO and self._item_phase == "landing"
         if self._armed and not self.model.armed and not in_mission_landing:
             # the flight model cut its motors on touchdown (the 6-DoF model's landing path)
@@ -206,14 +210,16 @@ class FlightExecutor:
     def _run_rtl(self) -> None:
         pos = np.asarray(self.model.pos_enu, dtype=float)
         target = self._target_enu  # set by the "climb" phase's _goto before "rising"
-        home_xy = self.home_enu[:2]
         if self._rtl_phase == "climb":
             if self.model.landed:  # RTL on the ground stays there (auto-disarm follows)
                 self._rtl_phase = "ground"
                 return
-            self._goto(np.array([pos[0], pos[1], max(self.home_enu[2] + self.rtl_alt_m, pos[2])]))
+            self._rtl_dest_xy, return_up = rtl_return(self)  # home or a rally point
+            self._goto(np.array([pos[0], pos[1], return_up]))
             self._rtl_phase = "rising"
-        elif self._rtl_phase == "rising" and target is not None and abs(pos[2] - target[2]) < 0.5:
+            return
+        home_xy = self.home_enu[:2] if self._rtl_dest_xy is None else self._rtl_dest_xy
+        if self._rtl_phase == "rising" and target is not None and abs(pos[2] - target[2]) < 0.5:
             self._goto(np.array([home_xy[0], home_xy[1], target[2]]))
             self._rtl_phase = "home"
         elif self._rtl_phase == "home" and math.hypot(*(pos[:2] - home_xy)) < self.wp_radius_m:

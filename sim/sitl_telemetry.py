@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim.sitl_fence import geofence_unhealthy
 from sim.sitl_version import FLIGHT_SW_VERSION, GIT_HASH
 
 if TYPE_CHECKING:
@@ -286,6 +287,8 @@ class Telemetry:
             health &= ~R.MAV_SYS_STATUS_SENSOR_BATTERY
         if not ap.model.armed and self._prearm_failing():
             health &= ~R.MAV_SYS_STATUS_PREARM_CHECK
+        if geofence_unhealthy(ap):  # AC_Fence::sys_status_failed: breached
+            health &= ~R.MAV_SYS_STATUS_GEOFENCE
         return int(_SENSORS), int(enabled), int(health)
 
     def _prearm_failing(self) -> bool:
