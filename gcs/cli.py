@@ -19,7 +19,7 @@ from typing import NoReturn
 from gcs.errors import GcsError
 from planner.errors import PlanningError
 
-COMMANDS = ("demo", "plan", "validate", "sim", "upload", "download", "param", "tui")
+COMMANDS = ("demo", "plan", "validate", "sim", "upload", "download", "param", "fly", "tui")
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -1,0 +1,224 @@
+"""`gcs fly MISSION.plan --connect URL [--signing-key HEX] [--yes] [--report flight.json]`.
+
+Pre-flight checks (gcs.flight.preflight), "arm and fly?" (skipped with --yes), arm, AUTO, then
+a live status line until the flight ends. Ctrl-C asks: RTL, pause (BRAKE, else LOITER) or
+continue (a second Ctrl-C or end of input at that question means RTL). The telemetry log
+(.tlog, every message received, pymavlink's format) goes next to the report, or next to the
+mission. Exit 0 only when the mission completed with every plant sprayed, 1 when the flight
+ended otherwise, 2 for bad input or a failed pre-flight check (one line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+from gcs.commands._args import add_link_arguments, non_negative_float
+from gcs.connection import parse_connection
+from gcs.errors import GcsError, MissionError, MissionFileError
+from gcs.flight import FlightOutcome, FlightStatus, TlogLink, fly, preflight, tlog_path_for
+from gcs.flight_report import flight_report, write_flight_report
+from gcs.link import Link, parse_signing_key
+from gcs.mission import Mission
+from gcs.mission_io import read_mission
+from gcs.outputs import check_output_file
+
+_CHOICES = {"r": "rtl", "rtl": "rtl", "p": "pause", "pause": "pause", "c": "continue",
+            "continue": "continue", "": None}  # fmt: skip
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "fly", help="check, arm and fly a mission already uploaded, with a live status line"
+    )
+    parser.add_argument("mission", nargs="?", help="the mission file uploaded to the vehicle")
+    add_link_arguments(parser)
+    parser.add_argument("--yes", action="store_true", help="do not ask before arming")
+    parser.add_argument("--report", type=Path, metavar="FLIGHT.json", help="flight report")
+    parser.add_argument("--tlog", type=Path, help="telemetry log (default: next to the report)")
+    parser.add_argument(
+        "--min-battery", type=non_negative_float, default=40.0, metavar="PCT",
+        help="refuse to take off below this battery level (default 40%%)",
+    )  # fmt: skip
+    parser.add_argument("--resume", type=Path, metavar="FLIGHT.json",
+                        help="fly the plants a stopped flight left unsprayed")  # fmt: skip
+    parser.set_defaults(func=run)
+
+
+def _read(path: str) -> Mission:
+    mission = read_mission(path)
+    if not mission.items:
+        raise MissionFileError(path, "the mission has no items: nothing to fly")
+    try:
+        mission.check_flyable()
+    except MissionError as exc:
+        raise MissionFileError(path, str(exc)) from None
+    return mission
+
+
+class _Screen:
+    """The status line: rich's live line on a terminal, a plain line every 5 s otherwise."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stdout.isatty()
+        self._live: Any = None
+        self._last_plain = -1e9
+        if self.tty:
+            try:
+                from rich.live import Live
+            except ImportError:
+                self.tty = False
+            else:
+                self._live = Live("", refresh_per_second=4, transient=False)
+                self._live.start()
+
+    def status(self, status: FlightStatus) -> None:
+        if self._live is not None:
+            self._live.update(status.line())
+        elif status.flight_time_s - self._last_plain >= 5.0 or status.flight_time_s < 0.5:
+            self._last_plain = status.flight_time_s
+            print(status.line(), flush=True)
+
+    def say(self, text: str) -> None:
+        if self._live is not None:
+            self._live.console.print(text)
+        else:
+            print(text, flush=True)
+
+    def pause(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+
+    def resume(self) -> None:
+        if self._live is not None:
+            self._live.start()
+
+    def close(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+
+
+def _ask(link: Link, screen: _Screen, status: FlightStatus) -> str | None:
+    """Ctrl-C: the operator chooses; our heartbeat keeps going while the question waits (a
+    silent ground station trips the vehicle's GCS failsafe)."""
+    screen.pause()
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(0.5):
+            try:
+                link.heartbeat()
+            except GcsError:
+                return
+
+    beating = threading.Thread(target=beat, daemon=True)
+    beating.start()
+    try:
+        while True:
+            try:
+                answer = input(f"\n{status.line()}\n[r]tl, [p]ause or [c]ontinue? ")
+            except (EOFError, KeyboardInterrupt):
+                print("rtl")
+                return "rtl"
+            choice = answer.strip().lower()
+            if choice in _CHOICES:
+                return _CHOICES[choice]
+            print("answer r, p or c")
+    finally:
+        stop.set()
+        beating.join(1.0)
+        screen.resume()
+
+
+def _confirm(mission: Mission, path: str, monitor_status: FlightStatus) -> bool:
+    if not sys.stdin.isatty():
+        raise GcsError("no terminal to confirm arming on: give --yes to fly without asking")
+    answer = input(
+        f"{path}: {len(mission.items)} items, {monitor_status.plants_total} plants, battery "
+        f"{monitor_status.battery_pct:.0f}%: arm and fly? [y/N] "
+    )
+    return answer.strip().lower() in ("y", "yes")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.resume is not None:
+        raise GcsError("--resume is not available yet")
+    if not args.mission:
+        raise GcsError("give the mission file (or --resume FLIGHT.json)")
+    return fly_file(args, Path(args.mission), _read(args.mission))
+
+
+def fly_file(
+    args: argparse.Namespace,
+    mission_path: Path,
+    mission: Mission,
+    *,
+    earlier_sprayed: tuple[str, ...] = (),
+    resumed_from: Path | None = None,
+    before_preflight: Any = None,
+) -> int:
+    """Pre-flight, confirm, fly `mission` (already on the vehicle) and write the report."""
+    parse_connection(args.connect)
+    key = parse_signing_key(args.signing_key) if args.signing_key else None
+    report_path: Path | None = args.report
+    if report_path is not None:
+        check_output_file(report_path)
+    tlog = args.tlog or tlog_path_for(report_path, mission_path)
+    check_output_file(tlog)
+    screen: _Screen | None = None
+    with TlogLink(args.connect, signing_key=key, tlog=tlog) as link:
+        try:
+            vehicle = link.wait_vehicle(args.timeout)
+            if before_preflight is not None:
+                before_preflight(link)
+            monitor = preflight(link, mission, min_battery_pct=args.min_battery)
+            print(
+                f"pre-flight checks passed: vehicle {vehicle.system_id}, mission verified, "
+                f"{len(monitor.plants)} plants, battery {monitor.battery_pct:.0f}%",
+                flush=True,
+            )
+            first = monitor.status(0.0)
+            if not args.yes and not _confirm(mission, str(mission_path), first):
+                print("not flown", file=sys.stderr)
+                return 1
+            screen = _Screen()
+            shown = screen
+            outcome = fly(
+                link, monitor, on_status=shown.status,
+                on_interrupt=lambda status: _ask(link, shown, status),
+                on_action=shown.say,
+            )  # fmt: skip
+        finally:
+            if screen is not None:
+                screen.close()
+    offset = 1 if vehicle.firmware == "ardupilot" else 0
+    report = flight_report(
+        outcome, mission_path=mission_path, tlog_path=tlog, seq_offset=offset,
+        earlier_sprayed=earlier_sprayed, resumed_from=resumed_from,
+    )  # fmt: skip
+    if report_path is not None:
+        write_flight_report(report, report_path)
+    _summary(outcome, report, report_path, tlog)
+    return 0 if outcome.completed else 1
+
+
+def _summary(
+    outcome: FlightOutcome, report: dict[str, Any], report_path: Path | None, tlog: Path
+) -> None:
+    used = report["battery_used_pct"]
+    battery = "" if used is None else f", battery used {used:.0f}%"
+    verdict = "mission completed" if outcome.completed else f"flight ended ({outcome.end})"
+    print(
+        f"{verdict}: {len(outcome.sprayed)}/{len(outcome.plants)} plants sprayed, "
+        f"{outcome.flight_time_s:.0f} s flown{battery}",
+        flush=True,
+    )
+    if not outcome.completed and report["stopped_at_item"] is not None:
+        print(f"  stopped at item {report['stopped_at_item']}; unsprayed: "
+              f"{', '.join(report['unsprayed']) or 'none'}")  # fmt: skip
+    print(f"  telemetry log {tlog}")
+    if report_path is not None:
+        print(f"  wrote {report_path}")

@@ -1,0 +1,193 @@
+"""`gcs fly` against the `gcs sim` SITL over real UDP: pre-flight checks, a flight to the end,
+refusals, a stop mid-mission. What was sprayed is checked from the SITL's own sprayer log
+(Autopilot.spray_log), not only from what the ground station reports."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink import mavutil
+from sitl_helpers import HOME, free_udp_port, running_sitl
+
+from gcs.cli import main
+from gcs.flight import FlightMonitor, FlightStatus, fly, plants_of, preflight
+from gcs.flight_report import flight_report, read_flight_report, write_flight_report
+from gcs.link import Link, upload
+from gcs.mission import Mission
+from gcs.mission_build import MissionLeg, build_mission
+from gcs.mission_io import read_plan, write_plan
+from planner.geo import GeoOrigin, geodetic_to_enu
+
+ORIGIN = GeoOrigin(lat_deg=HOME[0], lon_deg=HOME[1], alt_m=0.0)
+SPEEDUP = 20.0
+
+
+def spray_mission(n: int = 4, *, shift_m: float = 0.0) -> Mission:
+    legs = [
+        MissionLeg(
+            path_enu=[[10.0 * (k + 1) - 5.0, 8.0, 5.0]] if k % 2 else [],
+            target_enu=[10.0 * (k + 1) + shift_m, 5.0 * (k % 2), 3.0],
+            target_id=f"vine-{k + 1}", hover_s=2.0, litres=0.1,
+        )
+        for k in range(n)
+    ]  # fmt: skip
+    return build_mission(
+        origin=ORIGIN, home_ground_amsl_m=0.0, legs=legs, takeoff_alt_m=5.0, speed_m_s=4.0
+    )
+
+
+def sprays_per_plant(spray_log: list[Any], mission: Mission) -> dict[str, int]:
+    """Spray-on events of the SITL's log matched to the nearest plant (within 3 m)."""
+    plants = plants_of(mission)
+    counts = {p.target_id: 0 for p in plants}
+    for event in spray_log:
+        if not event.on:
+            continue
+        here = geodetic_to_enu(ORIGIN, event.lat_deg, event.lon_deg, 0.0)
+        dist, name = min(
+            (math.dist(here[:2], geodetic_to_enu(ORIGIN, p.lat_deg, p.lon_deg, 0.0)[:2]),
+             p.target_id)
+            for p in plants
+        )  # fmt: skip
+        assert dist < 3.0, f"a spray {dist:.1f} m from the nearest plant"
+        assert event.pumping
+        counts[name] += 1
+    return counts
+
+
+def test_plan_file_keeps_the_plant_of_each_spray_item(tmp_path: Path) -> None:
+    mission = spray_mission()
+    path = write_plan(mission, tmp_path / "m.plan")
+    back = read_plan(path)
+    assert [t.target_id for t in back.spray_targets] == ["vine-1", "vine-2", "vine-3", "vine-4"]
+    assert [p.target_id for p in plants_of(back)] == ["vine-1", "vine-2", "vine-3", "vine-4"]
+    doc = json.loads(path.read_text())
+    tagged = [i for i in doc["mission"]["items"] if "sprayTarget" in i]
+    assert [i["command"] for i in tagged] == [216] * 4 and tagged[0]["params"][0] == 1
+
+
+def test_fly_the_mission_to_the_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mission = spray_mission()
+    plan = write_plan(mission, tmp_path / "m.plan")
+    report = tmp_path / "flight.json"
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+        rc = main(["fly", str(plan), "--connect", url, "--yes", "--report", str(report)])
+        spray_log = list(sitl.ap.spray_log)
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "pre-flight checks passed" in out and "mission completed: 4/4 plants sprayed" in out
+    assert "sprayed 4/4" in out  # the status line
+    doc = json.loads(report.read_text())
+    assert doc["completed"] is True and doc["end"] == "complete"
+    assert [s["id"] for s in doc["sprayed"]] == ["vine-1", "vine-2", "vine-3", "vine-4"]
+    assert doc["unsprayed"] == [] and doc["stopped_at_item"] is None
+    times = [s["t_s"] for s in doc["sprayed"]]
+    assert times == sorted(times) and len(set(times)) == 4
+    assert doc["items_reached"][-1] == len(mission.items)  # the RTL item (home at seq 0)
+    assert 20.0 < doc["flight_time_s"] < 200.0
+    assert doc["battery_used_pct"] > 0.0
+    assert doc["landed_at"] is not None
+    assert abs(doc["landed_at"]["lat_deg"] - HOME[0]) < 2e-5
+    assert sprays_per_plant(spray_log, mission) == {f"vine-{k}": 1 for k in range(1, 5)}
+    log = mavutil.mavlink_connection(doc["tlog"])
+    kinds: set[str] = set()
+    while (msg := log.recv_match()) is not None:
+        kinds.add(msg.get_type())
+    assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED"} <= kinds
+
+
+def test_fly_refuses_when_the_vehicle_holds_another_mission(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = write_plan(spray_mission(shift_m=2.0), tmp_path / "m.plan")
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, spray_mission())
+        rc = main(["fly", str(plan), "--connect", url, "--yes"])
+        armed = sitl.ap.model.armed
+    captured = capsys.readouterr()
+    assert rc == 2 and not armed
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert "pre-flight checks failed" in lines[0] and "not this file's" in lines[0]
+
+
+def test_fly_without_a_vehicle_says_so_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = write_plan(spray_mission(), tmp_path / "m.plan")
+    url = f"udpout:127.0.0.1:{free_udp_port()}"
+    rc = main(["fly", str(plan), "--connect", url, "--yes", "--timeout", "1"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and "no vehicle heartbeat" in lines[0]
+
+
+def test_a_refill_mission_needs_mis_options(tmp_path: Path) -> None:
+    """A plan that lands to refill is refused before arming when MIS_OPTIONS lacks bit 2."""
+    legs = [
+        MissionLeg(
+            path_enu=[], target_enu=[10.0, 0.0, 3.0], target_id="a", hover_s=1.0, refill_after=True
+        ),
+        MissionLeg(path_enu=[], target_enu=[20.0, 0.0, 3.0], target_id="b", hover_s=1.0),
+    ]
+    mission = build_mission(origin=ORIGIN, home_ground_amsl_m=0.0, legs=legs,
+                            takeoff_alt_m=5.0, speed_m_s=4.0)  # fmt: skip
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission, set_params=True)
+        sitl.ap.params.set_internal("MIS_OPTIONS", 0.0)
+        with Link(url) as link:
+            link.wait_vehicle(10.0)
+            with pytest.raises(Exception, match="MIS_OPTIONS"):
+                preflight(link, mission)
+
+
+def stop_after(plants: int) -> Any:
+    """A hook that asks for RTL once `plants` plants are sprayed."""
+    asked: list[str] = []
+
+    def hook(status: FlightStatus) -> str | None:
+        if status.sprayed >= plants and not asked:
+            asked.append("rtl")
+            return "rtl"
+        return None
+
+    return hook
+
+
+def test_a_stop_mid_mission_is_reported(tmp_path: Path) -> None:
+    mission = spray_mission()
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+        with Link(url) as link:
+            link.wait_vehicle(10.0)
+            monitor = preflight(link, mission)
+            assert isinstance(monitor, FlightMonitor)
+            outcome = fly(link, monitor, hook=stop_after(2), status_every_s=0.02)
+        spray_log = list(sitl.ap.spray_log)
+        mode = sitl.ap.mode
+    assert not outcome.completed and outcome.end == "landed" and outcome.actions == ("rtl",)
+    assert mode == 6  # RTL, landed and disarmed at home
+    assert [r.target_id for r in outcome.sprayed] == ["vine-1", "vine-2"]
+    counts = sprays_per_plant(spray_log, mission)
+    assert counts == {"vine-1": 1, "vine-2": 1, "vine-3": 0, "vine-4": 0}
+    report = flight_report(outcome, mission_path=tmp_path / "m.plan", tlog_path=None,
+                           seq_offset=1)  # fmt: skip
+    assert report["unsprayed"] == ["vine-3", "vine-4"]
+    # the RTL came after plant 2's hover, before plant 3's spray: the mission stood at an item
+    # between them (1-based .plan numbering)
+    plant2, plant3 = plants_of(mission)[1:3]
+    assert plant2.hold_seq <= report["stopped_at_item"] <= plant3.on_index + 1
+    path = write_flight_report(report, tmp_path / "flight.json")
+    assert read_flight_report(path)["field_sprayed"] == ["vine-1", "vine-2"]
