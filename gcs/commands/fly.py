@@ -145,7 +145,7 @@ def _confirm(mission: Mission, path: str, monitor_status: FlightStatus) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     if args.resume is not None:
-        raise GcsError("--resume is not available yet")
+        return _resume(args)
     if not args.mission:
         raise GcsError("give the mission file (or --resume FLIGHT.json)")
     return fly_file(args, Path(args.mission), _read(args.mission))
@@ -158,7 +158,6 @@ def fly_file(
     *,
     earlier_sprayed: tuple[str, ...] = (),
     resumed_from: Path | None = None,
-    before_preflight: Any = None,
 ) -> int:
     """Pre-flight, confirm, fly `mission` (already on the vehicle) and write the report."""
     parse_connection(args.connect)
@@ -172,8 +171,6 @@ def fly_file(
     with TlogLink(args.connect, signing_key=key, tlog=tlog) as link:
         try:
             vehicle = link.wait_vehicle(args.timeout)
-            if before_preflight is not None:
-                before_preflight(link)
             monitor = preflight(link, mission, min_battery_pct=args.min_battery)
             print(
                 f"pre-flight checks passed: vehicle {vehicle.system_id}, mission verified, "
@@ -222,3 +219,42 @@ def _summary(
     print(f"  telemetry log {tlog}")
     if report_path is not None:
         print(f"  wrote {report_path}")
+
+
+def _resume(args: argparse.Namespace) -> int:
+    """--resume FLIGHT.json: the mission from the first unsprayed plant (gcs.flight_resume),
+    written next to the report, uploaded and verified, then flown like any other."""
+    from gcs.flight_report import read_flight_report
+    from gcs.flight_resume import resume_mission
+    from gcs.link import upload
+    from gcs.mission_io import write_plan
+
+    old_report: Path = args.resume
+    doc = read_flight_report(old_report)
+    if args.mission:
+        raise GcsError("give either the mission file or --resume FLIGHT.json, not both")
+    mission_path = Path(doc["mission"])
+    if not mission_path.is_absolute() and not mission_path.exists():
+        mission_path = old_report.parent / mission_path
+    original = _read(str(mission_path))
+    sprayed = tuple(str(x) for x in doc["field_sprayed"])
+    plan = resume_mission(original, sprayed)
+    if args.report is None:
+        args.report = old_report.with_name(f"{old_report.stem}-resumed{old_report.suffix}")
+    check_output_file(args.report)
+    resumed_path = args.report.with_suffix(".plan")
+    check_output_file(resumed_path)
+    write_plan(plan.mission, resumed_path)
+    print(
+        f"resuming at {plan.first_id}: {plan.remaining} plants left "
+        f"({len(sprayed)} sprayed before), way there: {plan.via}; wrote {resumed_path}",
+        flush=True,
+    )
+    parse_connection(args.connect)
+    key = parse_signing_key(args.signing_key) if args.signing_key else None
+    result = upload(args.connect, plan.mission, signing_key=key, timeout_s=args.timeout)
+    print(f"uploaded {len(plan.mission.items)} items; verified by download in "
+          f"{result.verify_s:.2f} s", flush=True)  # fmt: skip
+    return fly_file(
+        args, resumed_path, plan.mission, earlier_sprayed=sprayed, resumed_from=old_report
+    )

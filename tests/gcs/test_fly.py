@@ -191,3 +191,41 @@ def test_a_stop_mid_mission_is_reported(tmp_path: Path) -> None:
     assert plant2.hold_seq <= report["stopped_at_item"] <= plant3.on_index + 1
     path = write_flight_report(report, tmp_path / "flight.json")
     assert read_flight_report(path)["field_sprayed"] == ["vine-1", "vine-2"]
+
+
+def test_resume_sprays_every_plant_exactly_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Stop after 2 of 5 plants (RTL), `gcs fly --resume`: the SITL's own sprayer log shows
+    each plant sprayed once across both flights, and the second report says the field is done."""
+    mission = spray_mission(5)
+    plan = write_plan(mission, tmp_path / "m.plan")
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+        with Link(url) as link:
+            link.wait_vehicle(10.0)
+            outcome = fly(link, preflight(link, mission), hook=stop_after(2),
+                          status_every_s=0.02)  # fmt: skip
+        assert [r.target_id for r in outcome.sprayed] == ["vine-1", "vine-2"]
+        first = write_flight_report(
+            flight_report(outcome, mission_path=plan, tlog_path=None, seq_offset=1),
+            tmp_path / "flight.json",
+        )
+        after_first = len(sitl.ap.spray_log)
+        rc = main(["fly", "--resume", str(first), "--connect", url, "--yes"])
+        spray_log = list(sitl.ap.spray_log)
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "resuming at vine-3: 3 plants left" in out
+    assert after_first == 4  # two plants, on and off each
+    assert sprays_per_plant(spray_log, mission) == {f"vine-{k}": 1 for k in range(1, 6)}
+    second = json.loads((tmp_path / "flight-resumed.json").read_text())
+    assert second["completed"] is True
+    assert [s["id"] for s in second["sprayed"]] == ["vine-3", "vine-4", "vine-5"]
+    assert second["field_sprayed"] == [f"vine-{k}" for k in range(1, 6)]
+    assert second["resumed_from"] == str(first)
+    resumed = read_plan(tmp_path / "flight-resumed.plan")
+    assert [t.target_id for t in resumed.spray_targets] == ["vine-3", "vine-4", "vine-5"]
+    assert resumed.items[0].command == 22  # a fresh take-off
