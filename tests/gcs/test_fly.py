@@ -229,3 +229,63 @@ def test_resume_sprays_every_plant_exactly_once(
     resumed = read_plan(tmp_path / "flight-resumed.plan")
     assert [t.target_id for t in resumed.spray_targets] == ["vine-3", "vine-4", "vine-5"]
     assert resumed.items[0].command == 22  # a fresh take-off
+
+
+def test_ctrl_c_pause_then_continue_completes(tmp_path: Path) -> None:
+    """Ctrl-C during the flight (a KeyboardInterrupt in the loop) asks; "pause" holds the
+    vehicle in BRAKE, "continue" goes back to AUTO and the mission finishes from where it was."""
+    mission = spray_mission(3)
+    port = free_udp_port()
+    modes: list[str] = []
+    braked: list[int] = []  # plants sprayed at each status seen in BRAKE
+    state: dict[str, float] = {}
+
+    def hook(status: FlightStatus) -> str | None:
+        modes.append(status.mode)
+        if status.mode == "BRAKE":
+            braked.append(status.sprayed)
+        if status.sprayed >= 1 and "paused" not in state:
+            state["paused"] = status.flight_time_s
+            raise KeyboardInterrupt
+        held_s = status.flight_time_s - state.get("paused", math.inf)
+        if status.mode == "BRAKE" and "went_on" not in state and held_s > 5.0:
+            state["went_on"] = status.flight_time_s
+            return "continue"
+        return None
+
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+        with Link(url) as link:
+            link.wait_vehicle(10.0)
+            outcome = fly(link, preflight(link, mission), hook=hook,
+                          on_interrupt=lambda _status: "pause", status_every_s=0.05)  # fmt: skip
+        spray_log = list(sitl.ap.spray_log)
+    assert outcome.actions == ("pause", "continue")
+    assert "BRAKE" in modes and modes[-1] == "AUTO"
+    assert len(braked) >= 3 and set(braked) == {1}  # held: no plant sprayed while paused
+    assert outcome.completed and outcome.end == "complete"
+    assert sprays_per_plant(spray_log, mission) == {"vine-1": 1, "vine-2": 1, "vine-3": 1}
+
+
+def test_monitor_counts_a_plant_whose_reached_message_was_lost() -> None:
+    """MISSION_ITEM_REACHED is sent once; MISSION_CURRENT moving past the hover in AUTO also
+    means the plant was sprayed (and only once)."""
+    mission = spray_mission(2)
+    monitor = FlightMonitor(mission, firmware="ardupilot")
+    mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    plants = plants_of(mission)
+
+    def feed(msg: Any) -> None:
+        msg.pack(mav)
+        monitor.feed(msg, 0.0)
+
+    feed(mav.heartbeat_encode(2, 3, 128 | 1, 3, 4))  # armed, AUTO
+    feed(mav.mission_current_encode(plants[0].hold_seq))
+    assert monitor.status(0.0).sprayed == 0
+    feed(mav.mission_current_encode(plants[0].hold_seq + 1))
+    feed(mav.mission_item_reached_encode(plants[0].hold_seq))
+    assert [r.target_id for r in monitor.sprayed] == ["vine-1"]
+    status = monitor.status(0.0)
+    assert (status.sprayed, status.plants_total, status.litres_to_spray_l) == (1, 2, 0.1)
+    assert "sprayed 1/2" in status.line() and "AUTO" in status.line()
