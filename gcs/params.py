@@ -540,10 +540,23 @@ def check_mission_params(
 ) -> tuple[str, ...]:
     """Check (and with `set_params`, set) the parameters `mission` needs on this firmware.
 
-    Today: ArduCopter stops (disarms) after a mission NAV_LAND unless MIS_OPTIONS bit 2
-    (ContinueAfterLand) is set, so a mission that lands to refill and continues needs it.
-    Returns one line per parameter changed; MissionParamsError when one is missing.
+    ArduCopter stops (disarms) after a mission NAV_LAND unless MIS_OPTIONS bit 2
+    (ContinueAfterLand) is set, so a mission that lands to refill and continues needs it
+    (MissionParamsError when it is missing and not set). A mission with a geofence needs the
+    FENCE_ parameters to enforce it (gcs.fence_params: set, or a "note:" line, never refused).
+    Returns one line per parameter changed or noted.
     """
+    lines = _check_mis_options(link, mission, firmware=firmware, set_params=set_params)
+    if firmware == "ardupilot" and mission.fence:
+        from gcs.fence_params import fence_param_lines
+
+        lines += fence_param_lines(link, mission, set_params=set_params)
+    return lines
+
+
+def _check_mis_options(
+    link: LinkLike, mission: Mission, *, firmware: str, set_params: bool
+) -> tuple[str, ...]:
     if firmware != "ardupilot" or not needs_continue_after_land(mission.items):
         return ()
     need = (

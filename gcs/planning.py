@@ -67,6 +67,7 @@ class PlanRequest:
     airframe: str = "sprayer"
     battery_wh: float | None = None
     seed: int = 0
+    fence: bool = True  # geofence and rally points in every mission (gcs.mission_fence)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -208,9 +209,14 @@ def _inner(path: np.ndarray) -> np.ndarray:
 
 
 def mission_for_drone(
-    route: Route, sorties: tuple[RouteSortie, ...], request: PlanRequest, terrain: Terrain
+    route: Route,
+    sorties: tuple[RouteSortie, ...],
+    request: PlanRequest,
+    terrain: Terrain,
+    obstacles: Obstacles | None = None,
 ) -> Mission:
-    """The mission of one drone: its sorties in order, refills between them, RTL at the end."""
+    """The mission of one drone: its sorties in order, refills between them, RTL at the end;
+    with `request.fence` its geofence and rally points (building exclusions from `obstacles`)."""
     legs: list[MissionLeg] = []
     for k, sortie in enumerate(sorties):
         last_trip = k == len(sorties) - 1
@@ -230,7 +236,7 @@ def mission_for_drone(
                 )
             )
     refill_enu = route.depots_enu[sorties[0].end_depot] if sorties else None
-    return build_mission(
+    mission = build_mission(
         origin=route.origin,
         home_ground_amsl_m=terrain.origin.alt_m,
         legs=legs,
@@ -245,6 +251,32 @@ def mission_for_drone(
         refill_enu=refill_enu,
         return_path_enu=_inner(sorties[-1].legs[-1].path_enu) if sorties else None,
     )
+    return _fenced(mission, route, request, terrain, obstacles)
+
+
+def _fenced(
+    mission: Mission,
+    route: Route,
+    request: PlanRequest,
+    terrain: Terrain,
+    obstacles: Obstacles | None,
+    field_enu: np.ndarray | None = None,
+) -> Mission:
+    """`mission` with its geofence and rally points (gcs.mission_fence) unless --no-fence."""
+    if not request.fence:
+        return mission
+    from gcs.mission_fence import with_geofence
+    from planner.fence import FenceError
+
+    try:
+        fenced, _ = with_geofence(
+            mission, origin=route.origin, home_enu=route.home_enu, depots_enu=route.depots_enu,
+            rally_alt_m=route.takeoff_alt_m, obstacles=obstacles, clearance_m=route.clearance_m,
+            field_enu=field_enu, terrain_height_at=terrain.height_at,
+        )  # fmt: skip
+    except FenceError as exc:
+        raise PlanningError(f"{exc}; plan with --no-fence to fly without a geofence") from None
+    return fenced
 
 
 def mission_paths(output: Path, drones: int) -> tuple[Path, ...]:
@@ -302,10 +334,17 @@ def plan_report(
     }
 
 
-def coverage_mission(route: Route, request: PlanRequest, terrain: Terrain) -> Mission:
-    """The mission of a coverage route: its legs in order, spraying along the lanes."""
+def coverage_mission(
+    route: Route,
+    request: PlanRequest,
+    terrain: Terrain,
+    obstacles: Obstacles | None = None,
+    field_enu: np.ndarray | None = None,
+) -> Mission:
+    """The mission of a coverage route: its legs in order, spraying along the lanes; with
+    `request.fence` its geofence (around the lanes and `field_enu`) and rally points."""
     sortie = route.sorties[0]
-    return build_coverage_mission(
+    mission = build_coverage_mission(
         origin=route.origin,
         home_ground_amsl_m=terrain.origin.alt_m,
         passes=[(leg.path_enu, leg.spray) for leg in sortie.legs],
@@ -317,6 +356,7 @@ def coverage_mission(route: Route, request: PlanRequest, terrain: Terrain) -> Mi
         firmware=request.firmware,
         home_enu=route.home_enu,
     )
+    return _fenced(mission, route, request, terrain, obstacles, field_enu)
 
 
 def _check_tank(targets: Targets, tank_l: float | None) -> None:
@@ -380,7 +420,7 @@ def plan(
             tank_l=loaded,
             replan=False,
         )
-        mission = coverage_mission(route, request, inputs.terrain)
+        mission = coverage_mission(route, request, inputs.terrain, inputs.obstacles, field)
         return PlanResult(
             inputs=inputs,
             route=route,
@@ -409,7 +449,7 @@ def plan(
         max_sortie_s=request.max_sortie_s,
     )
     missions = tuple(
-        mission_for_drone(route, route.sorties_of(k), request, inputs.terrain)
+        mission_for_drone(route, route.sorties_of(k), request, inputs.terrain, inputs.obstacles)
         for k in range(1, route.drones + 1)
     )
     return PlanResult(

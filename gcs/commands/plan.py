@@ -119,6 +119,13 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         "the reserve, by the simulator's energy model",
     )
     parser.add_argument("--seed", type=int, default=0, help="random seed of the solvers")
+    parser.add_argument(
+        "--no-fence",
+        action="store_true",
+        help="no geofence and rally points in the mission (default: an inclusion polygon 6 m "
+        "around the flight, home and depots, building exclusions, the ceiling 10 m over the "
+        "highest item; rally points at home and each refill depot)",
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -232,6 +239,7 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
         airframe=args.airframe,
         battery_wh=args.battery,
         seed=args.seed,
+        fence=not getattr(args, "no_fence", False),
     )
 
 
