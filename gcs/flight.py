@@ -441,11 +441,42 @@ def _mission_checks(link: Link, mission: Mission, firmware: str, *, legacy: bool
         else:
             if not enabled:
                 failed.append("the fence is uploaded but not enabled (FENCE_ENABLE 0)")
+    if firmware == "ardupilot":
+        failed += _sprayer_checks(link, mission)
     try:
         check_mission_params(link, mission, firmware=firmware, set_params=False)
     except MissionParamsError as exc:
         failed.append(str(exc).replace("rerun with --set-params", "gcs upload --set-params"))
     return failed
+
+
+def _sprayer_checks(link: Link, mission: Mission) -> list[str]:
+    """DO_SPRAYER on ArduCopter goes through AC_Sprayer: nothing happens with SPRAY_ENABLE 0,
+    and AC_Sprayer::update runs the pump only at or above SPRAY_SPEED_MIN (cm/s), at
+    SPRAY_PUMP_MIN % when slow: a mission that sprays while hovering needs SPRAY_SPEED_MIN 0
+    and SPRAY_PUMP_MIN > 0, or the plants get nothing."""
+    sprayer = [i for i in mission.items if i.command == 216]
+    if not sprayer:
+        return []
+    values: dict[str, float] = {}
+    for name in ("SPRAY_ENABLE", "SPRAY_SPEED_MIN", "SPRAY_PUMP_MIN"):
+        try:
+            values[name] = read_param(link, name).value
+        except ParamError as exc:
+            return [f"the mission uses DO_SPRAYER but the vehicle has no {name} ({exc})"]
+    if not values["SPRAY_ENABLE"]:
+        return ["the mission uses DO_SPRAYER but SPRAY_ENABLE is 0 (the sprayer ignores it)"]
+    hovers = any(p.hold_seq >= 0 for p in plants_of(mission, firmware="ardupilot")) and any(
+        i.command in (16, 19) and i.param1 > 0 for i in mission.items
+    )
+    if hovers and (values["SPRAY_SPEED_MIN"] > 0 or values["SPRAY_PUMP_MIN"] <= 0):
+        return [
+            f"the mission sprays while hovering but SPRAY_SPEED_MIN is "
+            f"{values['SPRAY_SPEED_MIN']:g} cm/s and SPRAY_PUMP_MIN {values['SPRAY_PUMP_MIN']:g}"
+            " %: ArduCopter's sprayer would not pump; set SPRAY_SPEED_MIN 0 and SPRAY_PUMP_MIN "
+            "to the pump's hover rate"
+        ]
+    return []
 
 
 # -- arm, start, follow -----------------------------------------------------------------------

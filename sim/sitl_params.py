@@ -206,8 +206,10 @@ COPTER_PARAMS: tuple[ParamSpec, ...] = (
     _p("SPRAY_ENABLE", 1, INT8),
     _p("SPRAY_PUMP_RATE", 10, REAL32),
     _p("SPRAY_SPINNER", 1500, INT16),
-    _p("SPRAY_SPEED_MIN", 100, REAL32),
-    _p("SPRAY_PUMP_MIN", 0, INT8),
+    # a spot sprayer: AC_Sprayer::update pumps only at or above SPRAY_SPEED_MIN (default 100
+    # cm/s) and at SPRAY_PUMP_MIN % when slow, so hovering over a plant needs 0 and > 0
+    _p("SPRAY_SPEED_MIN", 0, REAL32),
+    _p("SPRAY_PUMP_MIN", 50, INT8),
     _p("ARMING_CHECK", 1, INT32),
     _p("ARMING_RUDDER", 2, INT8),
     _p("ARMING_ACCTHRESH", 0.75, REAL32),

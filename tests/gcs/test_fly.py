@@ -289,3 +289,20 @@ def test_monitor_counts_a_plant_whose_reached_message_was_lost() -> None:
     status = monitor.status(0.0)
     assert (status.sprayed, status.plants_total, status.litres_to_spray_l) == (1, 2, 0.1)
     assert "sprayed 1/2" in status.line() and "AUTO" in status.line()
+
+
+def test_a_sprayer_that_would_not_pump_while_hovering_is_refused() -> None:
+    """ArduPilot's default SPRAY_SPEED_MIN (100 cm/s) keeps AC_Sprayer's pump off in a hover:
+    the plants would get nothing, so fly refuses before arming and says what to set."""
+    mission = spray_mission(2)
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+        sitl.ap.params.set_internal("SPRAY_SPEED_MIN", 100.0)
+        with Link(url) as link:
+            link.wait_vehicle(10.0)
+            with pytest.raises(Exception, match="SPRAY_SPEED_MIN is 100 cm/s") as refused:
+                preflight(link, mission)
+        assert not sitl.ap.model.armed
+    assert "set SPRAY_SPEED_MIN 0" in str(refused.value)
