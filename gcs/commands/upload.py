@@ -3,7 +3,10 @@
 Exit 0 only when the vehicle accepted the mission and the mission downloaded back holds what the
 firmware stores for it (gcs.verify). A mission that lands to refill and continues needs
 ArduCopter's MIS_OPTIONS bit 2 (ContinueAfterLand): without it the upload is refused with one
-line saying so; `--set-params` sets it (read back) and says so.
+line saying so; `--set-params` sets it (read back) and says so. A mission with a geofence is
+uploaded with it (MISSION_TYPE_FENCE) and its rally points (MISSION_TYPE_RALLY); ArduCopter
+enforces the fence only with FENCE_ENABLE and its FENCE_TYPE bits: `--set-params` sets them
+(gcs.fence_params), otherwise a `note:` line says what the vehicle has.
 """
 
 from __future__ import annotations
@@ -30,7 +33,8 @@ def register(subparsers: Any) -> None:
         "--set-params",
         action="store_true",
         help="set the vehicle parameters the mission needs (ArduCopter MIS_OPTIONS bit 2 for "
-        "refill landings) instead of refusing the upload",
+        "refill landings, instead of refusing the upload; FENCE_ENABLE, FENCE_TYPE, "
+        "FENCE_ALT_MAX, FENCE_ACTION for its geofence, instead of a note)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -56,8 +60,11 @@ def run(args: argparse.Namespace) -> int:
     for note in result.stored_differently:
         print(f"note: {note}", file=sys.stdout)
     version = f" {result.vehicle.version_text}" if result.vehicle.version_text else ""
+    fenced = f" + {len(mission.fence)} fence items" if mission.fence else ""
+    rally = len(mission.rally)
+    fenced += f" + {rally} rally point{'s' if rally != 1 else ''}" if rally else ""
     print(
-        f"uploaded {len(mission.items)} items ({result.wire_items} on the wire, "
+        f"uploaded {len(mission.items)} items{fenced} ({result.wire_items} on the wire, "
         f"{result.vehicle.firmware}{version} vehicle {result.vehicle.system_id}) in "
         f"{result.upload_s:.2f} s; verified by download in {result.verify_s:.2f} s",
         file=sys.stdout,

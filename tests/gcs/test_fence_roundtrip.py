@@ -130,6 +130,7 @@ def test_upload_notes_then_sets_the_fence_params_and_downloads_the_same_fence(
         ceiling = ceiling_for(mission)
         assert ceiling is not None
         assert "set FENCE_ENABLE 0 -> 1" in out
+        assert f"items + {len(mission.fence)} fence items + 1 rally point (" in out
         assert f"set FENCE_ALT_MAX 100 -> {round(ceiling)}" in out
         params = sitl.ap.params
         assert params.get("FENCE_ENABLE") == 1 and int(params.get("FENCE_TYPE")) & 5 == 5
