@@ -247,15 +247,24 @@ class Link:
         self._last_heartbeat_s = now
         self.send(self.mav.heartbeat_encode(_MAV_TYPE_GCS, _MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
-    def wait_vehicle(self, timeout_s: float = 10.0, *, identify: bool = True) -> VehicleInfo:
+    def wait_vehicle(
+        self,
+        timeout_s: float = 10.0,
+        *,
+        identify: bool = True,
+        cancel: threading.Event | None = None,
+    ) -> VehicleInfo:
         """Wait for an autopilot's HEARTBEAT that is not MAV_STATE_BOOT, then (with `identify`)
         ask for AUTOPILOT_VERSION. LinkError when none arrives in `timeout_s`, saying whether a
-        booting vehicle, signed traffic or nothing at all was seen."""
+        booting vehicle, signed traffic or nothing at all was seen; TransferCancelledError as
+        soon as `cancel` is set (it is looked at every 0.2 s)."""
         end = time.monotonic() + timeout_s
         booting = False
         while (left := end - time.monotonic()) > 0.0:
+            if cancel is not None and cancel.is_set():
+                raise TransferCancelledError(f"cancelled while waiting for a vehicle on {self.url}")
             self.heartbeat()
-            msg = self.recv(min(left, 0.5))
+            msg = self.recv(min(left, 0.2))
             if msg is None or msg.get_type() != "HEARTBEAT":
                 continue
             if msg.type == _MAV_TYPE_GCS or msg.autopilot == _MAV_AUTOPILOT_INVALID:
@@ -644,7 +653,7 @@ def upload(
 ) -> UploadResult:
     """Open `url`, wait for the vehicle (`timeout_s`), upload `mission` and verify it."""
     with Link(url, signing_key=signing_key) as link:
-        link.wait_vehicle(timeout_s)
+        link.wait_vehicle(timeout_s, cancel=cancel)
         return upload_mission(
             link, mission, timing=timing, progress=progress, cancel=cancel,
             set_params=set_params, check_params=check_params,
@@ -662,5 +671,5 @@ def download(
 ) -> Mission:
     """Open `url`, wait for the vehicle (`timeout_s`) and download its mission."""
     with Link(url, signing_key=signing_key) as link:
-        link.wait_vehicle(timeout_s)
+        link.wait_vehicle(timeout_s, cancel=cancel)
         return download_mission(link, timing=timing, progress=progress, cancel=cancel)

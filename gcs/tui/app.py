@@ -8,16 +8,20 @@ GcsError) end up as one-line error notifications, never as a traceback.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import tempfile
+import time
 from pathlib import Path
 from typing import Any, ClassVar
 
+from textual import events
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.css.query import NoMatches
 from textual.notifications import SeverityLevel
-from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Static
+from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Log, Static
 
 from gcs.connection import parse_connection
 from gcs.errors import GcsError
@@ -36,12 +40,17 @@ from gcs.tui.params import plan_request
 from gcs.tui.validation import validation_available
 from gcs.tui.widgets.actions_panel import ActionsPanel
 from gcs.tui.widgets.field_map import FieldMap
+from gcs.tui.widgets.help_screen import HelpScreen
 from gcs.tui.widgets.inputs_form import InputsForm
 from gcs.tui.widgets.params_form import ParamsForm
 from gcs.tui.widgets.plan_summary import PlanSummary, totals_text
 from gcs.tui.workers import OPERATOR_ERRORS, WorkerApp
 
 log = logging.getLogger(__name__)
+
+SMALL_WIDTH = 110  # columns below which the side panel folds away and the map comes first
+SMALL_HEIGHT = 30  # rows below which the event log starts folded (l shows it)
+EVENT_LINES = 500
 
 
 class SprayGcsApp(WorkerApp):
@@ -58,6 +67,8 @@ class SprayGcsApp(WorkerApp):
         Binding("d", "demo", "demo"),
         Binding("c", "cancel", "cancel"),
         Binding("m", "toggle_side", "map only"),
+        Binding("l", "toggle_log", "log"),
+        Binding("question_mark", "help", "help"),
         Binding("plus,equals_sign", "zoom(2)", "zoom in", show=False),
         Binding("minus", "zoom(0.5)", "zoom out", show=False),
         Binding("0", "zoom(0)", "whole field", show=False),
@@ -87,7 +98,9 @@ class SprayGcsApp(WorkerApp):
         self.planned: jobs.Planned | None = None
         self.busy: set[str] = set()
         self.validation: dict[str, Any] | None = None
+        self._small = False
         self.errors: list[str] = []  # every error line shown, oldest first
+        self.events: list[str] = []  # every notification, "HH:MM:SS severity: text"
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -105,9 +118,39 @@ class SprayGcsApp(WorkerApp):
                 yield FieldMap(id="map")
                 yield Static("", id="legend")
                 yield PlanSummary(id="summary")
+                yield Log(id="events", max_lines=EVENT_LINES)
         yield Footer()
 
+    def notify(
+        self,
+        message: str,
+        *,
+        title: str = "",
+        severity: SeverityLevel = "information",
+        timeout: float | None = None,
+        markup: bool = True,
+    ) -> None:
+        """A notification that also stays in the event log (notifications fade away)."""
+        line = f"{time.strftime('%H:%M:%S')} {severity}: {message}"
+        self.events.append(line)
+        with contextlib.suppress(NoMatches):  # before compose, or while the app is closing
+            self.query_one("#events", Log).write_line(line)
+        super().notify(message, title=title, severity=severity, timeout=timeout, markup=markup)
+
+    def on_resize(self, event: events.Resize) -> None:
+        self._fit(event.size.width, event.size.height)
+
+    def _fit(self, width: int, height: int) -> None:
+        """Below SMALL_WIDTH columns the map comes first: the side panel folds away (m shows
+        it); below SMALL_HEIGHT rows the event log starts folded (l shows it)."""
+        small = width < SMALL_WIDTH
+        if small != self._small:
+            self._small = small
+            self.query_one("#side").set_class(small, "-hidden")
+            self.query_one("#events").set_class(height < SMALL_HEIGHT, "-hidden")
+
     def on_mount(self) -> None:
+        self._fit(self.size.width, self.size.height)
         given = [k for k in ("dem", "targets", "obstacles") if self._initial[k]]
         if self._initial["dem"] and self._initial["targets"]:
             self._load_from_form()
@@ -171,6 +214,12 @@ class SprayGcsApp(WorkerApp):
         """Hide or show the left panel (the map takes the whole width on small terminals)."""
         self.set_focus(None)
         self.query_one("#side").toggle_class("-hidden")
+
+    def action_toggle_log(self) -> None:
+        self.query_one("#events").toggle_class("-hidden")
+
+    def action_help(self) -> None:
+        self.push_screen(HelpScreen())
 
     def action_leave_field(self) -> None:
         self.set_focus(None)
