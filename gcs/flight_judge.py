@@ -10,7 +10,7 @@ sim.metrics' geometry, and lists what broke a `ValidationLimits` limit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -54,6 +54,15 @@ class FlightLog:
     reached: tuple[tuple[int, float], ...]  # (seq, t_s) of MISSION_ITEM_REACHED
     planned_enu: FloatArray  # (n, 3) the mission's positioned nav items, ENU
     statustext: tuple[str, ...] = ()
+    speed_m_s: FloatArray = field(default_factory=lambda: np.zeros(0))  # (k,) ground speed
+    battery_t_s: FloatArray = field(default_factory=lambda: np.zeros(0))  # (b,)
+    battery_pct: FloatArray = field(default_factory=lambda: np.zeros(0))  # (b,) remaining
+
+    def cross_track_m(self) -> FloatArray:
+        """(k,) 3-D distance of each position row to the planned path (m)."""
+        if len(self.planned_enu) < 2 or not len(self.pos_enu):
+            return np.zeros(len(self.pos_enu))
+        return _distance_to_polyline(self.pos_enu, self.planned_enu)
 
 
 def planned_enu(mission: Mission, terrain: Terrain) -> FloatArray:
@@ -95,6 +104,8 @@ class Recorder:
     def __init__(self, terrain: Terrain) -> None:
         self.terrain = terrain
         self.pos: list[tuple[float, float, float, float]] = []  # t, lat, lon, alt AMSL
+        self.speed: list[float] = []  # ground speed (m/s) of each position row
+        self.battery: list[tuple[float, float]] = []  # t, remaining %
         self.att: list[tuple[float, float, float, float]] = []
         self.reached: list[tuple[int, float]] = []
         self.texts: list[str] = []
@@ -111,6 +122,7 @@ class Recorder:
         if kind == "GLOBAL_POSITION_INT":
             self.t_s = msg.time_boot_ms * 1e-3
             self.pos.append((self.t_s, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3))
+            self.speed.append(math.hypot(msg.vx, msg.vy) * 1e-2)
         elif kind == "ATTITUDE":
             self.att.append((msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw))
         elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != 6:
@@ -124,6 +136,8 @@ class Recorder:
             self.mission_state = int(msg.mission_state)
         elif kind == "BATTERY_STATUS":
             self.battery_pct = float(msg.battery_remaining)
+            if msg.battery_remaining >= 0:
+                self.battery.append((self.t_s, self.battery_pct))
             self.energy_wh = msg.energy_consumed / 36.0 if msg.energy_consumed >= 0 else None
         elif kind == "STATUSTEXT":
             self.texts.append(str(msg.text))
@@ -135,10 +149,12 @@ class Recorder:
         enu = geodetic_to_enu(origin, rows[:, 1], rows[:, 2], rows[:, 3]).reshape(-1, 3)
         ground = self.terrain.height_at(enu[:, :2]) if len(enu) else np.zeros(0)
         att = np.array(self.att, dtype=np.float64).reshape(-1, 4)
+        bat = np.array(self.battery, dtype=np.float64).reshape(-1, 2)
         return FlightLog(
             t_s=rows[:, 0], pos_enu=enu, agl_m=enu[:, 2] - ground, att_t_s=att[:, 0],
             euler_rad=att[:, 1:], reached=tuple(self.reached), planned_enu=planned,
-            statustext=tuple(self.texts),
+            statustext=tuple(self.texts), speed_m_s=np.array(self.speed, dtype=np.float64),
+            battery_t_s=bat[:, 0], battery_pct=bat[:, 1],
         )  # fmt: skip
 
 

@@ -1,4 +1,5 @@
-"""Figures of a validation flight from its telemetry: track over the terrain, height, attitude."""
+"""Figures of a validation flight from its telemetry: track over the terrain; height, speed,
+cross-track, battery and attitude against time."""
 
 from __future__ import annotations
 
@@ -33,7 +34,9 @@ def _hillshade(z: np.ndarray, cell_m: float) -> np.ndarray:
 def write_validation_plots(
     flight: FlightLog, terrain: Terrain, out_dir: str | Path, *, name: str = "flight.png"
 ) -> dict[str, Path]:
-    """`name` (flight.png: plan view, height above terrain, Euler angles) in `out_dir`."""
+    """`name` (flight.png: plan view; height above terrain, ground speed, cross-track distance
+    to the planned path, battery and roll/pitch against time; grey lines where a waypoint was
+    reached) in `out_dir`."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fig = plt.figure(figsize=(13, 7), layout="constrained")
@@ -63,14 +66,23 @@ def write_validation_plots(
     ax.set_ylabel("north (m)")
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title("validation flight (telemetry)")
-    axes = right.subplots(4, 1, sharex=True)
+    axes = right.subplots(6, 1, sharex=True)
     axes[0].plot(flight.t_s, flight.agl_m, color="tab:green", lw=1)
     axes[0].set_ylabel("AGL (m)", fontsize=8)
-    for i, angle in enumerate(("roll", "pitch", "yaw")):
-        axes[i + 1].plot(flight.att_t_s, np.degrees(flight.euler_rad[:, i]), lw=0.8)
-        axes[i + 1].set_ylabel(f"{angle} (deg)", fontsize=8)
-    for seq_t in flight.reached:
-        axes[0].axvline(seq_t[1], color="0.7", lw=0.5)
+    if len(flight.speed_m_s) == len(flight.t_s):
+        axes[1].plot(flight.t_s, flight.speed_m_s, color="tab:blue", lw=1)
+    axes[1].set_ylabel("speed (m/s)", fontsize=8)
+    axes[2].plot(flight.t_s, flight.cross_track_m(), color="tab:red", lw=1)
+    axes[2].set_ylabel("cross-track (m)", fontsize=8)
+    if len(flight.battery_t_s):
+        axes[3].plot(flight.battery_t_s, flight.battery_pct, color="tab:purple", lw=1)
+    axes[3].set_ylabel("battery (%)", fontsize=8)
+    for i, angle in enumerate(("roll", "pitch")):
+        axes[i + 4].plot(flight.att_t_s, np.degrees(flight.euler_rad[:, i]), lw=0.8)
+        axes[i + 4].set_ylabel(f"{angle} (deg)", fontsize=8)
+    for seq_t in flight.reached:  # the waypoints reached, on the height and speed traces
+        for a in axes[:2]:
+            a.axvline(seq_t[1], color="0.7", lw=0.5)
     axes[-1].set_xlabel("time (s)")
     for a in axes:
         a.grid(alpha=0.3)
