@@ -466,9 +466,8 @@ def _sprayer_checks(link: Link, mission: Mission) -> list[str]:
             return [f"the mission uses DO_SPRAYER but the vehicle has no {name} ({exc})"]
     if not values["SPRAY_ENABLE"]:
         return ["the mission uses DO_SPRAYER but SPRAY_ENABLE is 0 (the sprayer ignores it)"]
-    hovers = any(p.hold_seq >= 0 for p in plants_of(mission, firmware="ardupilot")) and any(
-        i.command in (16, 19) and i.param1 > 0 for i in mission.items
-    )
+    items = mission.items
+    hovers = any(items[p.hold_seq - 1].param1 > 0 for p in plants_of(mission, firmware="ardupilot"))
     if hovers and (values["SPRAY_SPEED_MIN"] > 0 or values["SPRAY_PUMP_MIN"] <= 0):
         return [
             f"the mission sprays while hovering but SPRAY_SPEED_MIN is "

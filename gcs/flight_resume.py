@@ -22,11 +22,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
 
 from gcs.errors import GcsError
 from gcs.mission import MavCmd, Mission, MissionItem, is_spray_on, spray_on_indices
 
-__all__ = ["ResumePlan", "resume_mission"]
+__all__ = ["ResumePlan", "planner_leg", "resume_mission"]
 
 _NAV_LAST = 95
 #: leg(from_item, to_item) -> the waypoint items to fly between them (neither end included)
@@ -103,3 +106,57 @@ def resume_mission(
     remaining = [mission.spray_targets[k] for k in todo if ons[k] >= start]
     resumed = replace(mission, items=(*head, *between, *rest), spray_targets=tuple(remaining))
     return ResumePlan(resumed, ids[first], len(remaining), via)
+
+
+def planner_leg(
+    mission: Mission,
+    *,
+    dem_path: str | Path,
+    obstacles_path: str | Path | None = None,
+    clearance_m: float = 1.0,
+    voxel_m: float = 0.5,
+    margin_m: float = 30.0,
+) -> Leg:
+    """A `leg` for resume_mission that plans the way with the planner (planner.paths.plan_leg
+    over a voxel grid of the DEM and obstacles around both ends, with `clearance_m`), then
+    writes its inner points as waypoints in the goal item's altitude frame."""
+    from gcs.flight_judge import planned_enu
+    from gcs.mission_build import waypoint_items
+    from gcs.validate import mission_area_enu
+    from planner.obstacles import read_obstacles
+    from planner.paths import plan_leg
+    from planner.terrain import load_dem
+    from planner.voxels import voxelize
+
+    home = (mission.home_lat_deg, mission.home_lon_deg)
+    terrain = load_dem(dem_path, home_lat_lon=home, area_enu=mission_area_enu(mission))
+    obstacles = read_obstacles(obstacles_path, terrain.origin) if obstacles_path else None
+
+    def enu(item: MissionItem) -> np.ndarray:
+        if not item.has_position:
+            item = replace(item, lat_deg=home[0], lon_deg=home[1])
+        flat = replace(item, command=int(MavCmd.NAV_WAYPOINT))
+        one = Mission(items=(flat,), home_lat_deg=home[0], home_lon_deg=home[1],
+                      home_alt_m=terrain.origin.alt_m)  # fmt: skip
+        return np.asarray(planned_enu(one, terrain)[0], dtype=np.float64)
+
+    def leg(start: MissionItem, goal: MissionItem) -> Sequence[MissionItem]:
+        a, b = enu(start), enu(goal)
+        x0, y0, x1, y1 = terrain.bounds
+        lo = np.minimum(a[:2], b[:2]) - margin_m
+        hi = np.maximum(a[:2], b[:2]) + margin_m
+        area = (max(lo[0], x0 + 0.5), max(lo[1], y0 + 0.5), min(hi[0], x1 - 0.5),
+                min(hi[1], y1 - 0.5))  # fmt: skip
+        grid = voxelize(terrain, obstacles, voxel_m=voxel_m, clearance_h_m=clearance_m,
+                        clearance_v_m=clearance_m, area_enu=area,
+                        top_m=float(max(a[2], b[2])) + 10.0)  # fmt: skip
+        path = plan_leg(grid, a, b, terrain=terrain, obstacles=obstacles, name="the first "
+                        "unsprayed plant").points_enu  # fmt: skip
+        acceptance = goal.param2 if goal.param2 > 0 else 0.5
+        return waypoint_items(
+            path[1:-1], origin=terrain.origin, frame=goal.frame,
+            home_ground_amsl_m=terrain.origin.alt_m, terrain_height_at=terrain.height_at,
+            acceptance_m=acceptance,
+        )  # fmt: skip
+
+    return leg

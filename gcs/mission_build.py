@@ -46,7 +46,7 @@ from gcs.mission import (
 )
 from planner.geo import GeoOrigin, enu_to_geodetic
 
-__all__ = ["AltFrame", "MissionLeg", "build_coverage_mission", "build_mission"]
+__all__ = ["AltFrame", "MissionLeg", "build_coverage_mission", "build_mission", "waypoint_items"]
 
 FloatArray = npt.NDArray[np.float64]
 AltFrame = Literal["relative", "amsl", "terrain"]
@@ -178,6 +178,32 @@ class _Writer:
     def point(self, enu: FloatArray) -> tuple[float, float, float]:
         lat, lon, alt = self.geodetic(enu.reshape(1, 3))
         return float(lat[0]), float(lon[0]), float(alt[0])
+
+
+def waypoint_items(
+    points_enu: npt.ArrayLike,
+    *,
+    origin: GeoOrigin,
+    frame: int,
+    home_ground_amsl_m: float,
+    terrain_height_at: TerrainHeightAt | None = None,
+    acceptance_m: float = 0.5,
+    home_enu: npt.ArrayLike = (0.0, 0.0, 0.0),
+) -> list[MissionItem]:
+    """NAV_WAYPOINT items (no hold) through `points_enu` (k, 3), altitudes in `frame` (3
+    relative, 0 AMSL, 10 terrain) as build_mission writes them."""
+    if frame not in _FRAMES.values():
+        raise MissionError(f"cannot write waypoints in frame {frame}: use 0, 3 or 10")
+    if frame == MavFrame.GLOBAL_TERRAIN_ALT and terrain_height_at is None:
+        raise MissionError("terrain-frame altitudes need the terrain (terrain_height_at)")
+    writer = _Writer(
+        origin=origin, frame=frame, home=np.asarray(home_enu, dtype=np.float64),
+        home_ground_amsl_m=home_ground_amsl_m, terrain_height_at=terrain_height_at,
+        acceptance_m=acceptance_m,
+    )  # fmt: skip
+    pts = np.asarray(points_enu, dtype=np.float64).reshape(-1, 3)
+    writer.waypoints(_points(pts, "waypoints") if len(pts) else pts)
+    return writer.items
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -45,6 +45,12 @@ def register(subparsers: Any) -> None:
     )  # fmt: skip
     parser.add_argument("--resume", type=Path, metavar="FLIGHT.json",
                         help="fly the plants a stopped flight left unsprayed")  # fmt: skip
+    parser.add_argument("--dem", type=Path,
+                        help="with --resume: plan the way to the first unsprayed plant over this "
+                        "DEM (default: the original path, without re-spraying)")  # fmt: skip
+    parser.add_argument("--obstacles", type=Path, help="with --dem: obstacles (GeoJSON)")
+    parser.add_argument("--clearance", type=non_negative_float, default=1.0, metavar="M",
+                        help="with --dem: safety clearance of that path (default 1 m)")  # fmt: skip
     parser.set_defaults(func=run)
 
 
@@ -238,7 +244,15 @@ def _resume(args: argparse.Namespace) -> int:
         mission_path = old_report.parent / mission_path
     original = _read(str(mission_path))
     sprayed = tuple(str(x) for x in doc["field_sprayed"])
-    plan = resume_mission(original, sprayed)
+    leg = None
+    if args.dem is not None:
+        from gcs.flight_resume import planner_leg
+
+        leg = planner_leg(original, dem_path=args.dem, obstacles_path=args.obstacles,
+                          clearance_m=args.clearance)  # fmt: skip
+    elif args.obstacles is not None:
+        raise GcsError("--obstacles needs --dem (the planner plans over the terrain)")
+    plan = resume_mission(original, sprayed, leg=leg)
     if args.report is None:
         args.report = old_report.with_name(f"{old_report.stem}-resumed{old_report.suffix}")
     check_output_file(args.report)
