@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim.sitl_fence import fence_prearm_failure
 from sim.sitl_guided import ACCEPTED, DENIED, FAILED, UNSUPPORTED, Command, GuidedCommands
 from sim.sitl_modes import Mode
 
@@ -110,7 +111,7 @@ class CommandHandler(GuidedCommands):
             return f"battery {self.model.battery_pct:.0f}% below {self.config.min_battery_pct:.0f}%"
         if self.mode == Mode.AUTO and len(self._items()) <= 1:
             return "AUTO mode without a mission"
-        return None
+        return fence_prearm_failure(self)  # AP_Arming::fence_checks
 
     def _arm(self, *, force: bool = False) -> int:
         """Arm after the pre-arm checks (`force`, param2 = 2989 as in ArduPilot, skips the
@@ -119,7 +120,8 @@ class CommandHandler(GuidedCommands):
         problem = self.prearm_failure()
         if problem == "already armed":
             return ACCEPTED
-        if force and problem is not None and (problem.startswith("battery") or "AUTO" in problem):
+        skipped = ("battery", "AUTO", "fence", "Fence", "FENCE")  # what a forced arm skips
+        if force and problem is not None and any(word in problem for word in skipped):
             problem = None
         if problem is not None:
             self.statustext(f"PreArm: {problem}", R.MAV_SEVERITY_CRITICAL)

@@ -50,6 +50,7 @@ __all__ = [
     "enforce_fence",
     "fence_areas",
     "fence_names",
+    "fence_prearm_failure",
     "geofence_unhealthy",
     "rally_destination",
     "rtl_return",
@@ -380,3 +381,32 @@ def rtl_return(ap: Any) -> tuple[np.ndarray, float]:
         ceiling = ap.param("FENCE_ALT_MAX", 100.0) - ap.param("FENCE_MARGIN", 2.0)
         target_rel = min(target_rel, ceiling)
     return target_xy, max(float(home[2]) + target_rel, float(pos[2]))
+
+
+def fence_prearm_failure(ap: Any) -> str | None:
+    """AC_Fence::pre_arm_check's answers (the text after "PreArm: "), None when it passes;
+    the breach state is brought up to date first (Copter checks the fence while disarmed)."""
+    if ap.param("FENCE_ENABLE", 0.0) < 0.5:
+        return None
+    configured = int(ap.param("FENCE_TYPE", 7.0))
+    present = configured & (CIRCLE | ALT_MIN | ALT_MAX)
+    if ap.server.lists[FENCE]:
+        present |= configured & POLYGON
+    if not present:
+        return "Fences enabled, but none selected"
+    margin = ap.param("FENCE_MARGIN", 2.0)
+    if configured & CIRCLE and ap.param("FENCE_RADIUS", 300.0) < margin:
+        return "Circle FENCE_MARGIN is greater than FENCE_RADIUS"
+    alt_max, alt_min = ap.param("FENCE_ALT_MAX", 100.0), ap.param("FENCE_ALT_MIN", -10.0)
+    if alt_max < 0.0:
+        return "Invalid FENCE_ALT_MAX value"
+    monitor = _monitor(ap)
+    monitor._next_check_s = 0.0
+    enforce_fence(ap)
+    if monitor.breaches:
+        return f"Vehicle breaching {fence_names(monitor.breaches)}"
+    if margin < 0.0:
+        return "Invalid FENCE_MARGIN value"
+    if alt_max - alt_min <= 2.0 * margin:
+        return "FENCE_MARGIN too big"
+    return None

@@ -201,3 +201,23 @@ def test_breach_geometry_and_names() -> None:
     assert areas.breach_distance((5.0, 4.5)) == pytest.approx(0.5)
     assert fence_names(POLYGON) == "Polygon fence"
     assert fence_names(ALT_MAX | CIRCLE | POLYGON) == "Max Alt, Circle and Polygon fences"
+
+
+def test_prearm_refuses_outside_the_fence_and_a_forced_arm_goes() -> None:
+    v = Vehicle()
+    upload_list(v, 1, [(5001, 0, 3.0, 10.0, 10.0, 0.0), (5001, 0, 3.0, 20.0, 10.0, 0.0),
+                       (5001, 0, 3.0, 20.0, 20.0, 0.0)])  # fmt: skip  # home is outside
+    v.set_param("FENCE_ENABLE", 1.0)
+    v.set_param("FENCE_TYPE", float(POLYGON))
+    assert v.command(176, 1.0, Mode.GUIDED) == R.MAV_RESULT_ACCEPTED
+    assert v.command(400, 1.0) == R.MAV_RESULT_FAILED
+    assert "PreArm: Vehicle breaching Polygon fence" in v.texts()
+    assert not v.ap.model.armed
+    v.set_param("FENCE_TYPE", 0.0)
+    assert v.command(400, 1.0) == R.MAV_RESULT_FAILED
+    assert "PreArm: Fences enabled, but none selected" in v.texts()
+    assert v.command(400, 1.0, 2989.0) == R.MAV_RESULT_ACCEPTED  # forced: checks skipped
+    v.set_param("FENCE_ENABLE", 0.0)
+    v.set_param("FENCE_TYPE", float(POLYGON))
+    v.fly(1.0)
+    assert v.ap.model.armed  # a disabled fence does nothing
