@@ -56,6 +56,11 @@ def _six_dof_model(
     return model
 
 
+#: the SITL knows the terrain this far from home (m): a spraying drone's range, and a window
+#: a regional DEM can be read in (planner.terrain refuses whole reads beyond 60 M cells)
+TERRAIN_RANGE_M = 1000.0
+
+
 def build_autopilot(
     *,
     home_lat_lon: tuple[float, float],
@@ -74,7 +79,10 @@ def build_autopilot(
     if terrain is None and dem_path is not None:
         from planner.terrain import load_dem
 
-        terrain = load_dem(dem_path, home_lat_lon=home_lat_lon)
+        reach = TERRAIN_RANGE_M  # a regional DEM is read around home only
+        terrain = load_dem(
+            dem_path, home_lat_lon=home_lat_lon, area_enu=(-reach, -reach, reach, reach)
+        )
     ground: Callable[[float, float], float] | None = None
     if terrain is not None:
         home = terrain.origin

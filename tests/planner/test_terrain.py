@@ -174,3 +174,15 @@ def test_a_giant_dem_is_read_only_where_it_is_needed(tmp_path: Path) -> None:
     assert np.isfinite(far[0]) and np.isnan(far[1])  # a window each, the far one nodata
     with pytest.raises(InputFileError, match="crop the DEM"):
         load_dem(tmp_path / "giant.tif", home_lat_lon=(lat, lon))  # the whole DEM: refused
+
+
+def test_the_sitl_reads_a_giant_dem_around_home_only(tmp_path: Path) -> None:
+    from sim.sitl import TERRAIN_RANGE_M, build_autopilot
+
+    lat, lon = _sparse_giant_dem(tmp_path / "giant.tif")
+    autopilot = build_autopilot(home_lat_lon=(lat, lon), dem_path=str(tmp_path / "giant.tif"),
+                                model="kinematic")  # fmt: skip
+    assert autopilot.home.alt_m == pytest.approx(312.8, abs=0.1)
+    ground = autopilot.ground_m
+    assert ground is not None and ground(10.0, 0.0) == pytest.approx(1.0, abs=0.05)  # the ramp
+    assert not np.isfinite(ground(TERRAIN_RANGE_M + 50.0, 0.0))  # beyond its range: unknown
