@@ -137,7 +137,8 @@ class FlightStatus:
             f"{self.mode:<8} {'ARMED' if self.armed else 'disarmed':<8} "
             f"item {self.item}/{self.items_total}  sprayed {self.sprayed}/{self.plants_total}"
             f"{litres}  batt {num(self.battery_pct, '.0f', '%')}  "
-            f"h {num(self.height_m, '.1f', ' m')}  home {num(self.distance_home_m, '.0f', ' m')}  "
+            f"alt {num(self.height_m, '.1f', ' m')}  "
+            f"home {num(self.distance_home_m, '.0f', ' m')}  "
             f"link {num(self.link_quality_pct, '.0f', '%')}  t {self.flight_time_s:.0f} s"
         )
 
