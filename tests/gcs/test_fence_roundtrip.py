@@ -189,3 +189,32 @@ def _breach_over_the_link(url: str, mission: Mission) -> None:
                 mode = msg.custom_mode if msg.base_mode & R.MAV_MODE_FLAG_SAFETY_ARMED else None
         assert mode == 6, texts  # RTL
         assert "Polygon fence breached" in texts
+
+
+def test_wanted_fence_params_keep_the_operators_choices_and_drop_a_small_home_circle() -> None:
+    from gcs.fence_params import wanted_fence_params
+    from gcs.mission import MavFrame, MissionItem
+
+    home = (44.6, 7.9)
+    far = [MissionItem(command=5001, frame=0, param1=3.0, lat_deg=home[0] + d, lon_deg=home[1],
+                       alt_m=0.0) for d in (0.004, 0.004, -0.001)]  # fmt: skip
+    far[1] = MissionItem(command=5001, frame=0, param1=3.0, lat_deg=home[0], lon_deg=7.91,
+                         alt_m=0.0)  # fmt: skip
+    items = (MissionItem.takeoff(5.0), MissionItem.waypoint(home[0] + 0.001, home[1], 12.0))
+    mission = Mission(items=items, home_lat_deg=home[0], home_lon_deg=home[1], home_alt_m=0.0,
+                      fence=tuple(far))  # fmt: skip
+    vehicle = {"FENCE_ENABLE": 0.0, "FENCE_TYPE": 7.0, "FENCE_ACTION": 2.0,
+               "FENCE_ALT_MAX": 100.0, "FENCE_RADIUS": 300.0}  # fmt: skip
+    wanted = wanted_fence_params(mission, vehicle)
+    assert wanted["FENCE_TYPE"][0] == 5  # the 300 m circle would cut the fence (790 m)
+    assert wanted["FENCE_ALT_MAX"][0] == 22  # 12 m + 10 m
+    assert "FENCE_ACTION" not in wanted  # LAND chosen by the operator stays
+    assert list(wanted)[-1] == "FENCE_ENABLE"  # enabled once the rest is set
+    vehicle.update(FENCE_ENABLE=1.0, FENCE_TYPE=5.0, FENCE_ALT_MAX=22.0, FENCE_ACTION=0.0)
+    assert wanted_fence_params(mission, vehicle) == {"FENCE_ACTION": (1.0, "RTL on a breach")}
+    terrain = MissionItem.waypoint(home[0], home[1], 4.0)
+    terrain = MissionItem(command=16, frame=MavFrame.GLOBAL_TERRAIN_ALT, lat_deg=terrain.lat_deg,
+                          lon_deg=terrain.lon_deg, alt_m=4.0)  # fmt: skip
+    on_terrain = Mission(items=(terrain,), home_lat_deg=home[0], home_lon_deg=home[1],
+                         home_alt_m=0.0, fence=tuple(far))  # fmt: skip
+    assert "FENCE_ALT_MAX" not in wanted_fence_params(on_terrain, {**vehicle, "FENCE_TYPE": 4.0})
