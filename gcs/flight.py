@@ -157,6 +157,7 @@ class FlightOutcome:
     battery_end_pct: float | None
     landed_at: tuple[float, float] | None  # lat, lon where it stood disarmed at the end
     stopped_at_item: int | None  # wire seq of the current item when not completed
+    partly_sprayed: tuple[str, ...] = ()  # hover begun (pump on) but not finished
     actions: tuple[str, ...] = ()  # operator actions in order ("rtl", "pause", "continue")
     statustext: tuple[str, ...] = ()
 
@@ -225,6 +226,7 @@ class FlightMonitor:
         self.mission_state = 0
         self.reached: list[int] = []
         self.sprayed: list[SprayRecord] = []
+        self.pump_on: set[int] = set()  # hold seqs whose hover began (the pump switched on)
         self.texts: list[str] = []
         self.t_s = 0.0  # vehicle time (time_boot_ms)
         self.lat_deg: float | None = None
@@ -272,6 +274,9 @@ class FlightMonitor:
             self.mission_state = int(getattr(msg, "mission_state", 0) or 0)
             if self.mode == AUTO:  # items before the current one are done (no jumps here)
                 self.auto_seq = self.mission_seq  # a disarm resets the vehicle's seq to 0
+                hovering = self._by_hold.get(self.mission_seq)
+                if hovering is not None and self.armed:
+                    self.pump_on.add(hovering.hold_seq)  # its spray-on item has run
                 for plant in self.plants:
                     if plant.hold_seq < self.mission_seq:
                         self._spray_done(plant)
@@ -602,6 +607,10 @@ def fly(
         battery_end_pct=monitor.battery_pct,
         landed_at=(monitor.lat_deg, monitor.lon_deg) if landed else None,  # type: ignore[arg-type]
         stopped_at_item=None if completed else monitor.auto_seq,
+        partly_sprayed=tuple(
+            p.target_id for p in monitor.plants
+            if p.hold_seq in monitor.pump_on and all(r.seq != p.hold_seq for r in monitor.sprayed)
+        ),
         actions=tuple(actions),
         statustext=tuple(monitor.texts),
     )

@@ -2,7 +2,8 @@
 
 Keys: `completed`, `end` (why the flight ended), `mission` (the .plan flown), `sprayed` (the
 plants the vehicle reported sprayed, in order: id, vehicle time, position, mission seq),
-`unsprayed` (ids still to spray, in mission order), `items_reached` (wire seqs),
+`unsprayed` (ids still to spray, in mission order; `partly_sprayed` those among them whose
+hover was cut short after the pump started: a resume sprays them again), `items_reached`,
 `flight_time_s`, `battery_used_pct`, `landed_at`, `stopped_at_item` (the mission item number,
 1-based as in the .plan, where the flight stopped; null when completed), `tlog` (the telemetry
 log, readable by pymavlink), `actions` (operator actions), and `field_sprayed` (every plant
@@ -45,6 +46,7 @@ def flight_report(
             for r in outcome.sprayed
         ],
         "unsprayed": [p.target_id for p in outcome.plants if p.target_id not in done],
+        "partly_sprayed": list(outcome.partly_sprayed),
         "plants": len(outcome.plants),
         "items_reached": list(outcome.items_reached),
         "flight_time_s": outcome.flight_time_s,

@@ -222,6 +222,8 @@ def _summary(
     if not outcome.completed and report["stopped_at_item"] is not None:
         print(f"  stopped at item {report['stopped_at_item']}; unsprayed: "
               f"{', '.join(report['unsprayed']) or 'none'}")  # fmt: skip
+    if outcome.partly_sprayed:
+        print(f"  partly sprayed (the hover was cut short): {', '.join(outcome.partly_sprayed)}")
     print(f"  telemetry log {tlog}")
     if report_path is not None:
         print(f"  wrote {report_path}")

@@ -306,3 +306,50 @@ def test_a_sprayer_that_would_not_pump_while_hovering_is_refused() -> None:
                 preflight(link, mission)
         assert not sitl.ap.model.armed
     assert "set SPRAY_SPEED_MIN 0" in str(refused.value)
+
+
+def test_a_hover_cut_short_is_reported_partly_sprayed() -> None:
+    """RTL during plant 2's hover: the pump had started (the SITL's log has its spray-on), the
+    hover did not finish, so plant 2 is not sprayed but partly sprayed in the report."""
+    mission = spray_mission(3)
+    plants = plants_of(mission)
+    port = free_udp_port()
+    asked: list[int] = []
+
+    def hook(status: FlightStatus) -> str | None:
+        if status.item == plants[1].hold_seq and not asked:  # hovering over plant 2
+            asked.append(status.item)
+            return "rtl"
+        return None
+
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=10.0) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+        with Link(url) as link:
+            link.wait_vehicle(10.0)
+            outcome = fly(link, preflight(link, mission), hook=hook, status_every_s=0.02)
+        spray_log = list(sitl.ap.spray_log)
+    assert asked and not outcome.completed
+    assert [r.target_id for r in outcome.sprayed] == ["vine-1"]
+    assert outcome.partly_sprayed == ("vine-2",)
+    assert sprays_per_plant(spray_log, mission) == {"vine-1": 1, "vine-2": 1, "vine-3": 0}
+
+
+def test_a_silent_vehicle_ends_the_flight_as_link_lost() -> None:
+    mission = spray_mission(2)
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+
+        def hook(status: FlightStatus) -> str | None:
+            if status.armed and status.height_m is not None and status.height_m > 2.0:
+                sitl.stop()  # the radio goes quiet
+            return None
+
+        with Link(url) as link:
+            link.wait_vehicle(10.0)
+            outcome = fly(link, preflight(link, mission), hook=hook, status_every_s=0.05,
+                          link_lost_s=1.0)  # fmt: skip
+    assert outcome.end == "link_lost" and not outcome.completed
+    assert outcome.stopped_at_item is not None
