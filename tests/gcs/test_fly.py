@@ -353,3 +353,48 @@ def test_a_silent_vehicle_ends_the_flight_as_link_lost() -> None:
                           link_lost_s=1.0)  # fmt: skip
     assert outcome.end == "link_lost" and not outcome.completed
     assert outcome.stopped_at_item is not None
+
+
+def test_without_yes_and_without_a_terminal_nothing_is_armed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    mission = spray_mission(2)
+    plan = write_plan(mission, tmp_path / "m.plan")
+    monkeypatch.setattr("sys.stdin.isatty", lambda: False)
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+        rc = main(["fly", str(plan), "--connect", url])
+        armed = sitl.ap.model.armed
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and not armed and len(err) == 1 and "give --yes" in err[0]
+
+
+def test_ctrl_c_question(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The Ctrl-C question: r/p/c, anything else asks again, end of input means RTL."""
+    from gcs.commands import fly as fly_command
+
+    class QuietLink:
+        beats = 0
+
+        def heartbeat(self) -> None:
+            QuietLink.beats += 1
+
+    class NoScreen:
+        def pause(self) -> None: ...
+        def resume(self) -> None: ...
+
+    status = FlightMonitor(spray_mission(2), firmware="ardupilot").status(0.0)
+    answers = iter(["what", "p"])
+    monkeypatch.setattr("builtins.input", lambda _prompt: next(answers))
+    assert fly_command._ask(QuietLink(), NoScreen(), status) == "pause"  # type: ignore[arg-type]
+
+    def eof(_prompt: str) -> str:
+        raise EOFError
+
+    monkeypatch.setattr("builtins.input", eof)
+    assert fly_command._ask(QuietLink(), NoScreen(), status) == "rtl"  # type: ignore[arg-type]
+    for text, action in (("c", "continue"), ("R", "rtl"), ("", None)):
+        monkeypatch.setattr("builtins.input", lambda _prompt, t=text: t)
+        assert fly_command._ask(QuietLink(), NoScreen(), status) == action  # type: ignore[arg-type]
