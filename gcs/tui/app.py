@@ -9,12 +9,14 @@ GcsError) end up as one-line error notifications, never as a traceback.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import tempfile
 import time
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numpy as np
 from textual import events
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
@@ -27,8 +29,10 @@ from gcs.connection import parse_connection
 from gcs.errors import GcsError
 from gcs.planning import PlanRequest
 from gcs.tui import jobs
+from gcs.tui.fly_job import ACTIONS, FlightControl, FlightView
 from gcs.tui.map_raster import View
 from gcs.tui.messages import (
+    FlightUpdate,
     InputsLoaded,
     LogLine,
     PlanFinished,
@@ -40,6 +44,7 @@ from gcs.tui.params import plan_request
 from gcs.tui.validation import validation_available
 from gcs.tui.widgets.actions_panel import ActionsPanel
 from gcs.tui.widgets.field_map import FieldMap
+from gcs.tui.widgets.flight_panel import FlightPanel
 from gcs.tui.widgets.help_screen import HelpScreen
 from gcs.tui.widgets.inputs_form import InputsForm
 from gcs.tui.widgets.params_form import ParamsForm
@@ -51,6 +56,7 @@ log = logging.getLogger(__name__)
 SMALL_WIDTH = 110  # columns below which the side panel folds away and the map comes first
 SMALL_HEIGHT = 30  # rows below which the event log starts folded (l shows it)
 EVENT_LINES = 500
+CONFIRM_S = 3.0  # a flight key pressed twice within this many seconds acts
 
 
 class SprayGcsApp(WorkerApp):
@@ -64,6 +70,10 @@ class SprayGcsApp(WorkerApp):
         Binding("s", "save", "save"),
         Binding("v", "validate", "validate"),
         Binding("u", "upload", "upload"),
+        Binding("f", "fly", "fly"),
+        Binding("r", "flight_action('rtl')", "RTL", show=False),
+        Binding("b", "flight_action('pause')", "pause", show=False),
+        Binding("g", "flight_action('continue')", "continue", show=False),
         Binding("d", "demo", "demo"),
         Binding("c", "cancel", "cancel"),
         Binding("m", "toggle_side", "map only"),
@@ -101,6 +111,9 @@ class SprayGcsApp(WorkerApp):
         self._small = False
         self.errors: list[str] = []  # every error line shown, oldest first
         self.events: list[str] = []  # every notification, "HH:MM:SS severity: text"
+        self.flight: FlightView | None = None  # the last telemetry of the flight watched
+        self._flown: list[tuple[float, float]] = []
+        self._armed_action: tuple[str, float] | None = None  # first press of a flight key
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -117,6 +130,7 @@ class SprayGcsApp(WorkerApp):
             with Vertical(id="main"):
                 yield FieldMap(id="map")
                 yield Static("", id="legend")
+                yield FlightPanel("", id="flight")
                 yield PlanSummary(id="summary")
                 yield Log(id="events", max_lines=EVENT_LINES)
         yield Footer()
@@ -297,9 +311,71 @@ class SprayGcsApp(WorkerApp):
             panel.result("upload", f"drone {drone}: connecting to {url} ...")
             self._upload_worker(url, mission, key, set_params=panel.flag("set-params"))
 
+    def action_fly(self) -> None:
+        """Fly the uploaded mission of the chosen drone and watch it (gcs fly's checks first)."""
+        planned = self._need_plan()
+        if planned is None:
+            return
+        panel = self.query_one(ActionsPanel)
+        try:
+            drone, mission = jobs.pick_mission(planned, panel.field("drone"))
+            url = panel.field("connect")
+            if not url:
+                raise GcsError("vehicle connection: give one, e.g. udpin:0.0.0.0:14550")
+            parse_connection(url)
+            key = jobs.signing_key(panel.field("signing-key"))
+        except GcsError as exc:
+            self.error(str(exc))
+            return
+        if self._start("fly"):
+            self._cancel.clear()
+            self._flown = []
+            self.flight = None
+            self.flight_control = FlightControl()
+            panel.result("flight", f"drone {drone}: pre-flight checks on {url} ...")
+            origin = planned.result.inputs.terrain.origin
+            self._fly_worker(url, mission, origin, key)
+
+    def action_flight_action(self, action: str) -> None:
+        """RTL / pause / continue during a flight: the first press asks, a second within
+        CONFIRM_S does it."""
+        if "fly" not in self.busy:
+            self.notify("no flight is being watched (f flies the uploaded mission)")
+            return
+        now = time.monotonic()
+        first = self._armed_action
+        if first is not None and first[0] == action and now - first[1] <= CONFIRM_S:
+            self._armed_action = None
+            self.flight_control.ask(action)
+            self.notify(f"sent: {ACTIONS[action]}")
+            return
+        self._armed_action = (action, now)
+        self.notify(f"press again within {CONFIRM_S:g} s to {ACTIONS[action]}", timeout=CONFIRM_S)
+
+    def on_flight_update(self, message: FlightUpdate) -> None:
+        view: FlightView = message.view
+        self.flight = view
+        self.query_one(FlightPanel).show(view.status)
+        planned = self.planned
+        if planned is None:
+            return
+        if view.vehicle_xy is not None:
+            self._flown.append(view.vehicle_xy)
+        route = planned.result.route
+        index = {t: k for k, t in enumerate(route.target_ids)}
+        done = [index[t] for t in view.sprayed_ids if t in index]
+        base = jobs.plan_layers(planned)
+        self.query_one(FieldMap).map_layers = dataclasses.replace(
+            base,
+            flown_xy=np.array(self._flown).reshape(-1, 2),
+            sprayed_xy=route.spray_points_enu[done, :2],
+            vehicle_xy=np.array([view.vehicle_xy] if view.vehicle_xy else []).reshape(-1, 2),
+        )
+
     def action_cancel(self) -> None:
-        """Stop a running upload or validation (planning cannot be interrupted)."""
-        running = self.busy & {"upload", "validate"}
+        """Stop a running upload or validation, or stop watching a flight (planning cannot be
+        interrupted)."""
+        running = self.busy & {"upload", "validate", "fly"}
         if running:
             self._cancel.set()
             self.notify(f"cancelling the {' and '.join(sorted(running))} ...")
@@ -348,8 +424,8 @@ class SprayGcsApp(WorkerApp):
 
     def on_task_failed(self, message: TaskFailed) -> None:
         self._done(message.task)
-        if message.task in ("validate", "upload"):
-            label = "validation" if message.task == "validate" else "upload"
+        if message.task in ("validate", "upload", "fly"):
+            label = {"validate": "validation", "fly": "flight"}.get(message.task, "upload")
             self.query_one(ActionsPanel).result(label, f"FAILED: {message.text}")
         self.error(message.text)
 
@@ -359,7 +435,7 @@ class SprayGcsApp(WorkerApp):
 
     def on_task_finished(self, message: TaskFinished) -> None:
         self._done(message.task)
-        label = "validation" if message.task == "validate" else "upload"
+        label = {"validate": "validation", "fly": "flight"}.get(message.task, "upload")
         self.query_one(ActionsPanel).result(label, message.text)
         if message.task == "validate":
             self.validation = message.data

@@ -24,6 +24,9 @@ HOME_GLYPH = "H"
 REFILL_GLYPH = "R"
 OBSTACLE_GLYPH = "▒"
 ROUTE_GLYPH = "•"
+SPRAYED_GLYPH = "◉"
+VEHICLE_GLYPH = "▲"
+FLOWN_GLYPH = "·"
 CELL_ASPECT = 2.0  # a terminal cell's height over its width
 
 #: foreground palette indices of the overlays; drones use DRONE_BASE + (drone - 1) % DRONES
@@ -36,16 +39,21 @@ _SUN_AZ_DEG, _SUN_ALT_DEG = 315.0, 45.0
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class MapLayers:
     """What the map shows, in the ENU frame at home. targets_xy (n, 2); depots_xy (d, 2) with
-    home first; tracks: one (k, 2) polyline per sortie, with the drone (1-based) it belongs to."""
+    home first; tracks: one (k, 2) polyline per sortie, with the drone (1-based) it belongs to.
+    A flight being watched adds flown_xy (k, 2) the track so far, sprayed_xy (m, 2) the plants
+    sprayed and vehicle_xy (1, 2) where the vehicle is now (none: empty)."""
 
     terrain: Terrain
     targets_xy: FloatArray
     obstacles: Obstacles = field(default_factory=Obstacles)
     depots_xy: FloatArray = field(default_factory=lambda: np.zeros((1, 2)))
     tracks: tuple[tuple[int, FloatArray], ...] = ()
+    flown_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    sprayed_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    vehicle_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
 
     def __post_init__(self) -> None:
-        for name in ("targets_xy", "depots_xy"):
+        for name in ("targets_xy", "depots_xy", "flown_xy", "sprayed_xy", "vehicle_xy"):
             arr = np.asarray(getattr(self, name), dtype=np.float64).reshape(-1, 2)
             object.__setattr__(self, name, arr)
         tracks = tuple((int(d), np.asarray(t, dtype=np.float64)[:, :2]) for d, t in self.tracks)
@@ -212,4 +220,8 @@ def rasterize(layers: MapLayers, cols: int, rows: int, view: View | None = None)
     _put(raster, layers.depots_xy[1:], REFILL_GLYPH, FG_HOME)
     _put(raster, layers.depots_xy[:1], HOME_GLYPH, FG_HOME)
     _put(raster, layers.targets_xy, TARGET_GLYPH, FG_TARGET)
+    if len(layers.flown_xy) >= 2:
+        _put(raster, _densify(layers.flown_xy, step_m), FLOWN_GLYPH, FG_HOME)
+    _put(raster, layers.sprayed_xy, SPRAYED_GLYPH, FG_TARGET)
+    _put(raster, layers.vehicle_xy, VEHICLE_GLYPH, FG_HOME)
     return raster

@@ -66,3 +66,11 @@ class LogLine(Message):
         super().__init__()
         self.level = level
         self.text = text
+
+
+class FlightUpdate(Message):
+    """A telemetry snapshot of the flight being watched (gcs.tui.fly_job.FlightView)."""
+
+    def __init__(self, view: Any) -> None:
+        super().__init__()
+        self.view = view

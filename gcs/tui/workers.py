@@ -14,12 +14,27 @@ from gcs.errors import GcsError
 from gcs.mission import Mission
 from gcs.planning import PlanRequest
 from gcs.tui import jobs
-from gcs.tui.messages import InputsLoaded, PlanFinished, TaskFailed, TaskFinished, TaskProgress
+from gcs.tui.fly_job import FlightControl
+from gcs.tui.messages import (
+    FlightUpdate,
+    InputsLoaded,
+    PlanFinished,
+    TaskFailed,
+    TaskFinished,
+    TaskProgress,
+)
 from gcs.tui.params import plan_request
 from gcs.tui.validation import validate_text
 from planner.errors import PlanningError
+from planner.geo import GeoOrigin
 
 log = logging.getLogger(__name__)
+
+
+def _post(app: App[int], message: FlightUpdate) -> None:
+    app.post_message(message)
+
+
 OPERATOR_ERRORS = (PlanningError, GcsError, OSError)
 
 
@@ -32,6 +47,7 @@ class WorkerApp(App[int]):
         self.upload_timeout_s = 10.0
         self.sim_model = "auto"  # flight model of the validation SITL (tests use "kinematic")
         self.sim_speedup = 200.0  # simulated seconds per wall-clock second in validation
+        self.flight_control = FlightControl()  # the operator's actions for the flying thread
 
     def _fail(self, task: str, exc: Exception) -> None:
         if not isinstance(exc, OPERATOR_ERRORS):
@@ -84,6 +100,20 @@ class WorkerApp(App[int]):
             self.post_message(TaskFinished("validate", text, data))
         except Exception as exc:
             self._fail("validate", exc)
+
+    @work(thread=True, group="fly")
+    def _fly_worker(self, url: str, mission: Mission, origin: GeoOrigin, key: bytes | None) -> None:
+        from gcs.tui.fly_job import fly_mission, outcome_text
+
+        try:
+            outcome = fly_mission(
+                url, mission, origin, on_view=lambda v: _post(self, FlightUpdate(v)),
+                control=self.flight_control, cancel=self._cancel, signing_key=key,
+                timeout_s=self.upload_timeout_s,
+            )  # fmt: skip
+            self.post_message(TaskFinished("fly", outcome_text(outcome), outcome))
+        except Exception as exc:
+            self._fail("fly", exc)
 
     @work(thread=True, group="upload")
     def _upload_worker(

@@ -49,6 +49,7 @@ class ActionsPanel(Vertical):
         yield ProgressBar(total=100, show_eta=False, id="progress")
         yield Static("validation: not run", id="validation-result")
         yield Static("upload: not run", id="upload-result")
+        yield Static("flight: not flown", id="flight-result")
 
     def field(self, key: str) -> str:
         return self.query_one(f"#{key}", Input).value.strip()

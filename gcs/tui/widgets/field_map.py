@@ -31,7 +31,9 @@ from gcs.tui.map_raster import (
     OBSTACLE_GLYPH,
     REFILL_GLYPH,
     ROUTE_GLYPH,
+    SPRAYED_GLYPH,
     TARGET_GLYPH,
+    VEHICLE_GLYPH,
     MapLayers,
     MapRaster,
     View,
@@ -51,6 +53,10 @@ def legend(raster: MapRaster, layers: MapLayers) -> Text:
         items.append((REFILL_GLYPH, _FG[FG_HOME][0], "refill"))
     if layers.obstacles.items:
         items.append((OBSTACLE_GLYPH, "#5a8f5a", "obstacle"))
+    if len(layers.sprayed_xy):
+        items.append((SPRAYED_GLYPH, _FG[FG_TARGET][0], "sprayed"))
+    if len(layers.vehicle_xy):
+        items.append((VEHICLE_GLYPH, _FG[FG_HOME][0], "vehicle"))
     for drone in sorted({d for d, _ in layers.tracks}):
         colour = DRONE_COLOURS[(drone - 1) % len(DRONE_COLOURS)]
         items.append((ROUTE_GLYPH, colour, f"drone {drone}"))

@@ -1,0 +1,37 @@
+"""FlightPanel: the watched flight as a HUD (mode, arm, item, plants, litres, battery, height,
+distance home, link) with the flight keys; hidden until a flight starts."""
+
+from __future__ import annotations
+
+from textual.widgets import Static
+
+from gcs.flight import FlightStatus
+
+KEYS_HINT = "r RTL   b pause   g continue   (each twice to confirm)   c stop watching"
+
+
+def hud_text(status: FlightStatus) -> str:
+    """Three short lines, as Mission Planner's HUD groups them."""
+
+    def num(value: float | None, fmt: str, unit: str = "") -> str:
+        return "?" if value is None else f"{value:{fmt}}{unit}"
+
+    litres = num(status.litres_to_spray_l, ".2f", " L")
+    return (
+        f"[b]{status.mode}[/b] {'[red]ARMED[/]' if status.armed else 'disarmed'}   "
+        f"item {status.item}/{status.items_total}   "
+        f"sprayed {status.sprayed}/{status.plants_total} ({litres} to go)\n"
+        f"battery {num(status.battery_pct, '.0f', ' %')}   "
+        f"height {num(status.height_m, '.1f', ' m')}   "
+        f"home {num(status.distance_home_m, '.0f', ' m')}   "
+        f"link {num(status.link_quality_pct, '.0f', ' %')}   t {status.flight_time_s:.0f} s\n"
+        f"[dim]{KEYS_HINT}[/dim]" + (f"\n{status.last_text}" if status.last_text else "")
+    )
+
+
+class FlightPanel(Static):
+    """The app calls show(status) at each telemetry snapshot."""
+
+    def show(self, status: FlightStatus) -> None:
+        self.display = True
+        self.update(hud_text(status))
