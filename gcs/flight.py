@@ -211,6 +211,7 @@ class FlightMonitor:
         self.firmware = firmware
         self.system_id = system_id
         self.plants = plants_of(mission, firmware=firmware)
+        self.jumps = any(i.command == 177 for i in mission.items)  # DO_JUMP: seqs go back
         self._by_hold = {p.hold_seq: p for p in self.plants}
         self.offset = _seq_offset(firmware)
         self.last_nav_seq = max(
@@ -272,12 +273,12 @@ class FlightMonitor:
         elif kind == "MISSION_CURRENT":
             self.mission_seq = int(msg.seq)
             self.mission_state = int(getattr(msg, "mission_state", 0) or 0)
-            if self.mode == AUTO:  # items before the current one are done (no jumps here)
-                self.auto_seq = self.mission_seq  # a disarm resets the vehicle's seq to 0
+            if self.mode == AUTO:  # QGC too keeps the last current item seen in mission mode
+                self.auto_seq = self.mission_seq  # (a disarm resets the vehicle's seq to 0)
                 hovering = self._by_hold.get(self.mission_seq)
                 if hovering is not None and self.armed:
                     self.pump_on.add(hovering.hold_seq)  # its spray-on item has run
-                for plant in self.plants:
+                for plant in () if self.jumps else self.plants:  # earlier items are done
                     if plant.hold_seq < self.mission_seq:
                         self._spray_done(plant)
         elif kind == "MISSION_ITEM_REACHED":

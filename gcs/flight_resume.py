@@ -13,9 +13,11 @@ unsprayed plant:
   without spraying them: longer, but every leg of it was planned clear of the terrain and the
   obstacles.
 
-This is QGroundControl's "resume mission" (MissionController: a take-off, then the mission from
-the resume item on, DO items kept) made plant-aware: QGC resumes at the last waypoint reached;
-here the resume point is the first plant the vehicle did not report sprayed.
+This follows QGroundControl's "resume mission" (MissionManager::generateResumeMission: home, the
+NAV_TAKEOFF and the camera/speed/fence DO items met before the resume item, then every item from
+it on; refused when the mission has a DO_JUMP) made plant-aware: QGC resumes at the last item
+current in mission mode and flies straight there from the take-off; here the resume point is
+the first plant the vehicle did not report sprayed, and the way there is planned or known.
 """
 
 from __future__ import annotations
@@ -72,6 +74,8 @@ def resume_mission(
     todo = [k for k, target_id in enumerate(ids) if target_id not in done]
     if not todo:
         raise GcsError("every plant of the mission is sprayed already: nothing to resume")
+    if any(i.command == MavCmd.DO_JUMP for i in items):
+        raise GcsError("the mission has a DO_JUMP: which items were flown is not known")
     if items[0].command != MavCmd.NAV_TAKEOFF:
         raise GcsError("the mission does not start with a take-off: cannot build a fresh start")
     head = [items[0]]
