@@ -172,8 +172,8 @@ class MissionExecutor(FlightExecutor):
         if cmd == R.MAV_CMD_DO_CHANGE_SPEED:  # ModeAuto::do_change_speed
             if math.isfinite(item.param2) and item.param2 > 0.0 and math.isfinite(item.param1):
                 self.change_speed(int(item.param1), item.param2)
-        elif cmd == R.MAV_CMD_DO_SPRAYER:
-            self._spray(item.param1 >= 0.5)
+        elif cmd == R.MAV_CMD_DO_SPRAYER:  # AC_Sprayer::run: never on while SPRAY_ENABLE 0
+            self._spray(item.param1 >= 0.5 and self.param("SPRAY_ENABLE", 1.0) != 0.0)
         elif cmd == R.MAV_CMD_DO_SET_SERVO and int(item.param1) == cfg.spray_servo:
             self._spray(item.param2 > 1500.0)
         elif cmd == R.MAV_CMD_DO_SET_RELAY and int(item.param1) == cfg.spray_relay:

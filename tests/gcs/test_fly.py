@@ -398,3 +398,24 @@ def test_ctrl_c_question(monkeypatch: pytest.MonkeyPatch) -> None:
     for text, action in (("c", "continue"), ("R", "rtl"), ("", None)):
         monkeypatch.setattr("builtins.input", lambda _prompt, t=text: t)
         assert fly_command._ask(QuietLink(), NoScreen(), status) == action  # type: ignore[arg-type]
+
+
+def test_sprayer_disabled_the_vehicle_sprays_nothing_whatever_the_gcs_believes() -> None:
+    """SPRAY_ENABLE 0: pre-flight refuses; flown anyway (the checks bypassed), the mission
+    completes and the ground station counts the plants, but the SITL's own sprayer log shows
+    the pump never ran (AC_Sprayer::run ignores DO_SPRAYER while disabled)."""
+    mission = spray_mission(2)
+    port = free_udp_port()
+    with running_sitl(f"udpin:127.0.0.1:{port}", speedup=SPEEDUP) as sitl:
+        url = f"udpout:127.0.0.1:{port}"
+        upload(url, mission)
+        sitl.ap.params.set_internal("SPRAY_ENABLE", 0.0)
+        with Link(url) as link:
+            vehicle = link.wait_vehicle(10.0)
+            with pytest.raises(Exception, match="SPRAY_ENABLE is 0"):
+                preflight(link, mission)
+            monitor = FlightMonitor(mission, firmware=vehicle.firmware)
+            outcome = fly(link, monitor, status_every_s=0.05)
+        spray_log = list(sitl.ap.spray_log)
+    assert outcome.completed and len(outcome.sprayed) == 2  # what the ground station believes
+    assert spray_log and not any(e.on or e.pumping for e in spray_log)  # what the vehicle did
