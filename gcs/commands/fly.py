@@ -227,6 +227,8 @@ def _summary(
     print(f"  telemetry log {tlog}")
     if report_path is not None:
         print(f"  wrote {report_path}")
+    elif not outcome.completed:
+        print("  no report written (--report): gcs fly --resume needs one")
 
 
 def _resume(args: argparse.Namespace) -> int:
