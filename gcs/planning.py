@@ -577,7 +577,8 @@ def plan_files(
             from gcs.plots import plot_route
 
             inputs_ = result.inputs
-            plot_route(result.route, inputs_.terrain, inputs_.obstacles, next(rest))
+            plot_route(result.route, inputs_.terrain, inputs_.obstacles, next(rest),
+                       field_enu=inputs_.field_enu)  # fmt: skip
     return dataclasses.replace(
         result,
         mission_paths=paths,

@@ -122,9 +122,17 @@ def _label_targets(fig: Figure, ax: Axes, route: Route) -> int:
 
 
 def plot_route(
-    route: Route, terrain: Terrain, obstacles: Obstacles, path: str | Path, *, title: str = ""
+    route: Route,
+    terrain: Terrain,
+    obstacles: Obstacles,
+    path: str | Path,
+    *,
+    title: str = "",
+    field_enu: np.ndarray | None = None,
 ) -> Path:
-    """Write the route figure to `path` (PNG) and return it."""
+    """Write the route figure to `path` (PNG) and return it. A coverage route (route.kind
+    "lanes") is told in lanes, with the field's outline `field_enu` (k, 2) when given."""
+    lanes = route.kind == "lanes"
     rows, cols = _window(route, terrain)
     heights = terrain.heights_m[rows, cols]
     xs, ys = terrain.x_m[cols], terrain.y_m[rows]
@@ -161,8 +169,12 @@ def plot_route(
         depthshade=False,
     )  # fmt: skip
     ax2.scatter(
-        spray[:, 0], spray[:, 1], c="white", edgecolors="k", s=size, zorder=5, label="targets"
-    )
+        spray[:, 0], spray[:, 1], c="white", edgecolors="k", s=size, zorder=5,
+        label="lane starts" if lanes else "targets",
+    )  # fmt: skip
+    if field_enu is not None and len(field_enu) >= 3:
+        ring = np.vstack([field_enu[:, :2], field_enu[:1, :2]])
+        ax2.plot(ring[:, 0], ring[:, 1], color="tab:orange", lw=1.6, label="field")
     home = route.home_enu
     ax2.scatter(
         [home[0]], [home[1]], marker="^", c="gold", edgecolors="k", s=80, zorder=6, label="home"
@@ -177,7 +189,8 @@ def plot_route(
     lines, names = ax2.get_legend_handles_labels()
     ax2.legend(lines + handles, names + [h.get_label() for h in handles], loc="best",
                fontsize=7, framealpha=0.85)  # fmt: skip
-    caption = title or f"{len(route.target_ids)} targets, {route.path_length_m:.0f} m flown"
+    what = "lanes" if lanes else "targets"
+    caption = title or f"{len(route.target_ids)} {what}, {route.path_length_m:.0f} m flown"
     fig.suptitle(caption)
     fig.tight_layout()
     hidden = _label_targets(fig, ax2, route)
