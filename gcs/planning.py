@@ -67,6 +67,7 @@ class PlanRequest:
     airframe: str = "sprayer"
     battery_wh: float | None = None
     seed: int = 0
+    separation_m: float = 5.0
     fence: bool = True  # geofence and rally points in every mission (gcs.mission_fence)
 
 
@@ -201,6 +202,7 @@ def route_options(
         max_sortie_s=request.max_sortie_s,
         refill_enu=refill_xy,
         seed=request.seed,
+        separation_m=request.separation_m,
     )
 
 
@@ -236,6 +238,7 @@ def mission_for_drone(
                 )
             )
     refill_enu = route.depots_enu[sorties[0].end_depot] if sorties else None
+    launch = route.launch_of(sorties[0].drone) if sorties else route.home_enu
     mission = build_mission(
         origin=route.origin,
         home_ground_amsl_m=terrain.origin.alt_m,
@@ -246,12 +249,12 @@ def mission_for_drone(
         alt_frame=request.alt_frame,  # type: ignore[arg-type]
         terrain_height_at=terrain.height_at,
         firmware=request.firmware,
-        home_enu=route.home_enu,
+        home_enu=launch,
         refill=request.refill_mode,  # type: ignore[arg-type]
         refill_enu=refill_enu,
         return_path_enu=_inner(sorties[-1].legs[-1].path_enu) if sorties else None,
     )
-    return _fenced(mission, route, request, terrain, obstacles)
+    return _fenced(mission, route, request, terrain, obstacles, launch_enu=launch)
 
 
 def _fenced(
@@ -261,8 +264,11 @@ def _fenced(
     terrain: Terrain,
     obstacles: Obstacles | None,
     field_enu: np.ndarray | None = None,
+    *,
+    launch_enu: np.ndarray | None = None,
 ) -> Mission:
-    """`mission` with its geofence and rally points (gcs.mission_fence) unless --no-fence."""
+    """`mission` with its geofence and rally points (gcs.mission_fence) unless --no-fence;
+    launch_enu: the drone's own pad (default home)."""
     if not request.fence:
         return mission
     from gcs.mission_fence import with_geofence
@@ -270,7 +276,9 @@ def _fenced(
 
     try:
         fenced, _ = with_geofence(
-            mission, origin=route.origin, home_enu=route.home_enu, depots_enu=route.depots_enu,
+            mission, origin=route.origin,
+            home_enu=route.home_enu if launch_enu is None else launch_enu,
+            depots_enu=route.depots_enu,
             rally_alt_m=route.takeoff_alt_m, obstacles=obstacles, clearance_m=route.clearance_m,
             field_enu=field_enu, terrain_height_at=terrain.height_at,
         )  # fmt: skip
@@ -330,8 +338,22 @@ def plan_report(
             "ground_amsl_m": r(inputs.terrain.origin.alt_m, 2),
         },
         "missions": [str(p) for p in paths],
+        **({"launch": _launch_report(route)} if route.launch_enu is not None else {}),
         **({"battery": battery} if battery else {}),
     }
+
+
+def _launch_report(route: Route) -> list[dict[str, float | int]]:
+    """Each drone's launch pad (WGS84 and metres from home) for the plan report."""
+    from planner.geo import enu_to_geodetic
+
+    assert route.launch_enu is not None
+    out: list[dict[str, float | int]] = []
+    for k, pad in enumerate(route.launch_enu, start=1):
+        lat, lon, _ = enu_to_geodetic(route.origin, np.asarray(pad, dtype=np.float64))
+        out.append({"drone": k, "lat_deg": round(float(lat), 8), "lon_deg": round(float(lon), 8),
+                    "from_home_m": round(float(np.hypot(pad[0], pad[1])), 2)})  # fmt: skip
+    return out
 
 
 def coverage_mission(

@@ -25,7 +25,7 @@ from planner.leg_lazy import LazyLegCosts, solve_exactly
 from planner.obstacles import Obstacles
 from planner.paths import ClearanceProbe, flyable_path, polyline_length
 from planner.progress import Progress, silent, steps
-from planner.sorties import SortiePlan, SortieProblem, solve_sorties
+from planner.sorties import Sortie, SortiePlan, SortieProblem, solve_sorties
 from planner.targets import Targets
 from planner.terrain import Terrain
 from planner.voxels import CEILING_AGL_M, VoxelGrid, voxelize
@@ -63,6 +63,7 @@ class RouteOptions:
     max_segment_m: float = 15.0
     search: str = "theta"
     leg_costs: str = "lazy"  # "full": every pair searched (the reference for small fields)
+    separation_m: float = 5.0  # between the launch pads of several drones
 
     def __post_init__(self) -> None:
         checks = {
@@ -72,6 +73,7 @@ class RouteOptions:
             "speed": self.speed_m_s > 0,
             "pump rate": self.pump_l_s > 0,
             "maximum segment": self.max_segment_m > 0,
+            "separation": self.separation_m > 0,
         }
         for name, ok in checks.items():
             if not ok:
@@ -164,6 +166,13 @@ class Route:
     takeoff_alt_m: float
     kind: str = "targets"
     grid: VoxelGrid | None = field(default=None, repr=False, compare=False)
+    launch_enu: FloatArray | None = None  # (K, 3) each drone's pad on the ground (None: home)
+
+    def launch_of(self, drone: int) -> FloatArray:
+        """(3,) where drone (1-based) takes off and lands: its pad, or home."""
+        if self.launch_enu is None or drone > len(self.launch_enu):
+            return self.home_enu
+        return np.asarray(self.launch_enu[drone - 1], dtype=np.float64)
 
     @property
     def path_length_m(self) -> float:
@@ -184,13 +193,52 @@ class Route:
         return tuple(s for s in self.sorties if s.drone == drone)
 
 
-def _plan_legs(plan: SortiePlan, n_depots: int) -> npt.NDArray[np.int64]:
-    """(m, 2) node pairs of every leg the sortie plan flies (depots first, then targets)."""
+def _stops(sortie: Sortie, n_depots: int, solved: int) -> list[int]:
+    """The nodes a sortie flies through: its depots, its targets; home is the drone's own pad
+    (node solved + drone - 1 for drones 2..K)."""
+    pad = 0 if sortie.drone == 0 else solved + sortie.drone - 1
+    start = pad if sortie.start_depot == 0 else sortie.start_depot
+    end = pad if sortie.end_depot == 0 else sortie.end_depot
+    return [start, *(n_depots + t for t in sortie.targets), end]
+
+
+def _plan_legs(plan: SortiePlan, n_depots: int, solved: int) -> npt.NDArray[np.int64]:
+    """(m, 2) node pairs of every leg the solution uses, as the solver sees them (home for
+    every drone: the pads' legs are made exact when the paths are built)."""
     pairs: list[tuple[int, int]] = []
     for sortie in plan.sorties:
         stops = [sortie.start_depot, *(n_depots + t for t in sortie.targets), sortie.end_depot]
         pairs.extend(itertools.pairwise(stops))
     return np.array(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+_PAD_DIRECTIONS = ((1.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
+
+
+def launch_pads(
+    terrain: Terrain, obstacles: Obstacles, home: FloatArray, drones: int, options: RouteOptions
+) -> FloatArray:
+    """(K, 3) ground points where K drones take off, drone 1 at home and the others in a line
+    options.separation_m apart (east first, then west, south, north), each on the DEM and the
+    new ones clear of every obstacle by the clearance plus half the separation (home is the
+    operator's choice); PlanningError when no line fits."""
+    if drones <= 1:
+        return home[None, :].copy()
+    spacing = options.separation_m
+    keep_off = options.clearance_m + spacing / 2.0
+    for dx, dy in _PAD_DIRECTIONS:
+        xy = home[:2] + np.outer(np.arange(drones), [dx * spacing, dy * spacing])
+        ground = terrain.height_at(xy)
+        if not np.isfinite(ground).all():
+            continue
+        near = [i.name for i in obstacles.items if (i.distance_to(xy[1:]) < keep_off).any()]
+        if near:
+            continue
+        return np.column_stack([xy, ground])
+    raise PlanningError(
+        f"no room for {drones} launch pads {spacing:g} m apart in a line from home (each "
+        f"{keep_off:g} m clear of obstacles, on the DEM): move home or lower --separation"
+    )
 
 
 def _depots(terrain: Terrain, home_enu: FloatArray, options: RouteOptions) -> FloatArray:
@@ -263,10 +311,16 @@ def plan_route(
         raise PlanningError("home is outside the DEM")
     home = np.array([home_xy[0], home_xy[1], home_ground])
     depots = _depots(terrain, home, options)
+    pads = launch_pads(terrain, obstacles, home, options.drones, options)
     spray = targets.points_enu + np.array([0.0, 0.0, options.spray_height_m])
     hover = np.maximum(options.min_hover_s, targets.dose_l / options.pump_l_s)
-    nodes = np.vstack([depots, spray])
+    # the pads of drones 2..K come after the targets: the sorties are solved from home (depot
+    # 0) and then each drone's trips start and end at its own pad, a few metres away
+    pad_nodes = pads[1:] + np.array([0.0, 0.0, options.spray_height_m])
+    nodes = np.vstack([depots, spray, pad_nodes])
     names = ["home"] + [f"refill {k}" for k in range(1, len(depots))] + list(targets.ids)
+    names += [f"pad of drone {k}" for k in range(2, len(pads) + 1)]
+    solved = len(depots) + n  # the nodes the sortie solver sees
 
     t_path = time.perf_counter()
     report = progress or silent
@@ -295,7 +349,7 @@ def plan_route(
     def solve(cost_m: FloatArray) -> SortiePlan:
         return solve_sorties(
             SortieProblem(
-                cost_m=cost_m,
+                cost_m=cost_m[:solved, :solved],
                 n_depots=d,
                 demand_l=targets.dose_l,
                 tank_l=options.tank_l,
@@ -314,7 +368,9 @@ def plan_route(
     legs_time = 0.0
     if not isinstance(costs, LegCosts):
         before = costs.time_s
-        plan, rounds = solve_exactly(costs, solve, lambda p: _plan_legs(p, d), progress=progress)
+        plan, rounds = solve_exactly(
+            costs, solve, lambda p: _plan_legs(p, d, solved), progress=progress
+        )
         legs_time = costs.time_s - before
         log.info(
             "lazy leg costs: %d solves, %d of %d pairs exact, %d searches (%d expansions), "
@@ -340,7 +396,7 @@ def plan_route(
     sorties: list[RouteSortie] = []
     trips: dict[int, int] = {}
     for sortie in plan.sorties:
-        stops = [sortie.start_depot, *(d + t for t in sortie.targets), sortie.end_depot]
+        stops = _stops(sortie, d, solved)
         legs = []
         for a, b in itertools.pairwise(stops):
             raw = costs.path(a, b)
@@ -379,7 +435,7 @@ def plan_route(
     path_time += time.perf_counter() - t_legs
     tour = 0.0
     for sortie in plan.sorties:
-        stops = [sortie.start_depot, *(d + t for t in sortie.targets), sortie.end_depot]
+        stops = _stops(sortie, d, solved)
         tour += float(np.linalg.norm(np.diff(nodes[stops], axis=0), axis=1).sum())
     return Route(
         origin=terrain.origin,
@@ -399,4 +455,5 @@ def plan_route(
         speed_m_s=options.speed_m_s,
         takeoff_alt_m=options.spray_height_m,
         grid=grid,
+        launch_enu=pads if options.drones > 1 else None,
     )

@@ -67,6 +67,13 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         "--drones", type=at_least_one, default=1, metavar="K", help="number of drones"
     )
     parser.add_argument(
+        "--separation",
+        type=positive_float,
+        default=5.0,
+        metavar="M",
+        help="with several drones: metres between their launch pads, drone 1 at home (default 5)",
+    )
+    parser.add_argument(
         "--objective",
         choices=("distance", "makespan"),
         default="makespan",
@@ -240,6 +247,7 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
         battery_wh=args.battery,
         seed=args.seed,
         fence=not getattr(args, "no_fence", False),
+        separation_m=args.separation,
     )
 
 

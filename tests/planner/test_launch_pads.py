@@ -1,0 +1,74 @@
+"""Several drones take off from their own pads, --separation apart, and every trip of a drone
+starts and ends at its pad."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gcs.planning import PlanRequest, plan
+from planner.errors import PlanningError
+from planner.geo import GeoOrigin
+from planner.obstacles import Obstacle, Obstacles
+from planner.route import RouteOptions, launch_pads
+from planner.terrain import Terrain
+
+
+def test_three_drones_fly_from_three_pads(vineyard) -> None:
+    request = PlanRequest(
+        dem=vineyard.dem, targets=vineyard.targets, obstacles=vineyard.obstacles,
+        home=(vineyard.home_lat_deg, vineyard.home_lon_deg), drones=3, separation_m=6.0,
+    )  # fmt: skip
+    result = plan(request)
+    route = result.route
+    assert route.launch_enu is not None and len(route.launch_enu) == 3
+    pads = route.launch_enu
+    assert np.allclose(pads[0, :2], route.home_enu[:2])
+    for a in range(3):
+        for b in range(a + 1, 3):
+            assert np.hypot(*(pads[a, :2] - pads[b, :2])) >= 6.0 - 1e-9
+    for sortie in route.sorties:
+        pad = route.launch_of(sortie.drone)
+        track = sortie.track_enu()
+        assert np.allclose(track[0, :2], pad[:2]) and np.allclose(track[-1, :2], pad[:2])
+    for k, mission in enumerate(result.missions, start=1):
+        pad = route.launch_of(k)
+        home = np.array([mission.home_lat_deg, mission.home_lon_deg])
+        from planner.geo import enu_to_geodetic
+
+        lat, lon, _ = enu_to_geodetic(route.origin, pad)
+        assert home == pytest.approx([float(lat), float(lon)], abs=1e-7)
+
+
+def test_pads_keep_off_obstacles_and_refuse_when_boxed_in() -> None:
+    origin = GeoOrigin(lat_deg=44.6, lon_deg=7.9, alt_m=100.0)
+    terrain = Terrain(origin=origin, x0_m=-30, y0_m=-30, cell_m=1.0, heights_m=np.zeros((61, 61)))
+    footprint = np.array([[3.0, -2.0], [8.0, -2.0], [8.0, 2.0], [3.0, 2.0]])
+    shed = Obstacle(kind="building", name="shed", height_m=4.0, polygon_enu=footprint)
+    pads = launch_pads(terrain, Obstacles(items=(shed,)), np.zeros(3), 3, RouteOptions())
+    assert pads[1, 0] < 0  # east is the shed: the line goes west
+    walls = Obstacles(items=tuple(
+        Obstacle(kind="wall", name=f"wall {k}", height_m=3.0, width_m=0.5,
+                 line_enu=np.array([[x0, y0], [x1, y1]]))
+        for k, (x0, y0, x1, y1) in enumerate([(-4, -4, 4, -4), (4, -4, 4, 4), (4, 4, -4, 4),
+                                               (-4, 4, -4, -4)])
+    ))  # fmt: skip
+    with pytest.raises(PlanningError, match="no room for 3 launch pads"):
+        launch_pads(terrain, walls, np.zeros(3), 3, RouteOptions())
+
+
+def test_cli_separation_reaches_the_report(vineyard, tmp_path) -> None:
+    report = tmp_path / "plan.json"
+    done = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "plan", "--dem", str(vineyard.dem), "--targets",
+         str(vineyard.targets), "--home", vineyard.home_arg, "--drones", "2", "--separation",
+         "8", "-o", str(tmp_path / "m.plan"), "--report", str(report), "--no-progress"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    launch = json.loads(report.read_text())["launch"]
+    assert [p["from_home_m"] for p in launch] == [0.0, 8.0]
