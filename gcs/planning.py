@@ -303,9 +303,13 @@ def plan_report(
     energy_wh: tuple[float, ...] = (),
     battery: dict[str, Any] | None = None,
     flight_time_s: tuple[float, ...] = (),
+    *,
+    separation_m: float = 5.0,
 ) -> dict[str, Any]:
     def r(value: float, nd: int = 3) -> float:
         return round(float(value), nd)
+
+    apart = separation_report(route, separation_m) if route.drones > 1 else None
 
     return {
         "targets": len(route.target_ids),
@@ -339,8 +343,39 @@ def plan_report(
         },
         "missions": [str(p) for p in paths],
         **({"launch": _launch_report(route)} if route.launch_enu is not None else {}),
+        **({"separation": apart} if apart is not None else {}),
         **({"battery": battery} if battery else {}),
     }
+
+
+def separation_report(route: Route, separation_m: float) -> dict[str, Any] | None:
+    """How close the drones come in the air if started together (planner.separation), and
+    the start delays that keep them separation_m apart (or that none up to 10 min do)."""
+    from planner.separation import closest_approach, stagger
+
+    together = closest_approach(route)
+    if together is None:
+        return None
+    out: dict[str, Any] = {
+        "required_m": separation_m,
+        "min_separation_m": round(together.distance_m, 2),
+        "at_s": round(together.t_s, 1),
+        "drones": list(together.drones),
+    }
+    if together.distance_m >= separation_m:
+        out["keep_apart_by"] = "separate areas: start together"
+        out["start_delays_s"] = {str(d): 0.0 for d in sorted({s.drone for s in route.sorties})}
+        return out
+    delays = stagger(route, separation_m)
+    if delays is None:
+        out["keep_apart_by"] = "none found: plan the drones in separate fields"
+        return out
+    staggered = closest_approach(route, delays)
+    out["keep_apart_by"] = "staggered starts"
+    out["start_delays_s"] = {"1": 0.0, **{str(d): t for d, t in delays.items()}}
+    if staggered is not None:
+        out["staggered_min_separation_m"] = round(staggered.distance_m, 2)
+    return out
 
 
 def _launch_report(route: Route) -> list[dict[str, float | int]]:
@@ -588,6 +623,7 @@ def plan_files(
         result.energy_wh,
         battery_summary(result),
         result.flight_time_s,
+        separation_m=request.separation_m,
     )
     finals = [*paths, *(p for p in (report, plot) if p is not None)]
     with atomic_paths(finals, remove=stale) as tmps:
@@ -634,6 +670,20 @@ def print_summary(result: PlanResult, out: TextIO) -> None:
             f"  drone {s['drone']} trip {s['trip']}: {_count(len(s['targets']), route.kind)}, "
             f"{s['litres']:.2f} L, {s['length_m']:.0f} m, ~{minutes:.1f} min{energy}\n"
         )
+    apart = rep.get("separation")
+    if apart is not None:
+        closest = (
+            f"  drones {apart['drones'][0]} and {apart['drones'][1]} come within "
+            f"{apart['min_separation_m']:.1f} m at {apart['at_s']:.0f} s if started together"
+        )
+        if apart["keep_apart_by"] == "staggered starts":
+            later = ", ".join(
+                f"drone {d} {t:.0f} s" for d, t in apart["start_delays_s"].items() if t > 0
+            )
+            closest += f"; to keep {apart['required_m']:g} m, start {later} after drone 1"
+        elif apart["keep_apart_by"].startswith("none"):
+            closest += f"; WARNING: no start delay keeps them {apart['required_m']:g} m apart"
+        out.write(closest + "\n")
     for path in result.mission_paths:
         out.write(f"  wrote {path}\n")
     if result.report_path is not None:

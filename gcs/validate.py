@@ -108,6 +108,42 @@ def mission_area_enu(mission: Mission, margin_m: float = 60.0) -> tuple[float, f
     return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
 
+def _at_home(terrain: Terrain, obstacles: Any, home: tuple[float, float]) -> tuple[Terrain, Any]:
+    """The terrain (and obstacles) re-anchored at the mission's home when they were read for
+    another one, e.g. the plan's home for drone 2 that takes off from its own pad: the SITL's
+    vehicle starts at its frame's origin."""
+    from dataclasses import replace
+
+    from planner.geo import GeoOrigin, geodetic_to_enu
+    from planner.obstacles import Obstacles
+
+    offset = np.asarray(geodetic_to_enu(terrain.origin, home[0], home[1]), dtype=np.float64)
+    dx, dy = float(offset.reshape(-1)[0]), float(offset.reshape(-1)[1])
+    if math.hypot(dx, dy) < 0.05:
+        return terrain, obstacles
+    up = float(terrain.height_at(np.array([dx, dy])))
+    if not math.isfinite(up):
+        raise GcsError(f"the mission's home {home[0]:.7f}, {home[1]:.7f} is outside the terrain")
+    moved = Terrain(
+        origin=GeoOrigin(lat_deg=home[0], lon_deg=home[1], alt_m=terrain.origin.alt_m + up),
+        x0_m=terrain.x0_m - dx, y0_m=terrain.y0_m - dy, cell_m=terrain.cell_m,
+        heights_m=terrain.heights_m - up, source=terrain.source,
+    )  # fmt: skip
+    if obstacles is None:
+        return moved, None
+    shift = np.array([dx, dy])
+    items = tuple(
+        replace(
+            item,
+            polygon_enu=None if item.polygon_enu is None else item.polygon_enu - shift,
+            line_enu=None if item.line_enu is None else item.line_enu - shift,
+            point_enu=None if item.point_enu is None else item.point_enu - shift,
+        )
+        for item in obstacles.items
+    )
+    return moved, Obstacles(items=items)
+
+
 def _solid_for(terrain: Terrain, obstacles_path: str | Path | None, obstacles: Any) -> Any:
     from planner.obstacles import read_obstacles
     from planner.voxels import voxelize
@@ -165,7 +201,12 @@ def validate_mission(
         if dem_path is None:
             raise GcsError("validation needs the terrain: give the DEM")
         terrain = load_dem(dem_path, home_lat_lon=home, area_enu=mission_area_enu(mission))
-    solid = _solid_for(terrain, obstacles_path, obstacles)
+    elif obstacles is None and obstacles_path is not None:
+        from planner.obstacles import read_obstacles
+
+        obstacles = read_obstacles(obstacles_path, terrain.origin)
+    terrain, obstacles = _at_home(terrain, obstacles, home)
+    solid = _solid_for(terrain, None if obstacles is not None else obstacles_path, obstacles)
     planned = planned_enu(mission, terrain)
     if max_sim_time_s is None:
         length = (

@@ -72,3 +72,23 @@ def test_cli_separation_reaches_the_report(vineyard, tmp_path) -> None:
     assert done.returncode == 0, done.stderr
     launch = json.loads(report.read_text())["launch"]
     assert [p["from_home_m"] for p in launch] == [0.0, 8.0]
+
+
+def test_drone_two_is_validated_from_its_pad_with_the_plans_terrain(vineyard) -> None:
+    from gcs.validate import validate_mission
+
+    request = PlanRequest(
+        dem=vineyard.dem, targets=vineyard.targets, obstacles=vineyard.obstacles,
+        home=(vineyard.home_lat_deg, vineyard.home_lon_deg), drones=2,
+    )  # fmt: skip
+    result = plan(request)
+    check = validate_mission(
+        result.missions[1], terrain=result.inputs.terrain, obstacles=result.inputs.obstacles,
+        model="kinematic", speedup=400.0,
+    )  # fmt: skip
+    assert check.passed, check.problems
+    assert check.terrain is not None  # re-anchored at drone 2's pad, 5 m from the plan's home
+    pad = result.route.launch_of(2)
+    assert check.terrain.origin.alt_m == pytest.approx(
+        result.inputs.terrain.origin.alt_m + pad[2], abs=0.05
+    )
