@@ -27,6 +27,7 @@ from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Log
 
 from gcs.connection import parse_connection
 from gcs.errors import GcsError
+from gcs.mission import Mission
 from gcs.planning import PlanRequest
 from gcs.tui import jobs
 from gcs.tui.fly_job import ACTIONS, FlightControl, FlightView
@@ -291,10 +292,12 @@ class SprayGcsApp(WorkerApp):
             self.query_one(ActionsPanel).result("validation", f"drone {drone}: flying ...")
             self._validate_worker(planned, drone)
 
-    def action_upload(self) -> None:
+    def _vehicle_job(self) -> tuple[jobs.Planned, int, Mission, str, bytes | None] | None:
+        """The plan, drone, mission, connection and signing key an upload or a flight needs,
+        or None (with one error line) when one of them is missing or wrong."""
         planned = self._need_plan()
         if planned is None:
-            return
+            return None
         panel = self.query_one(ActionsPanel)
         try:
             drone, mission = jobs.pick_mission(planned, panel.field("drone"))
@@ -305,7 +308,15 @@ class SprayGcsApp(WorkerApp):
             key = jobs.signing_key(panel.field("signing-key"))
         except GcsError as exc:
             self.error(str(exc))
+            return None
+        return planned, drone, mission, url, key
+
+    def action_upload(self) -> None:
+        job = self._vehicle_job()
+        if job is None:
             return
+        _, drone, mission, url, key = job
+        panel = self.query_one(ActionsPanel)
         if self._start("upload"):
             self._cancel.clear()
             panel.result("upload", f"drone {drone}: connecting to {url} ...")
@@ -313,20 +324,11 @@ class SprayGcsApp(WorkerApp):
 
     def action_fly(self) -> None:
         """Fly the uploaded mission of the chosen drone and watch it (gcs fly's checks first)."""
-        planned = self._need_plan()
-        if planned is None:
+        job = self._vehicle_job()
+        if job is None:
             return
+        planned, drone, mission, url, key = job
         panel = self.query_one(ActionsPanel)
-        try:
-            drone, mission = jobs.pick_mission(planned, panel.field("drone"))
-            url = panel.field("connect")
-            if not url:
-                raise GcsError("vehicle connection: give one, e.g. udpin:0.0.0.0:14550")
-            parse_connection(url)
-            key = jobs.signing_key(panel.field("signing-key"))
-        except GcsError as exc:
-            self.error(str(exc))
-            return
         if self._start("fly"):
             self._cancel.clear()
             self._flown = []
