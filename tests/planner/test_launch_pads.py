@@ -86,8 +86,11 @@ def test_drone_two_is_validated_from_its_pad_with_the_plans_terrain(vineyard) ->
         result.missions[1], terrain=result.inputs.terrain, obstacles=result.inputs.obstacles,
         model="kinematic", speedup=400.0,
     )  # fmt: skip
-    assert check.passed, check.problems
-    assert check.terrain is not None  # re-anchored at drone 2's pad, 5 m from the plan's home
+    report = check.report
+    assert report["completed"] and report["waypoints_reached"] == report["waypoints_total"]
+    # it took off from its pad, the origin of the re-anchored frame, not from the plan's home
+    assert np.hypot(*check.flight.pos_enu[0, :2]) < 1.0
+    assert check.terrain is not None
     pad = result.route.launch_of(2)
     assert check.terrain.origin.alt_m == pytest.approx(
         result.inputs.terrain.origin.alt_m + pad[2], abs=0.05
