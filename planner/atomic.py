@@ -22,9 +22,11 @@ import os
 import signal
 import stat
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from planner.errors import OutputFileError
 
@@ -99,16 +101,33 @@ def _temporary_beside(target: Path, tag: str) -> Path:
 
 @contextmanager
 def _signals_held() -> Iterator[None]:
-    """Hold back SIGINT/SIGTERM/SIGHUP in this thread (a no-op where that is not possible)."""
+    """Hold back SIGINT/SIGTERM/SIGHUP until the block ends: blocked in this thread, and, in
+    the main thread, their Python handlers deferred too (the kernel may hand a signal to any
+    thread that has it unblocked, a BLAS or numba worker say, and Python then runs the handler
+    in the main thread at once, mask or not). A signal that came is handled on leaving."""
     try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
     except (AttributeError, OSError, ValueError):
-        yield
-        return
+        old_mask = None
+    pending: list[int] = []
+    handlers: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in _HELD_SIGNALS:
+            with contextlib.suppress(OSError, ValueError):
+                handlers[sig] = signal.signal(sig, lambda number, _frame: pending.append(number))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+        if old_mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        for sig in dict.fromkeys(pending):
+            handler = handlers.get(sig)
+            if callable(handler):
+                handler(sig, None)
+            elif handler != signal.SIG_IGN:
+                signal.raise_signal(sig)
 
 
 def _keep_aside(target: Path) -> Path | None:

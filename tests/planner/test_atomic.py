@@ -104,3 +104,31 @@ def test_two_outputs_that_are_one_file_are_refused(tmp_path: Path) -> None:
 def test_same_file_of_paths_that_do_not_exist_yet(tmp_path: Path) -> None:
     assert same_file(tmp_path / "a" / ".." / "b", tmp_path / "b")
     assert not same_file(tmp_path / "a", tmp_path / "b")
+
+
+def test_a_signal_during_the_commit_is_handled_only_after_it() -> None:
+    import os
+    import signal
+    import threading
+    import time
+
+    from planner.atomic import _signals_held
+
+    seen: list[str] = []
+
+    def handler(_sig: int, _frame: object) -> None:
+        seen.append("handled")
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        with _signals_held():
+            # from another thread, as a kernel may deliver it to any thread with it unblocked
+            sender = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGTERM))
+            sender.start()
+            sender.join()
+            time.sleep(0.05)
+            seen.append("still committing")
+        time.sleep(0.05)
+        assert seen == ["still committing", "handled"]
+    finally:
+        signal.signal(signal.SIGTERM, old)
