@@ -3,9 +3,9 @@
 `preflight(link, mission)` checks what an operator checks before a spraying flight (a GPS 3-D
 fix, a healthy EKF, the battery, the autopilot's own pre-arm health bit, the vehicle's mission
 being the file's, the fence when the file has one, the parameters the mission needs) and
-raises PreflightError with every failed check in one line. `start(link)` arms and starts the
-mission as QGroundControl does on ArduCopter with AUTO_OPTIONS 0 (gcs.validate: GUIDED, arm,
-MISSION_START, which switches to AUTO and starts or resumes the mission). `fly(...)` then
+raises PreflightError with every failed check in one line. gcs.vehicle_commands.start_mission
+arms and starts the mission as QGroundControl does on ArduCopter with AUTO_OPTIONS 0 (GUIDED,
+arm, MISSION_START, which switches to AUTO and starts or resumes the mission). `fly(...)` then
 follows the telemetry until the mission completes, the vehicle lands and stays disarmed, or the
 link goes silent, and returns a `FlightOutcome` (the flight report's content).
 
@@ -38,7 +38,7 @@ from gcs.errors import GcsError, LinkError, MissionParamsError, ParamError, Veri
 from gcs.link import Link, download_mission
 from gcs.mission import Mission, SprayTarget, spray_on_indices
 from gcs.params import check_mission_params, read_param
-from gcs.validate import _command as command_long
+from gcs.vehicle_commands import command_long, start_mission
 from gcs.verify import verify_mission
 
 __all__ = [
@@ -52,7 +52,6 @@ __all__ = [
     "fly",
     "plants_of",
     "preflight",
-    "start",
 ]
 
 log = logging.getLogger(__name__)
@@ -491,18 +490,6 @@ def set_mode(link: Link, mode: int) -> bool:
     return command_long(link, 176, 1.0, float(mode)) == 0
 
 
-def start(link: Link) -> None:
-    """GUIDED, arm, MISSION_START (as QGroundControl on ArduCopter with AUTO_OPTIONS 0)."""
-    if not set_mode(link, GUIDED):
-        raise GcsError("the vehicle refused GUIDED mode (needed to arm for the mission)")
-    result = command_long(link, 400, 1.0)
-    if result != 0:
-        raise GcsError(f"the vehicle refused to arm (MAV_RESULT {result}); see its messages")
-    result = command_long(link, 300, 0.0, 0.0)
-    if result != 0:
-        raise GcsError(f"the vehicle refused to start the mission (MAV_RESULT {result})")
-
-
 def act(link: Link, action: str) -> str:
     """Do an operator action; returns what was done, in words."""
     if action == "rtl":
@@ -556,7 +543,7 @@ def fly(
     mission = monitor.mission
     last_nav = [i for i in mission.items if i.command <= _NAV_LAST]
     hovering_end = bool(last_nav) and last_nav[-1].command not in (20, 21)
-    start(link)
+    start_mission(link)
     actions: list[str] = []
     wall0 = time.monotonic()
     clock = _Clock(status_every_s)

@@ -25,11 +25,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from gcs.errors import GcsError, LinkError
+from gcs.errors import GcsError
 from gcs.flight_judge import FlightLog, Recorder, ValidationLimits, judge, planned_enu
 from gcs.link import Link, upload_mission
 from gcs.mission import Mission
 from gcs.outputs import check_output_file, check_output_folder
+from gcs.vehicle_commands import command_long, start_mission
 from planner.atomic import atomic_path, atomic_paths
 from planner.terrain import Terrain, load_dem
 
@@ -68,28 +69,6 @@ def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
-
-
-def _command(link: Link, command: int, *params: float, timeout_s: float = 3.0) -> int:
-    """Send COMMAND_LONG until its COMMAND_ACK arrives; returns MAV_RESULT."""
-    vehicle = link.vehicle
-    assert vehicle is not None
-    p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
-    end = time.monotonic() + timeout_s
-    confirmation = 0
-    while time.monotonic() < end:
-        link.send(
-            link.mav.command_long_encode(
-                vehicle.system_id, vehicle.component_id, command, confirmation, *p
-            )
-        )
-        confirmation = min(confirmation + 1, 255)
-        resend = time.monotonic() + 0.3
-        while (now := time.monotonic()) < resend:
-            msg = link.recv(resend - now)
-            if msg is not None and msg.get_type() == "COMMAND_ACK" and msg.command == command:
-                return int(msg.result)
-    raise LinkError(f"the vehicle did not acknowledge command {command}")
 
 
 def mission_area_enu(mission: Mission, margin_m: float = 60.0) -> tuple[float, float, float, float]:
@@ -244,20 +223,11 @@ def validate_mission(
         for note in uploaded.params_set:
             log.info("%s", note)
         period_us = 1e6 / telemetry_hz
-        _command(link, 511, 33.0, period_us)  # GLOBAL_POSITION_INT
-        _command(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
+        command_long(link, 511, 33.0, period_us)  # GLOBAL_POSITION_INT
+        command_long(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
         for msg_id in _QUIET_IDS:
-            _command(link, 511, float(msg_id), -1.0)
-        # as QGroundControl starts a mission on ArduCopter (which by default does not arm in
-        # AUTO, AUTO_OPTIONS 0): GUIDED, arm, then MISSION_START switches to AUTO
-        if _command(link, 176, 1.0, 4.0) != 0:
-            raise GcsError("the SITL refused GUIDED mode")
-        result = _command(link, 400, 1.0)
-        if result != 0:
-            raise GcsError(f"the SITL refused to arm (MAV_RESULT {result})")
-        result = _command(link, 300, 0.0, 0.0)
-        if result != 0:
-            raise GcsError(f"the SITL refused to start the mission (MAV_RESULT {result})")
+            command_long(link, 511, float(msg_id), -1.0)
+        start_mission(link)  # as QGroundControl on ArduCopter: GUIDED, arm, MISSION_START
         sim0 = autopilot.t_s
         last_report = 0.0
         disarmed_at: float | None = None
