@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import rasterio
 from rasterio.transform import from_origin
+from refusals import assert_refused
 
 from gcs.cli import main
 
@@ -444,26 +445,10 @@ def _(folder: Path, demo: dict[str, Any]) -> tuple[list[str], str]:
 # --- the test ------------------------------------------------------------------------------------
 
 
-def _snapshot(folder: Path) -> dict[str, bytes | None]:
-    return {
-        str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else None)
-        for p in sorted(folder.rglob("*"))
-    }
-
-
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_hostile_file(name: str, demo, tmp_path: Path, capsys) -> None:
     argv, says = CASES[name](tmp_path, demo)
-    before = _snapshot(tmp_path)
-    capsys.readouterr()
-    status = main(argv)
-    out, err = capsys.readouterr()
-    lines = err.strip().splitlines()
-    assert status == 2, (name, err)
-    assert len(lines) == 1, (name, err)
-    assert "Traceback" not in err and lines[0].startswith(f"gcs {argv[0]}: ")
-    assert says in lines[0], (name, lines[0])
-    assert _snapshot(tmp_path) == before, "an input changed or an output was written"
+    assert_refused(name, argv, says, tmp_path, capsys)
 
 
 def test_there_are_many_cases() -> None:
