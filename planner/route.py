@@ -202,7 +202,7 @@ def _stops(sortie: Sortie, n_depots: int, solved: int) -> list[int]:
     return [start, *(n_depots + t for t in sortie.targets), end]
 
 
-def _plan_legs(plan: SortiePlan, n_depots: int, solved: int) -> npt.NDArray[np.int64]:
+def _plan_legs(plan: SortiePlan, n_depots: int) -> npt.NDArray[np.int64]:
     """(m, 2) node pairs of every leg the solution uses, as the solver sees them (home for
     every drone: the pads' legs are made exact when the paths are built)."""
     pairs: list[tuple[int, int]] = []
@@ -368,9 +368,7 @@ def plan_route(
     legs_time = 0.0
     if not isinstance(costs, LegCosts):
         before = costs.time_s
-        plan, rounds = solve_exactly(
-            costs, solve, lambda p: _plan_legs(p, d, solved), progress=progress
-        )
+        plan, rounds = solve_exactly(costs, solve, lambda p: _plan_legs(p, d), progress=progress)
         legs_time = costs.time_s - before
         log.info(
             "lazy leg costs: %d solves, %d of %d pairs exact, %d searches (%d expansions), "
