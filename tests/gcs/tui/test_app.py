@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tui_helpers import errors, settle
+from tui_helpers import errors, settle, until
 
 from gcs.mission_io import read_mission
 from gcs.planning import PlanRequest, plan
@@ -40,6 +40,7 @@ async def test_demo_plan_table_totals_map_and_save(tmp_path: Path) -> None:
         field_map = app.query_one(FieldMap)
         targets_xy = app.inputs_loaded.inputs.targets.points_enu[:, :2]
         assert len(targets_xy) == 30
+        await until(pilot, lambda: field_map.raster is not None)  # its first size may be queued
         assert field_map.raster is not None
         assert field_map.raster.count(TARGET_GLYPH) == _distinct_cells(field_map, targets_xy)
         assert field_map.raster.count(HOME_GLYPH) == 1

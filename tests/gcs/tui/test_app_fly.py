@@ -3,10 +3,7 @@ the map follow the telemetry, and RTL (pressed twice) brings the vehicle home.""
 
 from __future__ import annotations
 
-import asyncio
-import time
-
-from tui_helpers import errors, settle
+from tui_helpers import errors, settle, until
 
 from gcs.tui.app import SprayGcsApp
 from gcs.tui.map_raster import SPRAYED_GLYPH, VEHICLE_GLYPH
@@ -15,15 +12,6 @@ from gcs.tui.widgets.field_map import FieldMap
 from planner.vineyard import write_vineyard
 from sim.sitl import Sitl, build_autopilot
 from sim.sitl_modes import Mode
-
-
-async def _until(pilot, check, timeout_s: float) -> None:
-    end = time.monotonic() + timeout_s
-    while not check():
-        if time.monotonic() > end:
-            raise AssertionError(f"condition not met in time; {pilot.app.errors[-3:]}")
-        await pilot.pause()
-        await asyncio.sleep(0.05)
 
 
 async def test_fly_watch_and_rtl_from_the_tui(tmp_path) -> None:
@@ -53,19 +41,19 @@ async def test_fly_watch_and_rtl_from_the_tui(tmp_path) -> None:
             await pilot.press("r")  # nothing flying yet: a note, no action
             assert "fly" not in app.busy
             await pilot.press("f")
-            await _until(pilot, lambda: app.flight is not None and app.flight.status.armed, 30)
+            await until(pilot, lambda: app.flight is not None and app.flight.status.armed, 30)
             field_map = app.query_one(FieldMap)
             hud = str(app.query_one("#flight").render())
             assert "ARMED" in hud and "sprayed" in hud and "battery" in hud
-            await _until(pilot, lambda: app.flight.status.sprayed >= 1, 60)
-            await _until(pilot, lambda: field_map.raster.count(SPRAYED_GLYPH) >= 1, 10)
+            await until(pilot, lambda: app.flight.status.sprayed >= 1, 60)
+            await until(pilot, lambda: field_map.raster.count(SPRAYED_GLYPH) >= 1, 10)
             assert field_map.raster.count(VEHICLE_GLYPH) == 1
             sprayed_before = app.flight.status.sprayed
             await pilot.press("r")  # once: only asks
             await pilot.pause(0.3)
             assert autopilot.mode != Mode.RTL
             await pilot.press("r")  # twice: RTL
-            await _until(pilot, lambda: autopilot.mode == Mode.RTL, 10)
+            await until(pilot, lambda: autopilot.mode == Mode.RTL, 10)
             await settle(app, pilot, timeout_s=90.0)
             result = str(app.query_one("#flight-result").render())
             assert result.startswith("flight: NOT completed"), result

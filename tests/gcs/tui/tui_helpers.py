@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
 
 from textual.pilot import Pilot
 
@@ -28,3 +29,13 @@ def errors(app: SprayGcsApp) -> list[str]:
     shown = [n.message for n in app._notifications if n.severity == "error"]
     assert set(shown) <= set(app.errors)
     return list(app.errors)
+
+
+async def until(pilot: Pilot, check: Callable[[], bool], timeout_s: float = 5.0) -> None:
+    """Let the app run until check() holds (a layout or a redraw still queued), or fail."""
+    deadline = time.monotonic() + timeout_s
+    while not check():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"not reached in {timeout_s} s: {check}")
+        await pilot.pause()
+        await asyncio.sleep(0.02)
