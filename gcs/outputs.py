@@ -14,7 +14,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from gcs.errors import GcsError
-from gcs.mission_io import WRITERS
+from gcs.mission.files import WRITERS
 from planner.atomic import check_distinct, check_output
 from planner.errors import OutputFileError
 
@@ -25,7 +25,7 @@ __all__ = [
     "check_output_folder",
 ]
 
-#: the mission file types gcs.mission_io.write_mission writes, by suffix
+#: the mission file types gcs.mission.files.write_mission writes, by suffix
 MISSION_SUFFIXES = tuple(WRITERS)
 
 

@@ -2,7 +2,7 @@
 
 A stage may report several times with growing ``done``; ``done == total`` ends it. The
 planner calls it from the thread that plans; the callers (the CLI's bar, the TUI's panel)
-decide how to show it. The same shape as gcs.link.Progress, so one bar serves both.
+decide how to show it. The same shape as gcs.mavlink.link.Progress, so one bar serves both.
 """
 
 from __future__ import annotations

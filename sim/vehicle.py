@@ -1,6 +1,6 @@
 """A steppable 6-DoF vehicle: the paper's quadrotor with its cascaded PID, guidance and energy.
 
-This is the API the SITL (sim/sitl.py) drives; it is kept stable::
+This is the API the SITL (sim/sitl/sitl.py) drives; it is kept stable::
 
     v = Vehicle(airframe, terrain=terrain, solid=voxels, wind=ConstantWind(speed_m_s=5.0),
                 start_enu=(0.0, 0.0, ground), yaw_deg=0.0, dt_s=0.001)

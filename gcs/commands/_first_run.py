@@ -55,7 +55,7 @@ from types import SimpleNamespace
 import numpy as np
 from planner.geo import GeoOrigin
 from planner.terrain import Terrain
-from sim.sitl import build_autopilot, warm_up
+from sim.sitl.sitl import build_autopilot, warm_up
 origin = GeoOrigin(lat_deg=44.6, lon_deg=7.9, alt_m=200.0)
 terrain = Terrain(origin=origin, x0_m=-20.0, y0_m=-20.0, cell_m=1.0,
                   heights_m=np.zeros((41, 41)))

@@ -21,14 +21,14 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 
-from gcs.link import Progress as ProgressCallback
+from gcs.mavlink.link import Progress as ProgressCallback
 
 __all__ = ["planning_progress", "transfer_progress"]
 
 
 @contextmanager
 def planning_progress(enabled: bool = True) -> Iterator[ProgressCallback]:
-    """Yields a `progress(stage, done, total)` callback for gcs.planning.plan's stages."""
+    """Yields a `progress(stage, done, total)` callback for gcs.mission.planning.plan's stages."""
     console = Console(stderr=True)
     with _bars(console, enabled and console.is_terminal, transient=True, width=9) as update:
         yield update

@@ -55,8 +55,8 @@ def run(args: argparse.Namespace) -> int:
         wait_compiled,
     )
     from gcs.commands._progress import planning_progress
-    from gcs.planning import PlanRequest, plan_files, print_summary
-    from gcs.plots import plot_route
+    from gcs.mission.planning import PlanRequest, plan_files, print_summary
+    from gcs.mission.route_plot import plot_route
     from planner.errors import CapacityError
     from planner.vineyard import DEMO_DOSE_L, write_vineyard
 
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         )
 
     t0 = time.perf_counter()
-    validating = not args.no_validate and importlib.util.find_spec("gcs.validate") is not None
+    validating = not args.no_validate and importlib.util.find_spec("gcs.validate.run") is not None
     notice = notice_if_compiling("planner", *(("sim",) if validating else ()))
     compiling = compile_in_background("sim") if validating else None  # on the other core
     out: Path = args.out
@@ -100,8 +100,8 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"  wrote {png}")
     status = 0
-    if not args.no_validate and importlib.util.find_spec("gcs.validate") is not None:
-        from gcs.validate import validate_demo
+    if not args.no_validate and importlib.util.find_spec("gcs.validate.run") is not None:
+        from gcs.validate.run import validate_demo
 
         wait_compiled(compiling)
         flights = validate_demo(result, out)

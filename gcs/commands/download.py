@@ -7,9 +7,9 @@ from typing import Any
 
 from gcs.commands._args import add_link_arguments
 from gcs.commands._progress import transfer_progress
-from gcs.connection import parse_connection
-from gcs.link import download, parse_signing_key
-from gcs.mission_io import write_mission
+from gcs.mavlink.connection import parse_connection
+from gcs.mavlink.link import download, parse_signing_key
+from gcs.mission.files import write_mission
 from gcs.outputs import MISSION_SUFFIXES, check_output_file
 
 

@@ -1,6 +1,6 @@
 """`gcs fly MISSION.plan --connect URL [--signing-key HEX] [--yes] [--report flight.json]`.
 
-Pre-flight checks (gcs.flight.preflight), "arm and fly?" (skipped with --yes), arm, AUTO, then
+Pre-flight checks (mavlink.flight.preflight), "arm and fly?" (skipped with --yes), arm, AUTO, then
 a live status line until the flight ends. Ctrl-C asks: RTL, pause (BRAKE, else LOITER) or
 continue (a second Ctrl-C or end of input at that question means RTL). The telemetry log
 (.tlog, every message received, pymavlink's format) goes next to the report, or next to the
@@ -17,13 +17,13 @@ from pathlib import Path
 from typing import Any
 
 from gcs.commands._args import add_link_arguments, non_negative_float
-from gcs.connection import parse_connection
 from gcs.errors import GcsError, MissionError, MissionFileError
-from gcs.flight import FlightOutcome, FlightStatus, TlogLink, fly, preflight, tlog_path_for
-from gcs.flight_report import flight_report, write_flight_report
-from gcs.link import Link, parse_signing_key
-from gcs.mission import Mission
-from gcs.mission_io import read_mission
+from gcs.mavlink.connection import parse_connection
+from gcs.mavlink.flight import FlightOutcome, FlightStatus, TlogLink, fly, preflight, tlog_path_for
+from gcs.mavlink.flight_report import flight_report, write_flight_report
+from gcs.mavlink.link import Link, parse_signing_key
+from gcs.mission.files import read_mission
+from gcs.mission.items import Mission
 from gcs.outputs import check_output_file
 
 _CHOICES = {"r": "rtl", "rtl": "rtl", "p": "pause", "pause": "pause", "c": "continue",
@@ -232,12 +232,12 @@ def _summary(
 
 
 def _resume(args: argparse.Namespace) -> int:
-    """--resume FLIGHT.json: the mission from the first unsprayed plant (gcs.flight_resume),
+    """--resume FLIGHT.json: the mission from the first unsprayed plant (gcs.mavlink.flight_resume),
     written next to the report, uploaded and verified, then flown like any other."""
-    from gcs.flight_report import read_flight_report
-    from gcs.flight_resume import resume_mission
-    from gcs.link import upload
-    from gcs.mission_io import write_plan
+    from gcs.mavlink.flight_report import read_flight_report
+    from gcs.mavlink.flight_resume import resume_mission
+    from gcs.mavlink.link import upload
+    from gcs.mission.files import write_plan
 
     old_report: Path = args.resume
     doc = read_flight_report(old_report)
@@ -250,7 +250,7 @@ def _resume(args: argparse.Namespace) -> int:
     sprayed = tuple(str(x) for x in doc["field_sprayed"])
     leg = None
     if args.dem is not None:
-        from gcs.flight_resume import planner_leg
+        from gcs.mavlink.flight_resume import planner_leg
 
         leg = planner_leg(original, dem_path=args.dem, obstacles_path=args.obstacles,
                           clearance_m=args.clearance)  # fmt: skip

@@ -13,10 +13,10 @@ import sys
 from typing import Any
 
 from gcs.commands._args import add_link_arguments
-from gcs.connection import parse_connection
 from gcs.errors import ParamError
-from gcs.link import Link, parse_signing_key
-from gcs.params import ParamValue, check_name, list_params, read_param, set_param
+from gcs.mavlink.connection import parse_connection
+from gcs.mavlink.link import Link, parse_signing_key
+from gcs.mavlink.params import ParamValue, check_name, list_params, read_param, set_param
 
 
 def register(subparsers: Any) -> None:

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from gcs.commands._args import at_least_one, lat_lon_arg, non_negative_float, positive_float
 
 if TYPE_CHECKING:
-    from gcs.planning import PlanRequest
+    from gcs.mission.planning import PlanRequest
 
 
 def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
@@ -214,7 +214,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def request_from_args(args: argparse.Namespace) -> PlanRequest:
-    from gcs.planning import PlanRequest
+    from gcs.mission.planning import PlanRequest
 
     return PlanRequest(
         dem=args.dem,
@@ -254,7 +254,7 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
 def run(args: argparse.Namespace) -> int:
     from gcs.commands._first_run import notice_if_compiling
     from gcs.commands._progress import planning_progress
-    from gcs.planning import plan_files, print_summary
+    from gcs.mission.planning import plan_files, print_summary
 
     with planning_progress(not args.no_progress) as progress:
         result = plan_files(

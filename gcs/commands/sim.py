@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from gcs.commands._args import parse_lat_lon, parse_wind, positive_float
-from gcs.connection import parse_connection
 from gcs.errors import LinkError
-from gcs.link import parse_signing_key
+from gcs.mavlink.connection import parse_connection
+from gcs.mavlink.link import parse_signing_key
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +52,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.sitl import Sitl, build_autopilot, warm_up
+    from sim.sitl.sitl import Sitl, build_autopilot, warm_up
 
     home = parse_lat_lon(args.home)
     wind = parse_wind(args.wind) if args.wind else None

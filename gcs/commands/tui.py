@@ -10,8 +10,8 @@ import argparse
 from pathlib import Path
 
 from gcs.commands._args import parse_lat_lon
-from gcs.connection import parse_connection
 from gcs.errors import GcsError
+from gcs.mavlink.connection import parse_connection
 from gcs.outputs import MISSION_SUFFIXES
 
 

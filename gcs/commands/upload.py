@@ -1,12 +1,12 @@
 """`gcs upload MISSION.plan --connect URL [--signing-key HEX] [--timeout S] [--set-params]`.
 
 Exit 0 only when the vehicle accepted the mission and the mission downloaded back holds what the
-firmware stores for it (gcs.verify). A mission that lands to refill and continues needs
+firmware stores for it (gcs.mavlink.verify). A mission that lands to refill and continues needs
 ArduCopter's MIS_OPTIONS bit 2 (ContinueAfterLand): without it the upload is refused with one
 line saying so; `--set-params` sets it (read back) and says so. A mission with a geofence is
 uploaded with it (MISSION_TYPE_FENCE) and its rally points (MISSION_TYPE_RALLY); ArduCopter
 enforces the fence only with FENCE_ENABLE and its FENCE_TYPE bits: `--set-params` sets them
-(gcs.fence_params), otherwise a `note:` line says what the vehicle has.
+(gcs.mavlink.fence_params), otherwise a `note:` line says what the vehicle has.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from typing import Any
 
 from gcs.commands._args import add_link_arguments
 from gcs.commands._progress import transfer_progress
-from gcs.connection import parse_connection
 from gcs.errors import MissionError, MissionFileError
-from gcs.link import parse_signing_key, upload
-from gcs.mission_io import read_mission
+from gcs.mavlink.connection import parse_connection
+from gcs.mavlink.link import parse_signing_key, upload
+from gcs.mission.files import read_mission
 
 
 def register(subparsers: Any) -> None:

@@ -15,9 +15,9 @@ from typing import Any
 from gcs.commands._args import non_negative_float, parse_wind, positive_float
 from gcs.commands._first_run import notice_if_compiling
 from gcs.errors import MissionFileError
-from gcs.mission_io import read_mission
+from gcs.mission.files import read_mission
 from gcs.outputs import check_distinct_outputs, check_output_file, check_output_folder
-from gcs.validate import ValidationLimits, validate_mission, write_outputs
+from gcs.validate.run import ValidationLimits, validate_mission, write_outputs
 
 
 def register(subparsers: Any) -> None:

@@ -25,10 +25,10 @@ from textual.css.query import NoMatches
 from textual.notifications import SeverityLevel
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Log, Static
 
-from gcs.connection import parse_connection
 from gcs.errors import GcsError
-from gcs.mission import Mission
-from gcs.planning import PlanRequest
+from gcs.mavlink.connection import parse_connection
+from gcs.mission.items import Mission
+from gcs.mission.planning import PlanRequest
 from gcs.tui import jobs
 from gcs.tui.fly_job import ACTIONS, FlightControl, FlightView
 from gcs.tui.map_raster import View
@@ -280,7 +280,7 @@ class SprayGcsApp(WorkerApp):
         if planned is None:
             return
         if not validation_available():
-            self.error("validation is not available: this build has no simulator (gcs.validate)")
+            self.error("validation is not available: this build has no simulator")
             return
         try:
             drone, _ = jobs.pick_mission(planned, self.query_one(ActionsPanel).field("drone"))

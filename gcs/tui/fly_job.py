@@ -1,5 +1,5 @@
 """The TUI's flight: pre-flight checks, arm and start, then telemetry up to the app and the
-operator's actions down to the vehicle, on a worker thread (gcs.flight does the flying)."""
+operator's actions down to the vehicle, on a worker thread (gcs.mavlink.flight does the flying)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from gcs.errors import GcsError
-from gcs.flight import FlightOutcome, FlightStatus, fly, preflight
-from gcs.link import Link
-from gcs.mission import Mission
+from gcs.mavlink.flight import FlightOutcome, FlightStatus, fly, preflight
+from gcs.mavlink.link import Link
+from gcs.mission.items import Mission
 from planner.geo import GeoOrigin, geodetic_to_enu
 
 ACTIONS = {"rtl": "return to launch", "pause": "pause (BRAKE)", "continue": "continue (AUTO)"}

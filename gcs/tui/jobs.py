@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 
 from gcs.errors import GcsError
-from gcs.mission import Mission
-from gcs.planning import (
+from gcs.mission.items import Mission
+from gcs.mission.planning import (
     PlanInputs,
     PlanRequest,
     PlanResult,
@@ -35,7 +35,7 @@ Progress = Callable[[str, int, int], None]  # = planner.progress.Progress
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Planned:
-    """A plan and its report (gcs.planning.plan_report, without mission paths)."""
+    """A plan and its report (gcs.mission.planning.plan_report, without mission paths)."""
 
     request: PlanRequest
     result: PlanResult
@@ -91,10 +91,10 @@ def plan_layers(planned: Planned) -> MapLayers:
 
 def save_missions(planned: Planned, path_text: str) -> tuple[Path, ...]:
     """Write one mission file per drone (mission-K.plan when there are several), all or
-    nothing, never over an input (gcs.planning.save_missions)."""
+    nothing, never over an input (gcs.mission.planning.save_missions)."""
     if not path_text:
         raise GcsError("mission file: give a path ending in .plan, .waypoints or .txt")
-    from gcs.planning import save_missions as save
+    from gcs.mission.planning import save_missions as save
 
     output = Path(path_text).expanduser()
     paths, _removed = save(planned.result.missions, output, planned.request)
@@ -125,7 +125,7 @@ def upload_text(
 ) -> str:
     """Upload and verify; the operator's result line (with any parameter it set)."""
     from gcs.errors import MissionParamsError
-    from gcs.link import upload
+    from gcs.mavlink.link import upload
 
     try:
         result = upload(
@@ -148,6 +148,6 @@ def signing_key(text: str) -> bytes | None:
     """The signing key typed by the operator (blank: unsigned link)."""
     if not text.strip():
         return None
-    from gcs.link import parse_signing_key
+    from gcs.mavlink.link import parse_signing_key
 
     return parse_signing_key(text)

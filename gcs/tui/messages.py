@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 from textual.message import Message
 
-from gcs.planning import PlanInputs
+from gcs.mission.planning import PlanInputs
 
 if TYPE_CHECKING:
     from gcs.tui.jobs import Planned

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from gcs.commands._args import parse_lat_lon
 from gcs.errors import GcsError
-from gcs.planning import PlanRequest
+from gcs.mission.planning import PlanRequest
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

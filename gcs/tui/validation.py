@@ -1,4 +1,4 @@
-"""The TUI's bridge to the simulator validation (gcs.validate.validate_mission): runs it for
+"""The TUI's bridge to the simulator validation (gcs.validate.run.validate_mission): runs it for
 one drone's mission over the planned terrain and obstacles, with progress, and sums it up in
 one line. Kept apart so the app still runs (Validate says it is unavailable) without sim/."""
 
@@ -20,7 +20,7 @@ SPEEDUP = 200.0
 
 
 def validation_available() -> bool:
-    return importlib.util.find_spec("gcs.validate") is not None
+    return importlib.util.find_spec("gcs.validate.run") is not None
 
 
 def report_text(report: dict[str, Any], problems: tuple[str, ...] = ()) -> str:
@@ -53,13 +53,13 @@ def validate_text(
     cancel: threading.Event | None = None,
 ) -> tuple[str, dict[str, Any]]:
     """Fly drone `drone`'s mission in the simulator (flight `model` "auto"/"6dof"/"kinematic"
-    of sim.sitl) at `speedup` times real time; (one-line summary, report dict).
+    of sim.sitl.sitl) at `speedup` times real time; (one-line summary, report dict).
 
     Setting `cancel` stops it at the next progress report (every few simulated seconds): the
     error raised from the progress callback unwinds validate_mission, which stops its SITL."""
     if not validation_available():
         raise GcsError("validation is not available: this build has no simulator validation")
-    from gcs.validate import validate_mission
+    from gcs.validate.run import validate_mission
 
     result = planned.result
     sorties = result.route.sorties

@@ -11,8 +11,8 @@ from textual import work
 from textual.app import App
 
 from gcs.errors import GcsError
-from gcs.mission import Mission
-from gcs.planning import PlanRequest
+from gcs.mission.items import Mission
+from gcs.mission.planning import PlanRequest
 from gcs.tui import jobs
 from gcs.tui.fly_job import FlightControl
 from gcs.tui.messages import (

@@ -5,7 +5,7 @@ tour against the full all-pairs matrix where that can still run.
 Run: ``.venv/bin/python tests/bench/bench_farm.py``; writes ``bench-out/farm.json``.
 Each case runs in its own process (planner.vineyard scenario files written once into
 bench-out/farm/), so the peak resident memory (VmHWM) is that case's alone, imports included;
-the time is `gcs.planning.plan` alone, warm (numba caches compiled by a first small case).
+the time is `gcs.mission.planning.plan` alone, warm (numba caches compiled by a first small case).
 Defaults everywhere: the sprayer airframe's tank and battery, so farm fields are many sorties.
 """
 
@@ -59,7 +59,7 @@ def one(
     sys.path.insert(0, str(ROOT))
     import dataclasses
 
-    import gcs.planning as planning
+    import gcs.mission.planning as planning
     from planner.route import plan_route
     from planner.vineyard import write_vineyard
 

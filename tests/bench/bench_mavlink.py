@@ -24,11 +24,11 @@ from lossy import Impairment, LossyProxy  # noqa: E402
 from sitl_helpers import free_udp_port, running_sitl, survey  # noqa: E402
 
 from gcs.errors import VerifyError  # noqa: E402
-from gcs.link import Link, upload_mission  # noqa: E402
-from gcs.mission import Mission  # noqa: E402
-from gcs.planning import PlanRequest, plan_files  # noqa: E402
-from gcs.validate import validate_mission  # noqa: E402
-from gcs.verify import verify_mission  # noqa: E402
+from gcs.mavlink.link import Link, upload_mission  # noqa: E402
+from gcs.mavlink.verify import verify_mission  # noqa: E402
+from gcs.mission.items import Mission  # noqa: E402
+from gcs.mission.planning import PlanRequest, plan_files  # noqa: E402
+from gcs.validate.run import validate_mission  # noqa: E402
 from planner.vineyard import write_vineyard  # noqa: E402
 
 

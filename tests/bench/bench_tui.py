@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT / "tests" / "gcs" / "tui"))
 
 from tui_helpers import settle  # noqa: E402
 
-from gcs.planning import PlanRequest  # noqa: E402
+from gcs.mission.planning import PlanRequest  # noqa: E402
 from gcs.tui import jobs  # noqa: E402
 from gcs.tui.app import SprayGcsApp  # noqa: E402
 from gcs.tui.map_raster import rasterize  # noqa: E402

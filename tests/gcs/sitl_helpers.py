@@ -7,9 +7,9 @@ import socket
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from gcs.mission import Mission, MissionItem
-from sim.sitl import Sitl, build_autopilot
-from sim.sitl_autopilot import AutopilotConfig
+from gcs.mission.items import Mission, MissionItem
+from sim.sitl.autopilot import AutopilotConfig
+from sim.sitl.sitl import Sitl, build_autopilot
 
 HOME = (45.0, 7.6)
 

@@ -13,7 +13,7 @@ import pytest
 import rasterio
 from rasterio.transform import from_origin
 
-from gcs.mission_io import read_plan
+from gcs.mission.files import read_plan
 from planner.terrain import load_dem
 
 GCS = [sys.executable, "-m", "gcs.cli"]

@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.connection import parse_connection
 from gcs.errors import GcsError, LinkError
-from gcs.mission import Mission, MissionItem
-from gcs.mission_io import write_plan
+from gcs.mavlink.connection import parse_connection
+from gcs.mission.files import write_plan
+from gcs.mission.items import Mission, MissionItem
 from gcs.outputs import check_output_file, check_output_folder
 
 GCS = [sys.executable, "-m", "gcs.cli"]
@@ -140,7 +140,7 @@ def test_sim_refuses_a_bad_connection_before_starting() -> None:
 
 
 def test_link_checks_the_string_too() -> None:
-    from gcs.link import Link
+    from gcs.mavlink.link import Link
 
     with pytest.raises(LinkError, match="out of range"):
         Link("udpout:127.0.0.1:70000")
@@ -186,7 +186,7 @@ def test_numeric_flags_are_positive_finite(plans, value: str) -> None:
 
 
 def test_validate_mission_refuses_a_bad_speedup() -> None:
-    from gcs.validate import validate_mission
+    from gcs.validate.run import validate_mission
 
     for speedup in (0.0, -1.0, float("nan")):
         with pytest.raises(GcsError, match="speed-up"):
@@ -274,8 +274,8 @@ def test_tui_removes_the_demo_folder_when_the_app_dies(monkeypatch, tmp_path: Pa
 
 
 def _fake_validation(calls: list[Any]) -> Any:
-    from gcs.flight_judge import FlightLog
-    from gcs.validate import ValidationResult
+    from gcs.validate.judge import FlightLog
+    from gcs.validate.run import ValidationResult
 
     def fake(mission: Mission, **kw: Any) -> ValidationResult:
         calls.append((mission, kw))
@@ -301,7 +301,7 @@ def _fake_validation(calls: list[Any]) -> Any:
 def test_validate_demo_flies_every_drone_and_prints_nothing(
     monkeypatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import gcs.validate as validate
+    import gcs.validate.run as validate
 
     calls: list[Any] = []
     monkeypatch.setattr(validate, "validate_mission", _fake_validation(calls))
@@ -321,7 +321,7 @@ def test_validate_demo_flies_every_drone_and_prints_nothing(
 def test_demo_prints_one_validation_line_per_drone(
     monkeypatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import gcs.validate as validate
+    import gcs.validate.run as validate
     from gcs.cli import main
 
     calls: list[Any] = []

@@ -9,9 +9,9 @@ import itertools
 import numpy as np
 import pytest
 
-from gcs.planning import PlanRequest, plan
+from gcs.mission.planning import PlanRequest, plan
 from gcs.tui.jobs import DEMO_SEED, DEMO_TARGETS, make_plan
-from gcs.validate import validate_mission
+from gcs.validate.run import validate_mission
 from planner.vineyard import write_grid_field, write_vineyard
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from gcs.energy_budget import airframe_for, sortie_energy
-from gcs.planning import PlanRequest, plan
+from gcs.mission.energy_budget import airframe_for, sortie_energy
+from gcs.mission.planning import PlanRequest, plan
 from planner.errors import CapacityError
 
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from gcs.errors import MissionFileError
-from gcs.exports import (
+from gcs.mission.build import MissionLeg, build_mission
+from gcs.mission.exports import (
     ExportTarget,
     mission_geojson,
     mission_kml,
@@ -20,9 +21,8 @@ from gcs.exports import (
     write_geojson,
     write_kml,
 )
-from gcs.mission import MavCmd
-from gcs.mission_build import MissionLeg, build_mission
-from gcs.mission_io import read_plan
+from gcs.mission.files import read_plan
+from gcs.mission.items import MavCmd
 from planner.geo import GeoOrigin, geodetic_to_enu
 from planner.targets import read_targets
 

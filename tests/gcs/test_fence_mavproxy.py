@@ -11,8 +11,8 @@ from sitl_helpers import free_udp_port
 from test_mavproxy_interop import MAVPROXY, mavproxy
 
 from gcs.cli import main
-from gcs.mission_io import read_mission
-from sim.sitl import Sitl, build_autopilot
+from gcs.mission.files import read_mission
+from sim.sitl.sitl import Sitl, build_autopilot
 
 pytest.importorskip("MAVProxy")
 pytestmark = [pytest.mark.skipif(MAVPROXY is None, reason="mavproxy.py not installed"),

@@ -15,14 +15,14 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_helpers import free_udp_port
 
 from gcs.cli import main
-from gcs.link import Link
-from gcs.mission import MavCmd, Mission
-from gcs.mission_fence import ceiling_for, mission_track_enu
-from gcs.mission_io import plan_to_json, read_mission, write_plan
-from gcs.verify import verify_mission
+from gcs.mavlink.link import Link
+from gcs.mavlink.verify import verify_mission
+from gcs.mission.fence import ceiling_for, mission_track_enu
+from gcs.mission.files import plan_to_json, read_mission, write_plan
+from gcs.mission.items import MavCmd, Mission
 from planner.fence import Geofence, check_geofence
 from planner.geo import GeoOrigin, enu_to_geodetic, geodetic_to_enu
-from sim.sitl import Sitl, build_autopilot
+from sim.sitl.sitl import Sitl, build_autopilot
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 R = mavlink
@@ -140,7 +140,7 @@ def test_upload_notes_then_sets_the_fence_params_and_downloads_the_same_fence(
         back = tmp_path / "back.plan"
         assert main(["download", "--connect", url, "-o", str(back), "--no-progress"]) == 0
         downloaded = read_mission(back)
-        # items as ArduPilot stores them (gcs.verify); fence and rally exactly as sent
+        # items as ArduPilot stores them (gcs.mavlink.verify); fence and rally exactly as sent
         verify_mission(mission, downloaded, firmware="ardupilot")
         assert len(downloaded.fence) == len(mission.fence) > 0 and downloaded.rally
         for sent, got in zip((*mission.fence, *mission.rally),
@@ -192,8 +192,8 @@ def _breach_over_the_link(url: str, mission: Mission) -> None:
 
 
 def test_wanted_fence_params_keep_the_operators_choices_and_drop_a_small_home_circle() -> None:
-    from gcs.fence_params import wanted_fence_params
-    from gcs.mission import MavFrame, MissionItem
+    from gcs.mavlink.fence_params import wanted_fence_params
+    from gcs.mission.items import MavFrame, MissionItem
 
     home = (44.6, 7.9)
     far = [MissionItem(command=5001, frame=0, param1=3.0, lat_deg=home[0] + d, lon_deg=home[1],

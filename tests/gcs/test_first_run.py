@@ -48,7 +48,7 @@ def test_the_sim_compiles_in_the_background_only_when_cold(package: Path) -> Non
 
 
 def test_the_project_packages_are_cached_after_the_suite_compiled_them(vineyard) -> None:
-    from gcs.planning import PlanRequest, plan
+    from gcs.mission.planning import PlanRequest, plan
 
     plan(PlanRequest(dem=vineyard.dem, targets=vineyard.targets))  # compiles if it must
     assert kernels_cached("planner")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from gcs.flight_judge import Recorder
+from gcs.validate.judge import Recorder
 from planner.geo import GeoOrigin, enu_to_geodetic
 from planner.terrain import Terrain
 

@@ -14,12 +14,12 @@ from pymavlink import mavutil
 from sitl_helpers import HOME, free_udp_port, running_sitl
 
 from gcs.cli import main
-from gcs.flight import FlightMonitor, FlightStatus, fly, plants_of, preflight
-from gcs.flight_report import flight_report, read_flight_report, write_flight_report
-from gcs.link import Link, upload
-from gcs.mission import Mission
-from gcs.mission_build import MissionLeg, build_mission
-from gcs.mission_io import read_plan, write_plan
+from gcs.mavlink.flight import FlightMonitor, FlightStatus, fly, plants_of, preflight
+from gcs.mavlink.flight_report import flight_report, read_flight_report, write_flight_report
+from gcs.mavlink.link import Link, upload
+from gcs.mission.build import MissionLeg, build_mission
+from gcs.mission.files import read_plan, write_plan
+from gcs.mission.items import Mission
 from planner.geo import GeoOrigin, geodetic_to_enu
 
 ORIGIN = GeoOrigin(lat_deg=HOME[0], lon_deg=HOME[1], alt_m=0.0)

@@ -1,6 +1,6 @@
-"""gcs.flight_resume: the mission that finishes a stopped flight, from the first unsprayed plant,
+"""flight_resume: the mission that finishes a stopped flight, from the first unsprayed plant,
 over the demo vineyard's terrain and obstacles (the way there planned by the planner), checked by
-flying it in the SITL (gcs.validate judges clearance to terrain and obstacles)."""
+flying it in the SITL (gcs.validate.run judges clearance to terrain and obstacles)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import dataclasses
 import pytest
 
 from gcs.errors import GcsError
-from gcs.flight import plants_of
-from gcs.flight_resume import planner_leg, resume_mission
-from gcs.mission import spray_on_indices
-from gcs.planning import PlanRequest, plan
-from gcs.validate import validate_mission
+from gcs.mavlink.flight import plants_of
+from gcs.mavlink.flight_resume import planner_leg, resume_mission
+from gcs.mission.items import spray_on_indices
+from gcs.mission.planning import PlanRequest, plan
+from gcs.validate.run import validate_mission
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ from sitl_helpers import free_tcp_port, free_udp_port, running_sitl, survey
 
 from gcs.cli import main
 from gcs.errors import LinkError, TransferCancelledError, TransferRejectedError, VerifyError
-from gcs.link import (
+from gcs.mavlink.link import (
     Link,
     clear_mission,
     download,
@@ -24,9 +24,9 @@ from gcs.link import (
     upload,
     upload_mission,
 )
-from gcs.mission import Mission, MissionItem
-from gcs.mission_io import read_plan, write_plan
-from gcs.verify import verify_mission
+from gcs.mavlink.verify import verify_mission
+from gcs.mission.files import read_plan, write_plan
+from gcs.mission.items import Mission, MissionItem
 
 KEY_HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
 

@@ -10,10 +10,10 @@ import pytest
 from lossy import Impairment, LossyProxy
 from sitl_helpers import free_udp_port, running_sitl, survey
 
-from gcs.link import Link, Timing, upload_mission
-from gcs.mission import Mission
-from gcs.verify import verify_mission
-from sim.sitl_autopilot import AutopilotConfig
+from gcs.mavlink.link import Link, Timing, upload_mission
+from gcs.mavlink.verify import verify_mission
+from gcs.mission.items import Mission
+from sim.sitl.autopilot import AutopilotConfig
 
 LOSSY = Impairment(drop=0.2, duplicate=0.05, reorder=0.05)
 HARSH = Impairment(drop=0.3, duplicate=0.2, reorder=0.2)

@@ -24,9 +24,9 @@ from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServe
 from mavsdk.plugins.telemetry.telemetry import Telemetry  # noqa: E402
 
 from gcs.cli import main  # noqa: E402
-from gcs.link import upload  # noqa: E402
-from gcs.mission import Mission, MissionItem  # noqa: E402
-from gcs.mission_io import read_plan, write_plan  # noqa: E402
+from gcs.mavlink.link import upload  # noqa: E402
+from gcs.mission.files import read_plan, write_plan  # noqa: E402
+from gcs.mission.items import Mission, MissionItem  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.errors import MissionError
-from gcs.mission import (
+from gcs.mission.items import (
     MavCmd,
     MavFrame,
     Mission,

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs.errors import MissionError
-from gcs.mission import MavCmd, MavFrame, Mission
-from gcs.mission_build import MissionLeg, build_mission
-from gcs.mission_io import read_plan, write_plan
+from gcs.mission.build import MissionLeg, build_mission
+from gcs.mission.files import read_plan, write_plan
+from gcs.mission.items import MavCmd, MavFrame, Mission
 from planner.geo import GeoOrigin, enu_to_geodetic, geodetic_to_enu
 from planner.terrain import Terrain
 

@@ -18,8 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gcs.errors import MissionFileError
-from gcs.mission import NEEDS_POSITION, MavCmd, MavFrame, Mission, MissionItem, spray_items
-from gcs.mission_io import (
+from gcs.mission.files import (
     plan_to_json,
     read_mission,
     read_plan,
@@ -31,6 +30,7 @@ from gcs.mission_io import (
     write_plan,
     write_wpl,
 )
+from gcs.mission.items import NEEDS_POSITION, MavCmd, MavFrame, Mission, MissionItem, spray_items
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"

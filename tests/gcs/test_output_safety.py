@@ -88,8 +88,8 @@ def test_fewer_drones_remove_the_stale_numbered_missions(vineyard, field, tmp_pa
 def test_a_failing_figure_leaves_the_previous_plan_untouched(
     vineyard, field, tmp_path, monkeypatch
 ):
-    from gcs import plots
-    from gcs.planning import PlanRequest, plan_files
+    from gcs.mission import route_plot as plots
+    from gcs.mission.planning import PlanRequest, plan_files
     from planner.errors import OutputFileError
 
     home = tuple(map(float, vineyard.home_arg.split(",")))
@@ -110,9 +110,9 @@ def test_a_failing_figure_leaves_the_previous_plan_untouched(
 
 
 def test_validation_report_and_figure_are_written_together(vineyard, tmp_path, monkeypatch):
-    from gcs import validate_plots
-    from gcs.mission_io import read_mission
-    from gcs.validate import validate_mission, write_outputs
+    from gcs.mission.files import read_mission
+    from gcs.validate import plots as validate_plots
+    from gcs.validate.run import validate_mission, write_outputs
     from planner.errors import OutputFileError
 
     mission = tmp_path / "m.plan"
@@ -146,7 +146,7 @@ def test_validation_report_and_figure_are_written_together(vineyard, tmp_path, m
 
 
 def test_saving_from_the_tui_is_as_safe_as_gcs_plan(vineyard, field, tmp_path) -> None:
-    from gcs.planning import PlanRequest, plan, save_missions
+    from gcs.mission.planning import PlanRequest, plan, save_missions
     from planner.errors import OutputFileError
 
     home = tuple(map(float, vineyard.home_arg.split(",")))

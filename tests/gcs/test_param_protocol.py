@@ -1,5 +1,5 @@
 """The parameter client: state machines with scripted messages and fake time, then the CLI and
-the upload check against the SITL's ArduCopter parameter set (sim/sitl_params.py)."""
+the upload check against the SITL's ArduCopter parameter set (sim/sitl/params.py)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,8 @@ from sitl_helpers import HOME, free_udp_port, running_sitl
 
 from gcs.cli import main
 from gcs.errors import MissionParamsError, ParamError, ParamNotFoundError
-from gcs.link import Link
-from gcs.mission import Mission, MissionItem
-from gcs.params import (
+from gcs.mavlink.link import Link
+from gcs.mavlink.params import (
     Encoding,
     ParamConfig,
     ParamList,
@@ -28,6 +27,7 @@ from gcs.params import (
     read_param,
     set_param,
 )
+from gcs.mission.items import Mission, MissionItem
 
 GCS = mavlink.MAVLink(None, 255, 190)
 VEHICLE = mavlink.MAVLink(None, 1, 1)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from gcs.planning import PlanRequest, plan
+from gcs.mission.planning import PlanRequest, plan
 
 
 def test_plan_reports_every_stage_in_order_and_ends_each(vineyard) -> None:

@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from gcs.plot_labels import place_labels
-from gcs.plots import trip_colours
+from gcs.mission.plot_labels import place_labels
+from gcs.mission.route_plot import trip_colours
 
 
 def _boxes(points, sizes, corners):

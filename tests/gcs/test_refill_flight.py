@@ -3,8 +3,8 @@ SITL over MAVLink: it lands at home, stays armed while the tank is refilled, tak
 
 from __future__ import annotations
 
-from gcs.planning import PlanRequest, plan
-from gcs.validate import validate_mission
+from gcs.mission.planning import PlanRequest, plan
+from gcs.validate.run import validate_mission
 
 
 def test_refill_landings_do_not_end_the_flight(vineyard) -> None:

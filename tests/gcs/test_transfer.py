@@ -18,8 +18,7 @@ from gcs.errors import (
     TransferUnconfirmedError,
     VehicleBusyError,
 )
-from gcs.mission import MissionItem
-from gcs.transfer import (
+from gcs.mavlink.transfer import (
     MISSION_RESULT_TEXT,
     ClearTransfer,
     DownloadTransfer,
@@ -27,8 +26,9 @@ from gcs.transfer import (
     UploadTransfer,
     firmware_from_heartbeat,
 )
-from gcs.verify import item_differences
-from sim.mission_server import MissionServer
+from gcs.mavlink.verify import item_differences
+from gcs.mission.items import MissionItem
+from sim.sitl.mission_server import MissionServer
 
 GCS = mavlink.MAVLink(None, 255, 190)
 VEHICLE = mavlink.MAVLink(None, 1, 1)
@@ -129,7 +129,7 @@ def test_lossy_duplicating_reordering_channel_never_corrupts(seed: int) -> None:
     up = UploadTransfer(sent, TransferConfig(retries=40), mav=GCS)
     run_pair(up, server, loss=0.2, dup=0.2, seed=seed)
     # the final ACCEPTED may be lost: ArduPilot then answers our repeated last item with
-    # MISSION_ERROR, and only the download below can tell (as gcs.link's verification does)
+    # MISSION_ERROR, and only the download below can tell (as gcs.mavlink.link's verification does)
     assert up.succeeded or isinstance(up.error, TransferUnconfirmedError), up.error
     down = DownloadTransfer(TransferConfig(retries=40), mav=GCS)
     run_pair(down, server, loss=0.2, dup=0.2, seed=seed + 100)

@@ -1,5 +1,5 @@
 """`gcs upload` against vehicles that behave as ArduPilot and PX4 do (the SITL's mission server,
-sim/mission_server.py, in its "ardupilot" and "px4" flavours), over real UDP sockets.
+sim/sitl/mission_server.py, in its "ardupilot" and "px4" flavours), over real UDP sockets.
 
 ArduPilot asks with the legacy MISSION_REQUEST, stores items in AP_Mission's form, writes them
 as they arrive (a cut-off upload leaves a partial mission), answers a duplicate with
@@ -22,12 +22,12 @@ from sitl_helpers import HOME, free_udp_port, running_sitl, survey
 
 from gcs.cli import main
 from gcs.errors import LinkError, TransferError, VehicleBusyError
-from gcs.link import Link, Timing, parse_signing_key, upload, upload_mission
-from gcs.mission import Mission, MissionItem
-from gcs.mission_io import write_plan
-from gcs.verify import verify_mission
-from sim.mission_server import MissionServer
-from sim.sitl import Sitl
+from gcs.mavlink.link import Link, Timing, parse_signing_key, upload, upload_mission
+from gcs.mavlink.verify import verify_mission
+from gcs.mission.files import write_plan
+from gcs.mission.items import Mission, MissionItem
+from sim.sitl.mission_server import MissionServer
+from sim.sitl.sitl import Sitl
 
 FAST = Timing(ack_timeout_s=0.3, retries=2, attempts=1)
 
@@ -241,7 +241,7 @@ def test_lost_final_ack_is_settled_by_the_verification_download() -> None:
 
 
 def test_what_the_vehicle_holds_in_words() -> None:
-    from gcs.link import _holding
+    from gcs.mavlink.link import _holding
 
     new = survey(6).items
     old = (MissionItem.waypoint(45.01, 7.61, 10.0), MissionItem.waypoint(45.02, 7.62, 10.0))

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from gcs.cli import main
-from gcs.mission import Mission, MissionItem
-from gcs.mission_io import write_plan
-from gcs.validate import validate_mission
+from gcs.mission.files import write_plan
+from gcs.mission.items import Mission, MissionItem
+from gcs.validate.run import validate_mission
 from planner.geo import enu_to_geodetic
 from planner.terrain import load_dem
 from sim.metrics import KEYS

@@ -1,7 +1,7 @@
 """Verification by meaning: items built as ArduPilot / PX4 echo them pass, real corruption fails.
 
 The echoes are written by hand from the firmware source (AP_Mission.cpp mission_cmd_to_mavlink_int
-and PX4's format_mavlink_mission_item), not produced by gcs.verify, so the tables are tested
+and PX4's format_mavlink_mission_item), not produced by gcs.mavlink.verify, so the tables are tested
 against an independent reading of what the vehicle stores.
 """
 
@@ -12,8 +12,7 @@ import math
 import pytest
 
 from gcs.errors import VerifyError
-from gcs.mission import Mission, MissionItem
-from gcs.verify import (
+from gcs.mavlink.verify import (
     command_name,
     count_matching,
     item_differences,
@@ -21,6 +20,7 @@ from gcs.verify import (
     verify_lists,
     verify_mission,
 )
+from gcs.mission.items import Mission, MissionItem
 
 WP = MissionItem.waypoint(45.1234567, 7.6543210, 12.345, hold_s=5.5, acceptance_m=2.0, yaw_deg=90.0)
 

@@ -11,13 +11,13 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim.mavlink_signing import (
+from sim.sitl.signing import (
     SigningTimestampStore,
     VerifiedSigningMAVLink,
     make_codec,
     signing_timestamp_now,
 )
-from sim.sitl import Sitl, build_autopilot
+from sim.sitl.sitl import Sitl, build_autopilot
 
 R = mavlink
 KEY = bytes(range(32))
@@ -195,7 +195,7 @@ def test_the_signing_clock_survives_a_restart_and_never_goes_back(tmp_path: Path
 
 
 def test_a_forged_vehicle_packet_does_not_blind_the_ground_station(signed_sitl) -> None:
-    from gcs.link import Link
+    from gcs.mavlink.link import Link
 
     sitl, port = signed_sitl
     with Link(f"udpout:127.0.0.1:{port}", signing_key=KEY) as link:

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.errors import TransferError
-from gcs.mission import MissionItem
-from gcs.transfer import ClearTransfer, DownloadTransfer, TransferConfig, UploadTransfer
+from gcs.mavlink.transfer import ClearTransfer, DownloadTransfer, TransferConfig, UploadTransfer
+from gcs.mission.items import MissionItem
 
 GCS = mavlink.MAVLink(None, 255, 190)
 #: HOSTILE_EXAMPLES=5000 for a longer search than the default suite's
@@ -58,7 +58,7 @@ Step = tuple[float, Any, tuple[int, int]]
 
 
 def _drive(transfer: Any, steps: list[Step], budget_s: float) -> float:
-    """Feed the script, ticking every 50 ms as gcs.link does, then keep ticking in silence;
+    """Feed the script, ticking every 50 ms as gcs.mavlink.link does, then keep ticking in silence;
     return the time the transfer ended."""
     now = 0.0
     transfer.start(now)

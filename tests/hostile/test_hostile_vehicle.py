@@ -136,7 +136,7 @@ def test_a_vehicle_that_rerequests_the_first_item_forever_is_cut_off(tmp_path: P
 def test_a_download_of_65535_dripped_items_is_cut_off_at_its_deadline() -> None:
     """In-process with a 5 s cap (the CLI's is 600 s): the deadline, not the count, ends it."""
     from gcs.errors import TransferTimeoutError
-    from gcs.link import Timing, download
+    from gcs.mavlink.link import Timing, download
 
     def behaviour(msg: Any, send: Callable[[Any], None]) -> None:
         _answer_requests_list(msg, send)

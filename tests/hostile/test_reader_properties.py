@@ -14,8 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gcs.errors import MissionFileError
-from gcs.mission import Mission
-from gcs.mission_io import read_mission, read_plan_text, read_wpl_text
+from gcs.mission.files import read_mission, read_plan_text, read_wpl_text
+from gcs.mission.items import Mission
 from planner.coverage_plan import read_field_lon_lat
 from planner.errors import PlanningError
 from planner.geo import GeoOrigin

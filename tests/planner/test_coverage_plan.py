@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from matplotlib.path import Path as MplPath
 
-from gcs.planning import PlanRequest, plan
+from gcs.mission.planning import PlanRequest, plan
 from planner.obstacles import read_obstacles
 from planner.terrain import load_dem
 from planner.vineyard import write_grid_field

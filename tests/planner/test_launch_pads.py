@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from gcs.planning import PlanRequest, plan
+from gcs.mission.planning import PlanRequest, plan
 from planner.errors import PlanningError
 from planner.geo import GeoOrigin
 from planner.obstacles import Obstacle, Obstacles
@@ -75,7 +75,7 @@ def test_cli_separation_reaches_the_report(vineyard, tmp_path) -> None:
 
 
 def test_drone_two_is_validated_from_its_pad_with_the_plans_terrain(vineyard) -> None:
-    from gcs.validate import validate_mission
+    from gcs.validate.run import validate_mission
 
     request = PlanRequest(
         dem=vineyard.dem, targets=vineyard.targets, obstacles=vineyard.obstacles,

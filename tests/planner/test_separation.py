@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from gcs.planning import PlanRequest, plan
+from gcs.mission.planning import PlanRequest, plan
 from planner.route import CLIMB_RATE_M_S
 from planner.separation import REFILL_S, closest_approach, stagger, timeline
 

@@ -177,7 +177,7 @@ def test_a_giant_dem_is_read_only_where_it_is_needed(tmp_path: Path) -> None:
 
 
 def test_the_sitl_reads_a_giant_dem_around_home_only(tmp_path: Path) -> None:
-    from sim.sitl import TERRAIN_RANGE_M, build_autopilot
+    from sim.sitl.sitl import TERRAIN_RANGE_M, build_autopilot
 
     lat, lon = _sparse_giant_dem(tmp_path / "giant.tif")
     autopilot = build_autopilot(home_lat_lon=(lat, lon), dem_path=str(tmp_path / "giant.tif"),

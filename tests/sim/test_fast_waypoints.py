@@ -13,8 +13,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.geo import GeoOrigin, enu_to_geodetic
 from sim.guidance import GuidanceConfig, Waypoint, build_path, corner_speed_m_s
-from sim.sitl_autopilot import Autopilot, AutopilotConfig
-from sim.sitl_model import FlightModel, KinematicModel
+from sim.sitl.autopilot import Autopilot, AutopilotConfig
+from sim.sitl.model import FlightModel, KinematicModel
 from sim.vehicle import make_vehicle
 
 GCS = mavlink.MAVLink(None, 255, 190)

@@ -1,6 +1,6 @@
 """`gcs upload` against test vehicles that run ArduPilot's and PX4's mission protocol, over UDP.
 
-Each vehicle is only a heartbeat, an AUTOPILOT_VERSION answer and sim.mission_server in the
+Each vehicle is only a heartbeat, an AUTOPILOT_VERSION answer and sim.sitl.mission_server in the
 firmware's flavour, on a real loopback socket: what the ground station must cope with is the
 firmware's protocol (legacy requests, normalised echo, partial uploads), not our flight model.
 """
@@ -20,9 +20,9 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.errors import TransferError
-from gcs.link import Link, Timing, upload_mission
-from gcs.mission import Mission, MissionItem
-from sim.mission_server import MISSION, MissionServer
+from gcs.mavlink.link import Link, Timing, upload_mission
+from gcs.mission.items import Mission, MissionItem
+from sim.sitl.mission_server import MISSION, MissionServer
 
 HOME = (45.0, 7.6, 250.0)
 AUTOPILOT = {"ardupilot": 3, "px4": 12}

@@ -21,7 +21,7 @@ from mission_wire import (
     request_list,
 )
 
-from sim.mission_server import FENCE, MISSION, MissionServer
+from sim.sitl.mission_server import FENCE, MISSION, MissionServer
 
 
 def px4(**kw: object) -> MissionServer:

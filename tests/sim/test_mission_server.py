@@ -1,7 +1,7 @@
 """The ArduPilot-flavoured vehicle side of the mission protocol, message by message, fake time.
 
 Each test pins one behaviour of ArduPilot's MissionItemProtocol / AP_Mission that a ground
-station can observe (see sim/mission_ardupilot.py for the source functions).
+station can observe (see sim/sitl/mission_ardupilot.py for the source functions).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from mission_wire import (
     request_list,
 )
 
-from sim.mission_server import FENCE, MISSION, RALLY, MissionServer
+from sim.sitl.mission_server import FENCE, MISSION, RALLY, MissionServer
 
 HOME = (45.5, 7.25, 250.004)
 

@@ -9,15 +9,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim.mission_storage import FENCE, MISSION, RALLY, ItemRejected, WireItem, i16, u8, u16
-from sim.mission_storage_ardupilot import (
+from sim.sitl.mission_storage import FENCE, MISSION, RALLY, ItemRejected, WireItem, i16, u8, u16
+from sim.sitl.mission_storage_ardupilot import (
     ARDUPILOT_COMMANDS,
     ardupilot_fence_valid,
     ardupilot_home,
     ardupilot_store,
     ardupilot_to_int,
 )
-from sim.mission_storage_px4 import px4_echo, px4_store
+from sim.sitl.mission_storage_px4 import px4_echo, px4_store
 
 
 def wire_item(command: int = 16, frame: int = 3, p: tuple[float, ...] = (0, 0, 0, 0),

@@ -164,7 +164,7 @@ def test_run_validates_its_input(vineyard_route) -> None:
 
 
 def test_flight_plots_are_written(vineyard_route, tmp_path: Path) -> None:
-    from gcs.flight_plots import write_flight_plots
+    from gcs.validate.paper_plots import write_flight_plots
 
     terrain, wps = vineyard_route
     flight = run(Q4T, wps[:12], terrain=terrain, log_every=20)

@@ -9,8 +9,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.geo import GeoOrigin, enu_to_geodetic
-from sim.sitl_autopilot import Autopilot, AutopilotConfig, Mode
-from sim.sitl_model import FlightModel, KinematicModel
+from sim.sitl.autopilot import Autopilot, AutopilotConfig, Mode
+from sim.sitl.model import FlightModel, KinematicModel
 
 R = mavlink
 GCS = mavlink.MAVLink(None, 255, 190)

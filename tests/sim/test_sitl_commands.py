@@ -15,9 +15,9 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.geo import GeoOrigin, enu_to_geodetic
-from sim.sitl import build_autopilot
-from sim.sitl_autopilot import Autopilot, AutopilotConfig, Mode
-from sim.sitl_model import KinematicModel
+from sim.sitl.autopilot import Autopilot, AutopilotConfig, Mode
+from sim.sitl.model import KinematicModel
+from sim.sitl.sitl import build_autopilot
 
 R = mavlink
 GCS = mavlink.MAVLink(None, 255, 190)

@@ -10,8 +10,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from test_sitl_commands import GCS, Vehicle, lat_lon
 
-from sim.sitl_autopilot import Mode
-from sim.sitl_fence import ALT_MAX, CIRCLE, POLYGON, FenceAreas, fence_names, rally_destination
+from sim.sitl.autopilot import Mode
+from sim.sitl.fence import ALT_MAX, CIRCLE, POLYGON, FenceAreas, fence_names, rally_destination
 
 R = mavlink
 

@@ -12,9 +12,9 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim.sitl import Sitl, build_autopilot
-from sim.sitl_params import INT8, INT16, REAL32
-from sim.sitl_version import FLIGHT_SW_VERSION
+from sim.sitl.params import INT8, INT16, REAL32
+from sim.sitl.sitl import Sitl, build_autopilot
+from sim.sitl.version import FLIGHT_SW_VERSION
 
 R = mavlink
 HOME = (45.0, 7.6)
@@ -288,7 +288,7 @@ def test_heartbeat_says_boot_until_ready(booting: bool) -> None:
 
 
 def test_a_udp_peer_that_went_quiet_is_dropped_after_five_seconds() -> None:
-    from sim.sitl_link import PEER_TIMEOUT_S, Transport
+    from sim.sitl.link import PEER_TIMEOUT_S, Transport
 
     port = _free_port(socket.SOCK_DGRAM)
     link = Transport(f"udpin:127.0.0.1:{port}", lambda: _parser())

@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim.sitl_params import (
+from sim.sitl.params import (
     COPTER_PARAMS,
     INT8,
     INT16,
@@ -143,7 +143,7 @@ def test_param_set_refusals_as_ardupilot() -> None:
 
 
 def test_config_params_map_the_autopilot_config() -> None:
-    from sim.sitl_autopilot import AutopilotConfig
+    from sim.sitl.autopilot import AutopilotConfig
 
     values = config_params(AutopilotConfig(system_id=7, cruise_speed_m_s=6.5, rtl_alt_m=25.0))
     store = ParamStore(overrides=values)
@@ -165,7 +165,7 @@ def test_bound_read_only_parameters_follow_the_vehicle() -> None:
 
 
 def test_autopilot_mis_total_counts_the_stored_mission_with_home() -> None:
-    from sim.sitl import build_autopilot
+    from sim.sitl.sitl import build_autopilot
 
     ap = build_autopilot(home_lat_lon=(45.0, 7.6), model="kinematic")
     assert ap.params.get("MIS_TOTAL") == float(len(ap.server.lists[0]))

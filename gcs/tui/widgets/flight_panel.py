@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from textual.widgets import Static
 
-from gcs.flight import FlightStatus
+from gcs.mavlink.flight import FlightStatus
 
 KEYS_HINT = "r RTL   b pause   g continue   (each twice to confirm)   c stop watching"
 

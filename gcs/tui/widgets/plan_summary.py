@@ -12,7 +12,7 @@ COLUMNS = ("drone", "trip", "targets", "litres", "length m", "time min")
 
 
 def totals_text(report: dict[str, Any]) -> str:
-    """One line of totals from a plan report (gcs.planning.plan_report)."""
+    """One line of totals from a plan report (gcs.mission.planning.plan_report)."""
     return (
         f"{report['targets']} targets, {report['litres']:.2f} L, {len(report['sorties'])} "
         f"sortie(s) by {report['drones']} drone(s), solver {report['solver']} | tour "

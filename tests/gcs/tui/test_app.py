@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from tui_helpers import errors, settle, until
 
-from gcs.mission_io import read_mission
-from gcs.planning import PlanRequest, plan
+from gcs.mission.files import read_mission
+from gcs.mission.planning import PlanRequest, plan
 from gcs.tui.app import SprayGcsApp
 from gcs.tui.map_raster import DRONE_BASE, HOME_GLYPH, TARGET_GLYPH
 from gcs.tui.widgets.actions_panel import ActionsPanel
@@ -57,7 +57,7 @@ async def test_demo_plan_table_totals_map_and_save(tmp_path: Path) -> None:
         planned = app.planned
         assert planned is not None and not field_map.loading
 
-        # the same plan from gcs.planning directly, with a request built here from the demo's
+        # the same plan from mission.planning directly, with a request built here from the demo's
         # files and the defaults of PlanRequest (so a field mapped wrongly by the form shows)
         lat, lon = (float(v) for v in paths["home"].split(","))
         independent = PlanRequest(

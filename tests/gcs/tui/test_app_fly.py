@@ -10,8 +10,8 @@ from gcs.tui.map_raster import SPRAYED_GLYPH, VEHICLE_GLYPH
 from gcs.tui.widgets.actions_panel import ActionsPanel
 from gcs.tui.widgets.field_map import FieldMap
 from planner.vineyard import write_vineyard
-from sim.sitl import Sitl, build_autopilot
-from sim.sitl_modes import Mode
+from sim.sitl.modes import Mode
+from sim.sitl.sitl import Sitl, build_autopilot
 
 
 async def test_fly_watch_and_rtl_from_the_tui(tmp_path) -> None:

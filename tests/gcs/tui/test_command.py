@@ -78,6 +78,6 @@ def test_console_script_in_a_pty_plans_saves_and_quits(tmp_path: Path) -> None:
     for words in ("spray-gcs", "obstacles loaded", "plan ready", "sortie(s)", "wrote"):
         assert words in text, words
     assert "Traceback" not in text and "INFO " not in text  # no log lines over the screen
-    from gcs.mission_io import read_mission
+    from gcs.mission.files import read_mission
 
     assert len(read_mission(out).items) > 30

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from gcs.errors import GcsError
-from gcs.planning import PlanRequest
+from gcs.mission.planning import PlanRequest
 from gcs.tui.params import CHOICES, FIELDS, plan_request
 
 PATHS = {"dem": "a/dem.tif", "targets": "t.csv", "obstacles": "", "home": ""}

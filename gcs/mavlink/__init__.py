@@ -1,0 +1,1 @@
+"""Talking to a vehicle: connection strings, the link, transfers, parameters, flying."""

@@ -1,0 +1,1 @@
+"""The mission model, building it from a Route, .plan/WPL files and exports."""

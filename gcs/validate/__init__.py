@@ -1,0 +1,1 @@
+"""Flying a plan in the SITL, judging the flight, its figures."""

@@ -1,0 +1,1 @@
+"""The simulator as a MAVLink autopilot that behaves as ArduCopter does."""
