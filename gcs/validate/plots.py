@@ -16,7 +16,7 @@ from planner.atomic import atomic_path
 from planner.terrain import Terrain
 
 if TYPE_CHECKING:
-    from gcs.validate.run import FlightLog
+    from gcs.validate.judge import FlightLog
 
 __all__ = ["write_validation_plots"]
 
