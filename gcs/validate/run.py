@@ -154,6 +154,7 @@ def validate_mission(
     plots_dir: str | Path | None = None,
     plot_name: str = "flight.png",
     progress: Callable[[str, float], None] | None = None,
+    on_telemetry: Callable[[Any], None] | None = None,
 ) -> ValidationResult:
     """Fly `mission` in the SITL over loopback MAVLink and judge it (see the module docstring).
 
@@ -163,6 +164,7 @@ def validate_mission(
     "upload" (fraction) and "flight" (simulated seconds). The figure goes to
     `plots_dir`/`plot_name`; that path is checked before the flight. An empty mission or a
     speed-up that is not a positive number raises GcsError before anything starts.
+    `on_telemetry(msg)` sees every MAVLink message received during the flight (a live view).
     """
     from sim.sitl.sitl import Sitl, build_autopilot
 
@@ -235,6 +237,8 @@ def validate_mission(
             msg = link.recv(0.5)
             if msg is not None:
                 recorder.feed(msg)
+                if on_telemetry is not None:
+                    on_telemetry(msg)
             link.heartbeat()
             if recorder.emergency:
                 exit_status = autopilot.failure or "crash"
