@@ -9,6 +9,12 @@ ground station. A loop that falls more than a second behind forgets the backlog 
 flooding the link with stale telemetry. With a signing key it signs what it sends and drops
 every unsigned or wrongly signed message.
 
+`Sitl([ap1, ..., apK], url)` flies K vehicles (system ids 1..K, `build_fleet`) in one world
+and on one clock, behind one link as K ArduCopter SITLs behind a MAVLink router look: each
+vehicle sends its own heartbeat and telemetry with its own system id, and a received message
+goes to the vehicle it addresses (target_system k), or to all (0 or no target; sim.sitl.routing);
+each keeps its own mission, parameter and command state.
+
 `build_autopilot(...)` assembles the vehicle: home, terrain from a DEM (planner.terrain), the
 flight model (sim.vehicle's 6-DoF Vehicle when available, else the kinematic stand-in) and wind.
 """
@@ -21,7 +27,8 @@ import math
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -31,9 +38,10 @@ from planner.terrain import Terrain
 from sim.sitl.autopilot import Autopilot, AutopilotConfig
 from sim.sitl.link import Transport
 from sim.sitl.model import FlightModel, KinematicModel
+from sim.sitl.routing import recipients
 from sim.sitl.signing import SigningTimestampStore, StreamTimestamps, make_codec
 
-__all__ = ["Sitl", "build_autopilot", "warm_up"]
+__all__ = ["Sitl", "build_autopilot", "build_fleet", "warm_up"]
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +116,30 @@ def build_autopilot(
     return Autopilot(flight, home, config=config, ground_m=ground)
 
 
+def build_fleet(
+    homes: Sequence[tuple[float, float]],
+    *,
+    dem_path: str | None = None,
+    wind: object | None = None,
+    model: str = "auto",
+    config: AutopilotConfig | None = None,
+) -> list[Autopilot]:
+    """K vehicles for one SITL: vehicle k (1..K) boots at `homes[k-1]` with system id k
+    (SYSID_THISMAV k), on the same DEM and in the same wind, as K ArduCopter SITL
+    instances started with `--sysid k --home ...` are."""
+    base = config or AutopilotConfig()
+    return [
+        build_autopilot(
+            home_lat_lon=home,
+            dem_path=dem_path,
+            wind=wind,
+            model=model,
+            config=replace(base, system_id=k),
+        )
+        for k, home in enumerate(homes, start=1)
+    ]
+
+
 def warm_up(autopilot: Autopilot) -> None:
     """Advance the flight model by one millisecond on the ground: a compiled model (numba)
     compiles now rather than inside the loop, where the vehicle would fall silent."""
@@ -123,7 +155,7 @@ class Sitl:
 
     def __init__(
         self,
-        autopilot: Autopilot,
+        autopilot: Autopilot | Sequence[Autopilot],
         url: str,
         *,
         speedup: float = 1.0,
@@ -134,7 +166,14 @@ class Sitl:
     ) -> None:
         if not speedup > 0.0:
             raise ValueError(f"speed-up must be > 0, got {speedup}")
-        self.ap = autopilot
+        fleet = [autopilot] if isinstance(autopilot, Autopilot) else list(autopilot)
+        if not fleet:
+            raise ValueError("the SITL needs at least one vehicle")
+        sysids = [ap.config.system_id for ap in fleet]
+        if len(set(sysids)) != len(sysids):
+            raise ValueError(f"two vehicles share a system id: {sysids}")
+        self.ap = fleet[0]
+        self.fleet: tuple[Autopilot, ...] = tuple(fleet)
         self.url = url
         self.speedup = speedup
         self.tick_s = tick_s
@@ -145,13 +184,14 @@ class Sitl:
         )
         self._streams: StreamTimestamps = {}
         self._unsendable: set[str] = set()
-        cfg = autopilot.config
-        self.mav: Any = self._new_mav(sign=True)
+        self._packers: dict[int, Any] = {}
+        for ap in self.fleet:  # each vehicle packs (and signs) with its own system id
+            mav = self._new_mav(sign=True, config=ap.config)
+            self._packers[ap.config.system_id] = mav
+            ap.mav = ap.server.mav = ap.params.mav = mav
+        self.mav: Any = self._packers[self.ap.config.system_id]
         self.link = Transport(url, lambda: self._new_mav(sign=False))
-        self.ap.mav = self.mav
-        self.ap.server.mav = self.mav
-        self.ap.params.mav = self.mav
-        self._sysid, self._compid = cfg.system_id, cfg.component_id
+        self._sysid, self._compid = self.ap.config.system_id, self.ap.config.component_id
         self.stop_event = threading.Event()
         self.rejected = 0
         self.received = 0
@@ -159,11 +199,11 @@ class Sitl:
         self.skipped_s = 0.0  # simulated seconds of backlog forgotten because the loop lagged
         self._thread: threading.Thread | None = None
 
-    def _new_mav(self, *, sign: bool) -> Any:
+    def _new_mav(self, *, sign: bool, config: AutopilotConfig | None = None) -> Any:
         """A MAVLink 2 packer (sign=True: signs what it packs) or a per-peer parser. Parsers
         check a signature before its timestamp counts (sim.sitl.signing) and share one
         table of stream timestamps, so a packet replayed from another address is still old."""
-        cfg = self.ap.config
+        cfg = config or self.ap.config
         mav = make_codec(
             cfg.system_id, cfg.component_id, key=self.signing_key, sign_outgoing=sign,
             timestamp=self.signing_store.load() if self.signing_store is not None else None,
@@ -181,7 +221,8 @@ class Sitl:
         return self
 
     def warm_up(self) -> None:
-        warm_up(self.ap)
+        for ap in self.fleet:
+            warm_up(ap)
 
     def stop(self, timeout_s: float = 5.0) -> None:
         self.stop_event.set()
@@ -196,9 +237,11 @@ class Sitl:
         if self.signing_key is None:
             return
         heard = max(self._streams.values(), default=0)
-        self.mav.signing.timestamp = max(self.mav.signing.timestamp, heard)
+        latest = max([heard, *(m.signing.timestamp for m in self._packers.values())])
+        for mav in self._packers.values():
+            mav.signing.timestamp = latest
         if self.signing_store is not None:
-            self.signing_store.save(self.mav.signing.timestamp)
+            self.signing_store.save(latest)
 
     def __enter__(self) -> Sitl:
         return self.start()
@@ -207,16 +250,18 @@ class Sitl:
         self.stop()
 
     # -- loop ---------------------------------------------------------------------------------
-    def _pack(self, msg: Any) -> bytes:
-        buf = bytes(msg.pack(self.mav))
-        self.mav.seq = (self.mav.seq + 1) % 256
+    def _pack(self, msg: Any, mav: Any) -> bytes:
+        buf = bytes(msg.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
         self.sent += 1
         return buf
 
-    def _send(self, msgs: list[Any], peer: object = None) -> None:
-        """Send to `peer` (None: every ground station); STATUSTEXT always to all."""
+    def _send(self, msgs: list[Any], peer: object = None, ap: Autopilot | None = None) -> None:
+        """Send `ap`'s messages (packed with its system id) to `peer` (None: every ground
+        station); STATUSTEXT and HEARTBEAT always to all."""
         if not msgs:
             return
+        mav = self._packers[(ap or self.ap).config.system_id]
         everyone = self.link.peers()
         for msg in msgs:
             to_all = peer is None or msg.get_type() in _TO_ALL
@@ -224,7 +269,7 @@ class Sitl:
             if not targets:
                 continue
             try:
-                self.link.broadcast(self._pack(msg), targets)
+                self.link.broadcast(self._pack(msg, mav), targets)
             except Exception as exc:  # an unpackable message must never take the vehicle down
                 kind = msg.get_type()
                 if kind not in self._unsendable:  # once per kind, not 50 tracebacks a second
@@ -233,23 +278,29 @@ class Sitl:
                                 kind, exc)  # fmt: skip
 
     def _send_params(self) -> None:
-        for msg, requester in self.ap.params.due(time.monotonic()):
-            self._send([msg], requester)
+        for ap in self.fleet:
+            for msg, requester in ap.params.due(time.monotonic()):
+                self._send([msg], requester, ap)
 
     def _receive(self, timeout_s: float) -> int:
-        """Handle every message waiting (blocking up to `timeout_s` for the first)."""
+        """Handle every message waiting (blocking up to `timeout_s` for the first): each goes
+        to the vehicles it is addressed to (sim.sitl.routing), which answer the peer that
+        sent it."""
         handled = 0
+        sysids = [ap.config.system_id for ap in self.fleet]
         for msg, peer in self.link.receive(timeout_s):
             if msg.get_type() == "BAD_DATA":
                 self.rejected += 1
                 continue
             self.received += 1
             handled += 1
-            self.ap.params.requester = peer
-            try:
-                self._send(self.ap.handle(msg, time.monotonic()), peer)
-            except Exception:  # a malformed message must never take the vehicle down
-                log.exception("error handling %s", msg.get_type())
+            for index in recipients(msg, sysids):
+                ap = self.fleet[index]
+                ap.params.requester = peer
+                try:
+                    self._send(ap.handle(msg, time.monotonic()), peer, ap)
+                except Exception:  # a malformed message must never take the vehicle down
+                    log.exception("error handling %s", msg.get_type())
         self._send_params()
         return handled
 
@@ -279,5 +330,6 @@ class Sitl:
             budget_end = now + 0.005  # answer the link at least every 5 ms of wall time
             while lag_s >= self.tick_s and time.monotonic() < budget_end:
                 dt = min(self.tick_s, self.max_step_s)
-                self._send(self.ap.step(dt, time.monotonic()))
+                for ap in self.fleet:  # one clock for every vehicle of the world
+                    self._send(ap.step(dt, time.monotonic()), None, ap)
                 lag_s -= dt
