@@ -186,3 +186,57 @@ def sample_wind(wind: Wind, t_s: npt.ArrayLike, pos_ned: FloatArray) -> FloatArr
     if out.shape != (len(t), 3) or not np.all(np.isfinite(out)):
         raise SimulationError("the wind model returned non-finite or wrongly shaped values")
     return out
+
+
+#: MIL-F-8785C / MIL-HDBK-1797 low-altitude turbulence intensities: the wind speed at 20 ft
+#: (6.1 m) W20 that sets sigma_w = 0.1 W20; light 15 kt, moderate 30 kt, severe 45 kt.
+GUST_W20_M_S: dict[str, float] = {
+    "light": 15.0 * 0.514444,
+    "moderate": 30.0 * 0.514444,
+    "severe": 45.0 * 0.514444,
+}
+_FT = 0.3048
+
+
+def dryden_low_altitude(
+    intensity: str | float,
+    *,
+    alt_m: float,
+    mean: ConstantWind,
+    airspeed_m_s: float,
+    seed: int,
+) -> DrydenGusts:
+    """Dryden gusts at `alt_m` above the ground with the low-altitude (below 1000 ft) forms of
+    MIL-F-8785C / MIL-HDBK-1797, h in feet:
+
+        sigma_w = 0.1 W20;  sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4
+        L_w = h;            L_u = L_v = h / (0.177 + 0.000823 h)^1.2
+
+    `intensity` is "light", "moderate", "severe" or W20 in m/s. The height is clamped to
+    10..1000 ft (the forms' range). DrydenGusts has one scale length: it takes L_u, so the
+    vertical component (sigma_w, through `vertical_ratio`) is spread over the horizontal
+    scale, a little slower than the standard's L_w = h; the variances are the standard's."""
+    if isinstance(intensity, str):
+        if intensity not in GUST_W20_M_S:
+            raise SimulationError(
+                f"gust intensity {intensity!r}: use light, moderate, severe or W20 in m/s"
+            )
+        w20 = GUST_W20_M_S[intensity]
+    else:
+        w20 = float(intensity)
+    if not (math.isfinite(w20) and 0.0 <= w20 <= MAX_WIND_M_S):
+        raise SimulationError(f"gust W20 must be within 0..{MAX_WIND_M_S:g} m/s, got {w20}")
+    if not math.isfinite(alt_m):
+        raise SimulationError("gust height must be a finite number of metres")
+    h_ft = min(max(alt_m / _FT, 10.0), 1000.0)
+    sigma_w = 0.1 * w20
+    sigma_u = sigma_w / (0.177 + 0.000823 * h_ft) ** 0.4
+    length_u_m = h_ft / (0.177 + 0.000823 * h_ft) ** 1.2 * _FT
+    return DrydenGusts(
+        mean=mean,
+        sigma_m_s=sigma_u,
+        length_m=length_u_m,
+        airspeed_m_s=max(airspeed_m_s, mean.speed_m_s, 0.5),
+        vertical_ratio=sigma_w / sigma_u if sigma_u > 0.0 else 0.0,
+        seed=seed,
+    )
