@@ -41,6 +41,7 @@ from gcs.tui.messages import (
     TaskFinished,
     TaskProgress,
 )
+from gcs.tui.mission_rows import mission_rows
 from gcs.tui.params import plan_request
 from gcs.tui.validation import validation_available
 from gcs.tui.widgets.actions_panel import ActionsPanel
@@ -48,6 +49,7 @@ from gcs.tui.widgets.field_map import FieldMap
 from gcs.tui.widgets.flight_panel import FlightPanel
 from gcs.tui.widgets.help_screen import HelpScreen
 from gcs.tui.widgets.inputs_form import InputsForm
+from gcs.tui.widgets.mission_list import MissionList
 from gcs.tui.widgets.params_form import ParamsForm
 from gcs.tui.widgets.plan_summary import PlanSummary, totals_text
 from gcs.tui.workers import OPERATOR_ERRORS, WorkerApp
@@ -58,6 +60,10 @@ SMALL_WIDTH = 110  # columns below which the side panel folds away and the map c
 SMALL_HEIGHT = 30  # rows below which the event log starts folded (l shows it)
 EVENT_LINES = 500
 CONFIRM_S = 3.0  # a flight key pressed twice within this many seconds acts
+#: keys for the ground only (hidden and inactive while a flight is watched: a new plan, demo or
+#: upload under a flying vehicle would pull the map and the mission list from under it)
+GROUND_ACTIONS = frozenset({"plan", "save", "validate", "upload", "fly", "demo"})
+IN_FLIGHT = frozenset({"flight_action"})  # hidden and inactive when no flight is watched
 
 
 class SprayGcsApp(WorkerApp):
@@ -72,12 +78,14 @@ class SprayGcsApp(WorkerApp):
         Binding("v", "validate", "validate"),
         Binding("u", "upload", "upload"),
         Binding("f", "fly", "fly"),
-        Binding("r", "flight_action('rtl')", "RTL", show=False),
-        Binding("b", "flight_action('pause')", "pause", show=False),
-        Binding("g", "flight_action('continue')", "continue", show=False),
+        Binding("r", "flight_action('rtl')", "RTL"),
+        Binding("b", "flight_action('pause')", "pause"),
+        Binding("g", "flight_action('continue')", "go on"),
+        Binding("n", "flight_action('land')", "land"),
         Binding("d", "demo", "demo"),
         Binding("c", "cancel", "cancel"),
-        Binding("m", "toggle_side", "map only"),
+        Binding("m", "toggle_side", "side"),
+        Binding("i", "toggle_items", "items"),
         Binding("l", "toggle_log", "log"),
         Binding("question_mark", "help", "help"),
         Binding("plus,equals_sign", "zoom(2)", "zoom in", show=False),
@@ -113,6 +121,7 @@ class SprayGcsApp(WorkerApp):
         self.errors: list[str] = []  # every error line shown, oldest first
         self.events: list[str] = []  # every notification, "HH:MM:SS severity: text"
         self.flight: FlightView | None = None  # the last telemetry of the flight watched
+        self.sim_flight: FlightView | None = None  # the same of the validation flight
         self._flown: list[tuple[float, float]] = []
         self._armed_action: tuple[str, float] | None = None  # first press of a flight key
 
@@ -134,6 +143,7 @@ class SprayGcsApp(WorkerApp):
                 yield FlightPanel("", id="flight")
                 yield PlanSummary(id="summary")
                 yield Log(id="events", max_lines=EVENT_LINES)
+            yield MissionList(id="items")
         yield Footer()
 
     def notify(
@@ -162,6 +172,7 @@ class SprayGcsApp(WorkerApp):
         if small != self._small:
             self._small = small
             self.query_one("#side").set_class(small, "-hidden")
+            self.query_one("#items").set_class(small, "-hidden")
             self.query_one("#events").set_class(height < SMALL_HEIGHT, "-hidden")
 
     def on_mount(self) -> None:
@@ -199,12 +210,40 @@ class SprayGcsApp(WorkerApp):
         self.busy.add(task)
         if task in ("plan", "load"):
             self.query_one(FieldMap).loading = True
+        if task == "fly":
+            self.refresh_bindings()
         return True
 
     def _done(self, task: str) -> None:
         self.busy.discard(task)
         if not self.busy & {"plan", "load"}:
             self.query_one(FieldMap).loading = False
+        if task == "fly":
+            self.refresh_bindings()
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        """The footer and the keys follow the phase: flight keys (RTL, pause, continue, land)
+        only while a flight is watched, planning and upload keys only on the ground."""
+        flying = "fly" in self.busy
+        if action in IN_FLIGHT:
+            return flying
+        if action in GROUND_ACTIONS:
+            return not flying
+        return True
+
+    def _confirmed(self, action: str) -> bool:
+        """True at the second press of the same key within CONFIRM_S; the first one asks."""
+        now = time.monotonic()
+        first = self._armed_action
+        if first is not None and first[0] == action and now - first[1] <= CONFIRM_S:
+            self._armed_action = None
+            return True
+        self._armed_action = (action, now)
+        self.notify(f"press again within {CONFIRM_S:g} s to {ACTIONS[action]}", timeout=CONFIRM_S)
+        return False
+
+    def _show_items(self, title: str, mission: Mission) -> None:
+        self.query_one(MissionList).show(title, mission_rows(mission))
 
     def _request(self) -> PlanRequest:
         return plan_request(
@@ -229,6 +268,10 @@ class SprayGcsApp(WorkerApp):
         """Hide or show the left panel (the map takes the whole width on small terminals)."""
         self.set_focus(None)
         self.query_one("#side").toggle_class("-hidden")
+
+    def action_toggle_items(self) -> None:
+        """Hide or show the mission item list (folded below SMALL_WIDTH columns)."""
+        self.query_one("#items").toggle_class("-hidden")
 
     def action_toggle_log(self) -> None:
         self.query_one("#events").toggle_class("-hidden")
@@ -289,6 +332,8 @@ class SprayGcsApp(WorkerApp):
             return
         if self._start("validate"):
             self._cancel.clear()
+            self._flown = []
+            self._show_items(f"drone {drone} (simulator)", planned.result.missions[drone - 1])
             self.query_one(ActionsPanel).result("validation", f"drone {drone}: flying ...")
             self._validate_worker(planned, drone)
 
@@ -319,13 +364,17 @@ class SprayGcsApp(WorkerApp):
         panel = self.query_one(ActionsPanel)
         if self._start("upload"):
             self._cancel.clear()
+            self._show_items(f"drone {drone} (upload)", mission)
             panel.result("upload", f"drone {drone}: connecting to {url} ...")
             self._upload_worker(url, mission, key, set_params=panel.flag("set-params"))
 
     def action_fly(self) -> None:
-        """Fly the uploaded mission of the chosen drone and watch it (gcs fly's checks first)."""
+        """Fly the uploaded mission of the chosen drone and watch it: pressed twice, as the
+        other flight keys; gcs fly's pre-flight checks, then arm and start in one go (QGC's
+        'slide to start': arming alone would leave a vehicle idling on the ground, which
+        ArduCopter disarms again after DISARM_DELAY)."""
         job = self._vehicle_job()
-        if job is None:
+        if job is None or not self._confirmed("fly"):
             return
         planned, drone, mission, url, key = job
         panel = self.query_one(ActionsPanel)
@@ -334,30 +383,28 @@ class SprayGcsApp(WorkerApp):
             self._flown = []
             self.flight = None
             self.flight_control = FlightControl()
+            self._show_items(f"drone {drone} (flight)", mission)
             panel.result("flight", f"drone {drone}: pre-flight checks on {url} ...")
             origin = planned.result.inputs.terrain.origin
             self._fly_worker(url, mission, origin, key)
 
     def action_flight_action(self, action: str) -> None:
-        """RTL / pause / continue during a flight: the first press asks, a second within
-        CONFIRM_S does it."""
+        """RTL / pause / continue / land during a flight: the first press asks, a second
+        within CONFIRM_S does it (the keys are inactive when no flight is watched)."""
         if "fly" not in self.busy:
-            self.notify("no flight is being watched (f flies the uploaded mission)")
             return
-        now = time.monotonic()
-        first = self._armed_action
-        if first is not None and first[0] == action and now - first[1] <= CONFIRM_S:
-            self._armed_action = None
+        if self._confirmed(action):
             self.flight_control.ask(action)
             self.notify(f"sent: {ACTIONS[action]}")
-            return
-        self._armed_action = (action, now)
-        self.notify(f"press again within {CONFIRM_S:g} s to {ACTIONS[action]}", timeout=CONFIRM_S)
 
     def on_flight_update(self, message: FlightUpdate) -> None:
         view: FlightView = message.view
-        self.flight = view
-        self.query_one(FlightPanel).show(view.status)
+        if view.simulated:
+            self.sim_flight = view
+        else:
+            self.flight = view
+        self.query_one(FlightPanel).show(view.status, simulated=view.simulated)
+        self.query_one(MissionList).follow(view.status.item, view.reached_items)
         planned = self.planned
         if planned is None:
             return
@@ -421,6 +468,7 @@ class SprayGcsApp(WorkerApp):
         panel.result("validation", "not run on this plan")
         panel.result("upload", "not run on this plan")
         self.query_one(FieldMap).map_layers = jobs.plan_layers(planned)
+        self._show_items("drone 1 (planned)", planned.result.missions[0])
         self.sub_title = totals_text(planned.report).split(" | ")[0]
         self.notify("plan ready: s saves it, v validates it, u uploads it", timeout=4)
 
@@ -455,6 +503,8 @@ class SprayGcsApp(WorkerApp):
 
     def on_data_table_row_highlighted(self, message: DataTable.RowHighlighted) -> None:
         """Picking a sortie in the table picks its drone for Validate and Upload."""
+        if message.data_table.id != "sorties":
+            return
         row = message.data_table.get_row(message.row_key) if message.row_key else None
         if row:
             self.query_one(ActionsPanel).set_field("drone", str(row[0]))

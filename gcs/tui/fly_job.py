@@ -3,17 +3,28 @@ operator's actions down to the vehicle, on a worker thread (gcs.mavlink.flight d
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from gcs.errors import GcsError
-from gcs.mavlink.flight import FlightOutcome, FlightStatus, fly, preflight
+from gcs.mavlink.flight import FlightMonitor, FlightOutcome, FlightStatus, fly, preflight, set_mode
 from gcs.mavlink.link import Link
 from gcs.mission.items import Mission
 from planner.geo import GeoOrigin, geodetic_to_enu
 
-ACTIONS = {"rtl": "return to launch", "pause": "pause (BRAKE)", "continue": "continue (AUTO)"}
+log = logging.getLogger(__name__)
+
+ACTIONS = {
+    "fly": "arm and start the mission",
+    "rtl": "return to launch",
+    "pause": "pause (BRAKE)",
+    "continue": "continue (AUTO)",
+    "land": "land here (LAND)",
+}
+#: ArduCopter's LAND custom mode (ArduCopter/mode.h Mode::Number::LAND; sim.sitl.modes.Mode)
+LAND_MODE = 9
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -24,6 +35,24 @@ class FlightView:
     status: FlightStatus
     vehicle_xy: tuple[float, float] | None
     sprayed_ids: tuple[str, ...]
+    reached_items: tuple[int, ...] = ()  # mission item numbers 1..N reached, in order
+    simulated: bool = False  # the validation flight in the simulator, not the vehicle
+
+
+def view_of(monitor: FlightMonitor, status: FlightStatus, origin: GeoOrigin, *,
+            simulated: bool = False) -> FlightView:  # fmt: skip
+    """The app's view of a monitor's state: the vehicle in the map's ENU frame at `origin`,
+    the plants sprayed and the items reached (wire seqs turned into item numbers)."""
+    xy = None
+    if monitor.lat_deg is not None and monitor.lon_deg is not None:
+        enu = geodetic_to_enu(origin, monitor.lat_deg, monitor.lon_deg)
+        xy = (float(enu[0]), float(enu[1]))
+    return FlightView(
+        status=status, vehicle_xy=xy,
+        sprayed_ids=tuple(r.target_id for r in monitor.sprayed),
+        reached_items=tuple(seq - monitor.offset + 1 for seq in monitor.reached),
+        simulated=simulated,
+    )  # fmt: skip
 
 
 class FlightControl:
@@ -34,7 +63,7 @@ class FlightControl:
         self._pending: list[str] = []
 
     def ask(self, action: str) -> None:
-        if action not in ACTIONS:
+        if action not in ACTIONS or action == "fly":
             raise GcsError(f"unknown flight action {action!r}")
         with self._lock:
             self._pending.append(action)
@@ -64,15 +93,27 @@ def fly_mission(
         def on_status(status: FlightStatus) -> None:
             if cancel.is_set():
                 raise GcsError("stopped watching the flight; the vehicle flies on as told")
-            xy = None
-            if monitor.lat_deg is not None and monitor.lon_deg is not None:
-                enu = geodetic_to_enu(origin, monitor.lat_deg, monitor.lon_deg)
-                xy = (float(enu[0]), float(enu[1]))
-            sprayed = tuple(r.target_id for r in monitor.sprayed)
-            on_view(FlightView(status=status, vehicle_xy=xy, sprayed_ids=sprayed))
+            on_view(view_of(monitor, status, origin))
 
-        return fly(link, monitor, on_status=on_status, hook=lambda _s: control.take(),
+        def hook(_status: FlightStatus) -> str | None:
+            action = control.take()
+            if action != "land":
+                return action
+            # gcs.mavlink.flight.act knows RTL, pause and continue; LAND is one mode change
+            _said("landing (LAND)" if set_mode(link, LAND_MODE) else "LAND refused")
+            return None
+
+        return fly(link, monitor, on_status=on_status, hook=hook, on_action=_said,
                    status_every_s=0.5)  # fmt: skip
+
+
+def _said(done: str) -> None:
+    """What the vehicle did with an operator action: a refusal reaches the screen (warnings
+    go to the TUI's notifications, gcs.tui.log_bridge), the rest the log."""
+    if "refused" in done:
+        log.warning("the vehicle refused: %s", done)
+    else:
+        log.info("operator action: %s", done)
 
 
 def outcome_text(outcome: FlightOutcome) -> str:

@@ -96,6 +96,7 @@ class WorkerApp(App[int]):
                 model=self.sim_model,
                 speedup=self.sim_speedup,
                 cancel=self._cancel,
+                on_view=lambda v: _post(self, FlightUpdate(v)),
             )
             self.post_message(TaskFinished("validate", text, data))
         except Exception as exc:

@@ -3,15 +3,18 @@ distance home, link) with the flight keys; hidden until a flight starts."""
 
 from __future__ import annotations
 
+from rich.markup import escape
 from textual.widgets import Static
 
 from gcs.mavlink.flight import FlightStatus
 
-KEYS_HINT = "r RTL   b pause   g continue   (each twice to confirm)   c stop watching"
+KEYS_HINT = "r RTL  b pause  g continue  n land  (each twice to confirm)  c stop watching"
+SIM_HINT = "the validation flight in the simulator (c cancels it)"
 
 
-def hud_text(status: FlightStatus) -> str:
-    """Three short lines, as Mission Planner's HUD groups them."""
+def hud_text(status: FlightStatus, *, simulated: bool = False) -> str:
+    """Three short lines, as Mission Planner's HUD groups them; the last one says which keys
+    act (the vehicle's flight) or that this is the simulator's validation flight."""
 
     def num(value: float | None, fmt: str, unit: str = "") -> str:
         return "?" if value is None else f"{value:{fmt}}{unit}"
@@ -25,13 +28,14 @@ def hud_text(status: FlightStatus) -> str:
         f"height {num(status.height_m, '.1f', ' m')}   "
         f"home {num(status.distance_home_m, '.0f', ' m')}   "
         f"link {num(status.link_quality_pct, '.0f', ' %')}   t {status.flight_time_s:.0f} s\n"
-        f"[dim]{KEYS_HINT}[/dim]" + (f"\n{status.last_text}" if status.last_text else "")
+        f"[dim]{SIM_HINT if simulated else KEYS_HINT}[/dim]"
+        + (f"\n{escape(status.last_text)}" if status.last_text else "")
     )
 
 
 class FlightPanel(Static):
     """The app calls show(status) at each telemetry snapshot."""
 
-    def show(self, status: FlightStatus) -> None:
+    def show(self, status: FlightStatus, *, simulated: bool = False) -> None:
         self.display = True
-        self.update(hud_text(status))
+        self.update(hud_text(status, simulated=simulated))

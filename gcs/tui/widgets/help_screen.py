@@ -15,9 +15,15 @@ KEYS: tuple[tuple[str, str], ...] = (
     ("s", "save the mission(s) to the mission file (one .plan per drone)"),
     ("v", "validate: fly the mission in the simulator over MAVLink"),
     ("u", "upload the mission to the vehicle at 'vehicle connection' and verify it"),
-    ("c", "cancel what is running (planning waits, uploads, validation)"),
+    ("f f", "fly: pre-flight checks, then arm and start the uploaded mission (see below)"),
+    ("r r", "in flight: return to launch (RTL)"),
+    ("b b", "in flight: pause (BRAKE; LOITER when BRAKE is refused)"),
+    ("g g", "in flight: go on with the mission (AUTO resumes at the current item)"),
+    ("n n", "in flight: land where the vehicle is (LAND)"),
+    ("c", "cancel what is running (uploads, validation); in flight: stop watching"),
     ("d", "load the demo vineyard"),
     ("m", "hide or show the left panel (the map takes the whole width)"),
+    ("i", "hide or show the mission item list (current item ▶, reached ✓)"),
     ("l", "hide or show the event log"),
     ("+ / - / 0", "zoom the map in, out, whole field"),
     ("esc", "leave the field being edited"),
@@ -30,6 +36,15 @@ WORKFLOW = (
     "table (time, litres, Wh per trip); v to fly it in the simulator; s to save; connect the "
     "vehicle and u to upload (tick 'set the parameters' for refill landings). Every error and "
     "event stays in the log below the map."
+)
+
+FLYING = (
+    "Flight keys act on the second press within 3 s (the first one asks). They work only "
+    "while a flight is watched; planning, demo and upload keys only on the ground. f arms and "
+    "starts in one confirmed gesture, as QGroundControl's 'slide to start': a vehicle armed "
+    "and left on the ground is disarmed again by ArduCopter after DISARM_DELAY, so a separate "
+    "arm key would only add a step. The validation flight (v) is drawn live on the map and in "
+    "the panel the same way, from the simulator's telemetry."
 )
 
 
@@ -56,11 +71,12 @@ class HelpScreen(ModalScreen[None]):
     """
 
     def compose(self) -> ComposeResult:
-        lines = [f"[b]{key:>10}[/b]  {what}" for key, what in KEYS]
+        lines = [f"[b]{key:>9}[/b]  {what}" for key, what in KEYS]
         with VerticalScroll():
             yield Static("[b]spray-gcs keys[/b]", id="help-title")
             yield Static("\n".join(lines), id="help-keys")
             yield Static(WORKFLOW, id="help-workflow")
+            yield Static(FLYING, id="help-flying")
 
     def action_close(self) -> None:
         self.dismiss()

@@ -40,7 +40,10 @@ async def test_fly_watch_and_rtl_from_the_tui(tmp_path) -> None:
 
             await pilot.press("r")  # nothing flying yet: a note, no action
             assert "fly" not in app.busy
-            await pilot.press("f")
+            await pilot.press("f")  # once: only asks
+            await pilot.pause(0.2)
+            assert "fly" not in app.busy
+            await pilot.press("f")  # twice: checks, arms and starts
             await until(pilot, lambda: app.flight is not None and app.flight.status.armed, 30)
             field_map = app.query_one(FieldMap)
             hud = str(app.query_one("#flight").render())
