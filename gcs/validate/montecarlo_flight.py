@@ -52,7 +52,8 @@ class FastProblem:
 
     mission: Mission
     terrain: Terrain
-    solid: Any = None
+    solid: Any = None  # planner VoxelGrid of the obstacles
+    obstacles: Any = None  # planner Obstacles (the SITL sample voxelises them itself)
     limits: ValidationLimits = field(default_factory=ValidationLimits)
     max_time_factor: float = 3.0
 
