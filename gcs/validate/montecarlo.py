@@ -157,7 +157,7 @@ def run_seeds(
     for seed in seeds:
         try:
             out.append(run_one(problem, scenario, int(seed)).to_json())
-        except Exception as exc:  # noqa: BLE001 - one bad run must not lose its batch
+        except Exception as exc:  # one bad run must not lose its batch
             log.exception("run %d failed", seed)
             out.append(_failed(int(seed), scenario, f"{type(exc).__name__}: {exc}").to_json())
     return out
@@ -252,7 +252,7 @@ def summarise(
         "distributions": distributions,
         "worst_runs": worst_runs,
         "exit_status": {s: sum(r.exit_status == s for r in ordered)
-                        for s in sorted({r.exit_status for r in ordered})},  # fmt: skip
+                        for s in sorted({r.exit_status for r in ordered})},
     }
 
 
