@@ -57,15 +57,16 @@ def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
 
     if scheduler is not None:
         try:
-            return Client(scheduler, timeout="10s"), None
+            return Client(scheduler, timeout="10s"), None  # type: ignore[no-untyped-call]
         except (OSError, TimeoutError, ValueError) as exc:
             raise MonteCarloError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise MonteCarloError(f"--workers must be >= 1, got {n}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+    cluster = LocalCluster(  # type: ignore[no-untyped-call]
+        n_workers=n, threads_per_worker=1, processes=True,
                            dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
-    return Client(cluster), cluster
+    return Client(cluster), cluster  # type: ignore[no-untyped-call]
 
 
 def _batch(problem: FastProblem, scenario: Scenario, seeds: list[int]) -> list[dict[str, Any]]:
@@ -121,7 +122,9 @@ def run_dask(
                 client.cancel(list(pending))
                 break
             try:
-                finished, pending = wait(pending, timeout=0.5, return_when="FIRST_COMPLETED")
+                finished, pending = wait(  # type: ignore[no-untyped-call]
+                    pending, timeout=0.5, return_when="FIRST_COMPLETED"
+                )
             except (DaskTimeout, TimeoutError):
                 continue
             for future in finished:
