@@ -6,10 +6,12 @@ the field's corners) and returns a `Geofence`:
 
 - the inclusion polygon is the convex hull of all of them grown by `margin_m` (a convex set
   holds every straight leg between its points, so the whole planned track is inside);
-- each building footprint (obstacles of kind "building") grown by the clearance becomes an
-  exclusion polygon, unless the planned track passes over it (ArduPilot's polygon fences are
-  2-D: an exclusion forbids the column above the roof too); then the bare footprint is tried,
-  and a building the track still crosses is left out and named in `Geofence.unfenced`;
+- each building footprint (obstacles of kind "building") becomes an exclusion polygon grown by
+  the clearance, or by less, so that it stays `EXCLUSION_TOLERANCE_M` from the planned track
+  and from the places kept inside (home, the pads, the depots: a landing drifts too). A
+  building the track passes over or closer than the tolerance (ArduPilot's polygon fences are
+  2-D: an exclusion forbids the column above the roof too) is left out and named in
+  `Geofence.unfenced`;
 - the ceiling is the highest planned point above home plus `alt_margin_m` (at least 10 m, the
   bottom of ArduCopter's FENCE_ALT_MAX range).
 
@@ -36,16 +38,21 @@ from planner.obstacles import Obstacles
 __all__ = [
     "DEFAULT_ALT_MARGIN_M",
     "DEFAULT_MARGIN_M",
+    "EXCLUSION_TOLERANCE_M",
     "FenceError",
     "Geofence",
     "check_geofence",
     "grow_convex",
     "inside_polygon",
     "plan_geofence",
+    "polygon_distance",
     "segments_cross_polygon",
 ]
 
 DEFAULT_MARGIN_M = 6.0
+# an exclusion keeps this far from the track and the launch and refill places: the validation
+# passes a flight that comes 0.5 m from an obstacle, and a landing overshoots by up to ~1 m
+EXCLUSION_TOLERANCE_M = 1.0
 DEFAULT_ALT_MARGIN_M = 10.0
 MIN_ALT_MAX_M = 10.0  # FENCE_ALT_MAX range 10..1000 m (AC_Fence.cpp)
 _ARC_STEP_RAD = math.radians(30.0)
@@ -180,6 +187,31 @@ def segments_cross_polygon(
     return np.asarray(hit | proper.any(axis=1))
 
 
+def polygon_distance(
+    ring: npt.ArrayLike, points: npt.ArrayLike, a: npt.ArrayLike, b: npt.ArrayLike
+) -> float:
+    """Least distance (m) from the ring's boundary to the points (n, 2) and to the segments
+    a[i] -> b[i] ((s, 2) each); the caller checks first that none of them enters the ring."""
+    poly = np.asarray(ring, dtype=np.float64)
+    c, d = poly, np.roll(poly, -1, axis=0)
+    best = float(_point_segment_m(np.asarray(points, float).reshape(-1, 2), c, d).min())
+    p = np.asarray(a, dtype=np.float64).reshape(-1, 2)
+    q = np.asarray(b, dtype=np.float64).reshape(-1, 2)
+    if len(p):
+        best = min(best, float(_point_segment_m(poly, p, q).min()))
+    return best
+
+
+def _point_segment_m(points: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """(n, s) distances from each point to each segment a[j] -> b[j]."""
+    ab = b - a
+    rel = points[:, None, :] - a[None, :, :]
+    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    t = np.clip(np.einsum("nsj,sj->ns", rel, ab) / length2, 0.0, 1.0)
+    nearest = a[None, :, :] + t[..., None] * ab[None, :, :]
+    return np.asarray(np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1)))
+
+
 def _path_xy(path_enu: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
     path = np.asarray(path_enu, dtype=np.float64)
     if path.ndim != 2 or path.shape[1] != 3 or len(path) == 0 or not np.isfinite(path).all():
@@ -205,22 +237,20 @@ def plan_geofence(
     exclusions: list[FloatArray] = []
     unfenced: list[str] = []
     a, b = xy[:-1], xy[1:]
+    places = np.vstack([xy, extra.reshape(-1, 2)])
     for item in obstacles.items if obstacles is not None else ():
         if item.kind != "building" or item.polygon_enu is None:
             continue
         footprint = np.asarray(item.polygon_enu, dtype=np.float64)
-        chosen = None
-        for ring in (grow_convex(footprint, clearance_m) if clearance_m > 0 else footprint,
-                     footprint):  # fmt: skip
-            if not inside_polygon(ring, xy).any() and not (
-                len(a) and segments_cross_polygon(ring, a, b).any()
-            ):
-                chosen = ring
-                break
-        if chosen is None:
+        crossed = inside_polygon(footprint, places).any() or (
+            len(a) > 0 and bool(segments_cross_polygon(footprint, a, b).any())
+        )
+        room_m = -1.0 if crossed else polygon_distance(footprint, places, a, b)
+        grow_m = min(clearance_m, room_m - EXCLUSION_TOLERANCE_M)
+        if grow_m < 0.0:
             unfenced.append(item.name or "building")
         else:
-            exclusions.append(chosen)
+            exclusions.append(grow_convex(footprint, grow_m) if grow_m > 0.0 else footprint)
     top = float(path[:, 2].max())
     fence = Geofence(
         inclusion_enu=inclusion,

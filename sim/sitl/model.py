@@ -166,8 +166,10 @@ class KinematicModel:
             if nu > 1e-6 and nw > 1e-6:
                 cos = float(np.clip(np.dot(u, w) / (nu * nw), -1.0, 1.0))
                 turn = math.degrees(math.acos(cos))
-                self._pass_m_s = corner_speed_m_s(
-                    turn, max(radius_m, 0.05), self.accel_m_s2, self._speed_m_s
+                # no faster than it can stop on the next leg (which may end in a hold)
+                self._pass_m_s = min(
+                    corner_speed_m_s(turn, max(radius_m, 0.05), self.accel_m_s2, self._speed_m_s),
+                    math.sqrt(self.accel_m_s2 * nw),
                 )
                 # the turn starts where an arc at the corner speed and the acceleration limit
                 # is tangent to both legs, so it cuts inside the corner as ArduCopter's blend
@@ -213,6 +215,24 @@ class KinematicModel:
         for _ in range(steps):
             self._step(dt)
 
+    def _along_track(self, delta: FloatArray) -> FloatArray:
+        """Velocity (ENU) along the straight 3-D line to the target, as ArduCopter's waypoint
+        controller flies a leg: its horizontal part within the speed, its vertical part within
+        the climb or descent rate, braking in time to stop (or, for a target flown through, to
+        enter the turn at the corner speed where the turn starts)."""
+        d3 = float(np.linalg.norm(delta))
+        if d3 < 1e-6:
+            return np.zeros(3)
+        d_h, d_z = float(np.hypot(*delta[:2])), float(delta[2])
+        brake_m = max(0.0, d3 - self._turn_start_m) if self._through else d3
+        v = math.sqrt(self._pass_m_s**2 + 2.0 * self.accel_m_s2 * brake_m)
+        if d_h > 1e-6:
+            v = min(v, self._speed_m_s * d3 / d_h)
+        if abs(d_z) > 1e-6:
+            z_max = self.climb_m_s if d_z > 0.0 else self.descent_m_s
+            v = min(v, z_max * d3 / abs(d_z))
+        return np.asarray(delta / d3 * v, dtype=np.float64)
+
     def _step(self, dt: float) -> None:
         self.t_s += dt
         if not self.armed:
@@ -223,20 +243,17 @@ class KinematicModel:
         else:
             target = self._target
         delta = target - self.pos_enu
-        horiz = delta[:2]
-        dist = float(np.hypot(*horiz))
-        # stop (or slow to the corner speed) in time: v = sqrt(v_c^2 + 2 a d), capped
-        v_h = min(self._speed_m_s, math.sqrt(self._pass_m_s**2 + 2.0 * self.accel_m_s2 * dist))
-        if self._through and abs(delta[2]) > 0.05 and dist > 1e-6:
-            # along a straight 3-D leg the climb limit caps the horizontal speed too
-            # (SCurve's kinematic_limit), so a target flown through is met in height as well
-            z_max = self.climb_m_s if delta[2] > 0.0 else self.descent_m_s
-            v_h = min(v_h, z_max * dist / abs(delta[2]))
         want = np.zeros(3)
-        if dist > 1e-6:
-            want[:2] = horiz / dist * v_h
-        v_z = math.sqrt(2.0 * self.accel_m_s2 * abs(delta[2]))
-        want[2] = np.clip(math.copysign(v_z, delta[2]), -self.descent_m_s, self.climb_m_s)
+        if self._landing:
+            # straight down at the descent rate, braking into the ground
+            dist = float(np.hypot(*delta[:2]))
+            if dist > 1e-6:
+                v_h = min(self._speed_m_s, math.sqrt(2.0 * self.accel_m_s2 * dist))
+                want[:2] = delta[:2] / dist * v_h
+            v_z = math.sqrt(2.0 * self.accel_m_s2 * abs(delta[2]))
+            want[2] = np.clip(math.copysign(v_z, delta[2]), -self.descent_m_s, self.climb_m_s)
+        else:
+            want = self._along_track(delta)
         change = want - self.vel_enu
         limit = self.accel_m_s2 * dt
         norm = float(np.linalg.norm(change))

@@ -10,12 +10,14 @@ import pytest
 
 from planner.fence import (
     DEFAULT_MARGIN_M,
+    EXCLUSION_TOLERANCE_M,
     FenceError,
     Geofence,
     check_geofence,
     grow_convex,
     inside_polygon,
     plan_geofence,
+    polygon_distance,
     segments_cross_polygon,
 )
 from planner.obstacles import Obstacle, Obstacles
@@ -122,3 +124,25 @@ def test_bad_fences_are_refused() -> None:
 def test_low_flights_get_the_10_m_minimum_ceiling() -> None:
     fence = plan_geofence(np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.5]]), alt_margin_m=1.0)
     assert fence.alt_max_m == 10.0
+
+
+def test_an_exclusion_keeps_its_tolerance_from_the_track_and_the_landing_pads() -> None:
+    """A building beside home is fenced only as far as a landing's drift allows: the exclusion
+    shrinks towards the bare footprint and stays EXCLUSION_TOLERANCE_M from home and the
+    track; a building closer than that is left out, not fenced against the landing."""
+    track = _track()
+    home = np.array([[20.0, -6.0]])
+    near = _building(20.0, -10.0, name="shed")  # its north side 1 m from home
+    too_near = _building(60.0, -6.5, name="silo")  # its north side 0.5 m from the depot
+    depot = np.array([[60.0, -3.0]])
+    fence = plan_geofence(track, keep_inside_xy=np.vstack([home, depot]),
+                          obstacles=Obstacles(items=(near, too_near)), clearance_m=1.0)  # fmt: skip
+    places = np.vstack([track[:, :2], home, depot])
+    for ring in fence.exclusions_enu:
+        assert not inside_polygon(ring, places).any()
+        assert polygon_distance(ring, places, track[:-1, :2], track[1:, :2]) >= (
+            EXCLUSION_TOLERANCE_M - 1e-6
+        )
+    assert fence.unfenced == ("silo",)
+    (shed,) = fence.exclusions_enu  # the bare footprint: no room to grow it by the clearance
+    assert np.allclose(np.sort(shed, axis=0), np.sort(near.polygon_enu, axis=0))
