@@ -29,6 +29,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -174,8 +175,14 @@ class Link:
         signing_key: bytes | None = None,
         source_system: int = GCS_SYSTEM_ID,
         source_component: int = GCS_COMPONENT_ID,
+        system_id: int | None = None,
     ) -> None:
+        if system_id is not None and not 1 <= system_id <= 255:
+            raise LinkError(f"a vehicle's system id is 1..255, got {system_id}")
         self.url = url
+        self.system_id = system_id  # talk to this vehicle only (None: the first one heard)
+        self._shared: _Shared | None = None  # set once views share the connection
+        self._owner = True
         endpoint = parse_connection(url)  # LinkError naming the string when it is malformed
         try:
             self.conn: Any = _open(endpoint, source_system, source_component)
@@ -187,7 +194,7 @@ class Link:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.signing = signing_key is not None
         self.vehicle: VehicleInfo | None = None
-        self._last_heartbeat_s = 0.0
+        self.last_heartbeat_s = 0.0
         self.signed_seen = False  # a received message carried a MAVLink 2 signature
         self.bad_signature_seen = False  # a message was dropped for a signature we cannot check
 
@@ -197,7 +204,37 @@ class Link:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def for_system(self, system_id: int) -> Link:
+        """A Link to vehicle `system_id` over this same connection (one socket, several
+        vehicles, as behind a MAVLink router): it receives that vehicle's messages only,
+        addresses its requests to it, and is closed with this Link."""
+        if not 1 <= system_id <= 255:
+            raise LinkError(f"a vehicle's system id is 1..255, got {system_id}")
+        if self._shared is None:
+            self._shared = _Shared()
+        view = object.__new__(Link)
+        view.url = f"{self.url} (system {system_id})"
+        view.conn = self.conn
+        view.signing = self.signing
+        view.vehicle = None
+        view.system_id = system_id
+        view._shared = self._shared
+        view._owner = False
+        view.last_heartbeat_s = 0.0
+        view.signed_seen = False
+        view.bad_signature_seen = False
+        self._shared.subscribe(system_id)
+        return view
+
+    def drain(self) -> int:
+        """Forget the messages queued for this Link (a shared one); returns how many."""
+        if self._shared is None:
+            return 0
+        return self._shared.drain(self.system_id)
+
     def close(self) -> None:
+        if not self._owner:
+            return
         try:
             self.conn.close()
         except OSError:
@@ -210,12 +247,31 @@ class Link:
 
     def send(self, msg: Any) -> None:
         try:
-            self.conn.mav.send(msg)
+            if self._shared is None:
+                self.conn.mav.send(msg)
+            else:
+                with self._shared.send_lock:  # one packer (sequence numbers) for every view
+                    self.conn.mav.send(msg)
         except OSError as exc:
             raise LinkError(f"cannot send on {self.url}: {exc}") from exc
 
     def recv(self, timeout_s: float) -> Any | None:
-        """The next valid message, or None after `timeout_s` (BAD_DATA is dropped)."""
+        """The next valid message from our vehicle (`system_id`; any system while it is None),
+        or None after `timeout_s` (BAD_DATA and other systems' messages are dropped)."""
+        if self._shared is not None:
+            return self._shared.recv(self, timeout_s)
+        end = time.monotonic() + max(timeout_s, 0.0)
+        while True:
+            msg = self._recv_raw(max(end - time.monotonic(), 0.0))
+            if msg is None:
+                return None
+            if self.system_id is None or msg.get_srcSystem() == self.system_id:
+                return msg
+            if time.monotonic() >= end:
+                return None
+
+    def _recv_raw(self, timeout_s: float) -> Any | None:
+        """The next valid message of any system on the connection, or None after `timeout_s`."""
         end = time.monotonic() + max(timeout_s, 0.0)
         while True:
             try:
@@ -242,9 +298,10 @@ class Link:
     def heartbeat(self, now_s: float | None = None) -> None:
         """Send our GCS heartbeat (at most once a second)."""
         now = time.monotonic() if now_s is None else now_s
-        if now - self._last_heartbeat_s < 1.0:
+        holder: Any = self if self._shared is None else self._shared
+        if now - holder.last_heartbeat_s < 1.0:
             return
-        self._last_heartbeat_s = now
+        holder.last_heartbeat_s = now
         self.send(self.mav.heartbeat_encode(_MAV_TYPE_GCS, _MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
     def wait_vehicle(
@@ -269,6 +326,8 @@ class Link:
                 continue
             if msg.type == _MAV_TYPE_GCS or msg.autopilot == _MAV_AUTOPILOT_INVALID:
                 continue
+            if self.system_id is not None and msg.get_srcSystem() != self.system_id:
+                continue
             if int(msg.system_status) == _MAV_STATE_BOOT:
                 if not booting:
                     log.info("vehicle %d is booting; waiting", msg.get_srcSystem())
@@ -282,6 +341,8 @@ class Link:
                 vehicle_type=int(msg.type),
                 mavlink2=header is None or bytes(getattr(msg, "_msgbuf", b"\xfd")[:1]) == b"\xfd",
             )
+            if self._shared is None:
+                self.system_id = self.vehicle.system_id  # from now on, that vehicle only
             if identify:
                 self.vehicle = self._identify(self.vehicle)
             log.info("vehicle %s on %s", self.vehicle, self.url)
@@ -293,6 +354,11 @@ class Link:
             )
         if self.bad_signature_seen:
             raise LinkError(f"{_WRONG_KEY_HINT} (on {self.url}, nothing valid in {timeout_s:g} s)")
+        if self.system_id is not None:
+            raise LinkError(
+                f"no heartbeat from vehicle {self.system_id} on {self.url} within "
+                f"{timeout_s:g} s: check its SYSID_THISMAV, the connection and that it is powered"
+            )
         raise LinkError(
             f"no vehicle heartbeat on {self.url} within {timeout_s:g} s: "
             "check the connection string, the cable/radio and that the vehicle is powered"
@@ -387,6 +453,70 @@ class Link:
             deadline_per_item_s=timing.deadline_per_item_s,
             deadline_max_s=timing.deadline_max_s,
         )
+
+
+_QUEUE_MAX = 4096  # messages kept for a vehicle nobody reads at the moment (oldest dropped)
+
+
+class _Shared:
+    """One connection under several Links (one per vehicle, `Link.for_system`): one of them
+    reads the socket at a time and queues every message for the Link of its source system
+    (and for a Link of no system, which sees everything); the others wait for their queue."""
+
+    def __init__(self) -> None:
+        self.cond = threading.Condition()
+        self.send_lock = threading.Lock()
+        self.reading = False
+        self.queues: dict[int | None, deque[Any]] = {}
+        self.last_heartbeat_s = 0.0
+
+    def subscribe(self, system_id: int | None) -> None:
+        with self.cond:
+            self.queues.setdefault(system_id, deque(maxlen=_QUEUE_MAX))
+
+    def drain(self, system_id: int | None) -> int:
+        with self.cond:
+            queue = self.queues.get(system_id)
+            if queue is None:
+                return 0
+            n = len(queue)
+            queue.clear()
+            return n
+
+    def _dispatch(self, msg: Any) -> None:
+        src = msg.get_srcSystem()
+        for key, queue in self.queues.items():
+            if key is None or key == src:
+                queue.append(msg)
+
+    def recv(self, link: Link, timeout_s: float) -> Any | None:
+        key = link.system_id
+        self.subscribe(key)
+        queue = self.queues[key]
+        end = time.monotonic() + max(timeout_s, 0.0)
+        while True:
+            with self.cond:
+                if queue:
+                    return queue.popleft()
+                left = end - time.monotonic()
+                if self.reading:  # another Link reads the socket: wait for what it queues
+                    if left <= 0.0:
+                        return None
+                    self.cond.wait(min(left, 0.05))
+                    continue
+                self.reading = True
+            msg = None
+            try:
+                msg = link._recv_raw(min(max(left, 0.0), 0.05))
+            finally:
+                with self.cond:
+                    self.reading = False
+                    if msg is not None:
+                        self._dispatch(msg)
+                    self.cond.notify_all()
+            if left <= 0.0:
+                with self.cond:
+                    return queue.popleft() if queue else None
 
 
 def _open(endpoint: Connection, source_system: int, source_component: int) -> Any:

@@ -30,7 +30,12 @@ def command_long(link: Link, command: int, *params: float, timeout_s: float = 3.
         resend = time.monotonic() + 0.3
         while (now := time.monotonic()) < resend:
             msg = link.recv(resend - now)
-            if msg is not None and msg.get_type() == "COMMAND_ACK" and msg.command == command:
+            if (
+                msg is not None
+                and msg.get_type() == "COMMAND_ACK"
+                and msg.command == command
+                and msg.get_srcSystem() == vehicle.system_id
+            ):
                 return int(msg.result)
     raise LinkError(f"the vehicle did not acknowledge command {command}")
 
