@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gcs.commands import _montecarlo
 from gcs.commands._args import non_negative_float, parse_wind, positive_float
 from gcs.commands._first_run import notice_if_compiling
 from gcs.errors import MissionFileError
@@ -43,10 +44,13 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--min-clearance", type=non_negative_float, default=1.0, help="terrain limit, m (1)"
     )
+    _montecarlo.add_arguments(parser)  # --runs N ...: Monte-Carlo (gcs/commands/_montecarlo.py)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if _montecarlo.wanted(args):
+        return _montecarlo.run(args)
     mission = read_mission(args.mission)
     if not mission.items:
         raise MissionFileError(args.mission, "the mission has no items: nothing to fly")

@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from gcs.errors import GcsError
 from gcs.mission.items import Mission
 from gcs.validate.judge import ValidationLimits
+from gcs.validate.montecarlo_errors import MonteCarloError
 from gcs.validate.montecarlo_flight import FastProblem, fly_run
 from gcs.validate.stats import wilson
 from sim.scenario import Scenario
@@ -68,10 +68,6 @@ METRICS = (
     "distance_m",
     "max_fence_breach_m",
 )
-
-
-class MonteCarloError(GcsError):
-    """A Monte-Carlo validation that cannot run (bad runs, scenario, scheduler)."""
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

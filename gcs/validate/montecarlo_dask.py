@@ -65,7 +65,7 @@ def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
         raise MonteCarloError(f"--workers must be >= 1, got {n}")
     cluster = LocalCluster(  # type: ignore[no-untyped-call]
         n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
+                           dashboard_address=":0", silence_logs=logging.ERROR)  # fmt: skip
     return Client(cluster), cluster  # type: ignore[no-untyped-call]
 
 
