@@ -166,7 +166,7 @@ def validate_mission(
     speed-up that is not a positive number raises GcsError before anything starts.
     `on_telemetry(msg)` sees every MAVLink message received during the flight (a live view).
     """
-    from sim.sitl.sitl import Sitl, build_autopilot
+    from sim.sitl.sitl import Sitl
 
     if not mission.items:
         raise GcsError("the mission has no items: nothing to fly")
@@ -186,6 +186,85 @@ def validate_mission(
         from planner.obstacles import read_obstacles
 
         obstacles = read_obstacles(obstacles_path, terrain.origin)
+    drone = prepare_drone(
+        mission, terrain, obstacles, obstacles_path, wind=wind, model=model,
+        max_sim_time_s=max_sim_time_s,
+    )  # fmt: skip
+    autopilot = drone.autopilot
+    port = _free_udp_port()
+    sitl = Sitl(autopilot, f"udpin:127.0.0.1:{port}", speedup=speedup)
+    recorder = Recorder(drone.terrain)
+    if progress is not None:
+        progress("compile", 0.0)  # the flight model compiles now on a machine's first run
+    sitl.warm_up()  # compile the flight model (numba) before the clock starts
+    wall0 = time.perf_counter()
+    watch = FlightEnd(mission, drone.max_sim_time_s)
+    with sitl, Link(f"udpout:127.0.0.1:{port}") as link:
+        link.wait_vehicle(60.0)  # the first flight of a session may compile the model
+        upload_for_validation(link, mission, telemetry_hz, progress)
+        start_mission(link)  # as QGroundControl on ArduCopter: GUIDED, arm, MISSION_START
+        watch.started(autopilot.t_s)
+        last_report = 0.0
+        while True:
+            msg = link.recv(0.5)
+            if msg is not None:
+                recorder.feed(msg)
+                if on_telemetry is not None:
+                    on_telemetry(msg)
+            link.heartbeat()
+            if watch.update(recorder, autopilot.failure) is not None:
+                break
+            if time.perf_counter() - wall0 > 60.0 + drone.max_sim_time_s / max(speedup, 1.0) * 4.0:
+                watch.exit_status = "wall_timeout"
+                break
+            if progress is not None and recorder.t_s - last_report > 5.0:
+                last_report = recorder.t_s
+                progress("flight", recorder.t_s - watch.start_s)
+        # drain what is in flight (the last position rows and the final battery report)
+        end = time.monotonic() + 0.1
+        while time.monotonic() < end and (msg := link.recv(0.02)) is not None:
+            recorder.feed(msg)
+        sim_time_s = autopilot.t_s - watch.start_s
+    wall_s = time.perf_counter() - wall0
+    return drone_result(
+        drone, recorder, exit_status=watch.exit_status, limits=limits, wind=wind,
+        sim_time_s=sim_time_s, wall_s=wall_s,
+        link_info={"url": f"udp 127.0.0.1:{port}", "sitl_received": sitl.received,
+                   "sitl_sent": sitl.sent},
+        plots_dir=plots_dir, plot_name=plot_name,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PreparedDrone:
+    """One drone ready to fly in the SITL: its mission, the terrain and obstacles anchored at
+    its home (the SITL vehicle starts at its frame's origin), the voxels, the planned
+    polyline, its time limit and its autopilot."""
+
+    mission: Mission
+    terrain: Terrain
+    solid: Any
+    planned: FloatArray
+    max_sim_time_s: float
+    autopilot: Any
+
+
+def prepare_drone(
+    mission: Mission,
+    terrain: Terrain,
+    obstacles: Any,
+    obstacles_path: str | Path | None,
+    *,
+    wind: object | None,
+    model: str,
+    max_sim_time_s: float | None = None,
+    system_id: int = 1,
+) -> PreparedDrone:
+    """The SITL vehicle for `mission` (system id `system_id`) and what judging it needs."""
+    from sim.sitl.autopilot import AutopilotConfig
+    from sim.sitl.sitl import build_autopilot
+
+    home = (mission.home_lat_deg, mission.home_lon_deg)
     terrain, obstacles = _at_home(terrain, obstacles, home)
     solid = _solid_for(terrain, None if obstacles is not None else obstacles_path, obstacles)
     planned = planned_enu(mission, terrain)
@@ -204,72 +283,96 @@ def validate_mission(
             3.0 * (length / max(min(mission.cruise_speed_m_s, 5.0), 1.0) + holds) + 300.0
         )
     autopilot = build_autopilot(
-        home_lat_lon=home, terrain=terrain, solid=solid, wind=wind, model=model
-    )
-    port = _free_udp_port()
-    sitl = Sitl(autopilot, f"udpin:127.0.0.1:{port}", speedup=speedup)
-    recorder = Recorder(terrain)
-    if progress is not None:
-        progress("compile", 0.0)  # the flight model compiles now on a machine's first run
-    sitl.warm_up()  # compile the flight model (numba) before the clock starts
-    wall0 = time.perf_counter()
-    exit_status = "timeout"
-    with sitl, Link(f"udpout:127.0.0.1:{port}") as link:
-        link.wait_vehicle(60.0)  # the first flight of a session may compile the model
-        # a mission that lands to refill and continues needs MIS_OPTIONS bit 2
-        # (ContinueAfterLand), as on ArduCopter: set through the parameter protocol
-        uploaded = upload_mission(
-            link, mission, set_params=True,
-            progress=(lambda _s, d, n: progress("upload", d / max(n, 1))) if progress else None,
-        )  # fmt: skip
-        for note in uploaded.params_set:
-            log.info("%s", note)
-        period_us = 1e6 / telemetry_hz
-        command_long(link, 511, 33.0, period_us)  # GLOBAL_POSITION_INT
-        command_long(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
-        for msg_id in _QUIET_IDS:
-            command_long(link, 511, float(msg_id), -1.0)
-        start_mission(link)  # as QGroundControl on ArduCopter: GUIDED, arm, MISSION_START
-        sim0 = autopilot.t_s
-        last_report = 0.0
-        disarmed_at: float | None = None
-        while True:
-            msg = link.recv(0.5)
-            if msg is not None:
-                recorder.feed(msg)
-                if on_telemetry is not None:
-                    on_telemetry(msg)
-            link.heartbeat()
-            if recorder.emergency:
-                exit_status = autopilot.failure or "crash"
-                break
-            if recorder.was_armed and not recorder.armed:
-                # a refill landing disarms for an instant before the vehicle re-arms on the
-                # ground; only a disarm that lasts ends the flight
-                disarmed_at = recorder.t_s if disarmed_at is None else disarmed_at
-                if recorder.mission_state == 5 or recorder.t_s - disarmed_at > _DISARM_END_S:
-                    exit_status = "complete" if recorder.mission_state == 5 else "landed_early"
-                    break
-            else:
-                disarmed_at = None
-            if recorder.mission_state == 5 and recorder.armed and _hovering_at_end(mission):
-                exit_status = "complete"
-                break
-            if recorder.t_s - sim0 > max_sim_time_s:
-                break
-            if time.perf_counter() - wall0 > 60.0 + max_sim_time_s / max(speedup, 1.0) * 4.0:
-                exit_status = "wall_timeout"
-                break
-            if progress is not None and recorder.t_s - last_report > 5.0:
-                last_report = recorder.t_s
-                progress("flight", recorder.t_s - sim0)
-        # drain what is in flight (the last position rows and the final battery report)
-        end = time.monotonic() + 0.1
-        while time.monotonic() < end and (msg := link.recv(0.02)) is not None:
-            recorder.feed(msg)
-        sim_time_s = autopilot.t_s - sim0
-    wall_s = time.perf_counter() - wall0
-    flight = recorder.flight(planned)
+        home_lat_lon=home, terrain=terrain, solid=solid, wind=wind, model=model,
+        config=AutopilotConfig(system_id=system_id),
+    )  # fmt: skip
+    return PreparedDrone(
+        mission=mission, terrain=terrain, solid=solid, planned=planned,
+        max_sim_time_s=max_sim_time_s, autopilot=autopilot,
+    )  # fmt: skip
+
+
+def upload_for_validation(
+    link: Link,
+    mission: Mission,
+    telemetry_hz: float,
+    progress: Callable[[str, float], None] | None = None,
+) -> None:
+    """Upload (verified, parameters the mission needs set) and set the telemetry rates."""
+    # a mission that lands to refill and continues needs MIS_OPTIONS bit 2
+    # (ContinueAfterLand), as on ArduCopter: set through the parameter protocol
+    uploaded = upload_mission(
+        link, mission, set_params=True,
+        progress=(lambda _s, d, n: progress("upload", d / max(n, 1))) if progress else None,
+    )  # fmt: skip
+    for note in uploaded.params_set:
+        log.info("%s", note)
+    period_us = 1e6 / telemetry_hz
+    command_long(link, 511, 33.0, period_us)  # GLOBAL_POSITION_INT
+    command_long(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
+    for msg_id in _QUIET_IDS:
+        command_long(link, 511, float(msg_id), -1.0)
+
+
+class FlightEnd:
+    """When a validation flight is over, from its telemetry: the mission complete and landed
+    (or hovering at the end), a disarm that lasts, a crash, or the simulated time limit."""
+
+    def __init__(self, mission: Mission, max_sim_time_s: float) -> None:
+        self.mission = mission
+        self.max_sim_time_s = max_sim_time_s
+        self.start_s: float = math.nan  # simulated time of MISSION_START (nan: not started)
+        self.exit_status: str = "timeout"
+        self.ended = False
+        self._disarmed_at: float | None = None
+
+    def started(self, t_s: float) -> None:
+        self.start_s = t_s
+
+    def update(self, recorder: Recorder, failure: str | None = None) -> str | None:
+        """The exit status once the flight ended (None while it goes on)."""
+        if self.ended:
+            return self.exit_status
+        status = self._check(recorder, failure)
+        if status is not None:
+            self.exit_status, self.ended = status, True
+        return status
+
+    def _check(self, recorder: Recorder, failure: str | None) -> str | None:
+        if recorder.emergency:
+            return failure or "crash"
+        if recorder.was_armed and not recorder.armed:
+            # a refill landing disarms for an instant before the vehicle re-arms on the
+            # ground; only a disarm that lasts ends the flight
+            if self._disarmed_at is None:
+                self._disarmed_at = recorder.t_s
+            if recorder.mission_state == 5 or recorder.t_s - self._disarmed_at > _DISARM_END_S:
+                return "complete" if recorder.mission_state == 5 else "landed_early"
+        else:
+            self._disarmed_at = None
+        if recorder.mission_state == 5 and recorder.armed and _hovering_at_end(self.mission):
+            return "complete"
+        if math.isfinite(self.start_s) and recorder.t_s - self.start_s > self.max_sim_time_s:
+            return "timeout"
+        return None
+
+
+def drone_result(
+    drone: PreparedDrone,
+    recorder: Recorder,
+    *,
+    exit_status: str,
+    limits: ValidationLimits,
+    wind: object | None,
+    sim_time_s: float,
+    wall_s: float,
+    link_info: dict[str, Any],
+    plots_dir: str | Path | None,
+    plot_name: str,
+) -> ValidationResult:
+    """Judge one drone's recorded flight and build its report (DESIGN.md keys)."""
+    mission, terrain, solid = drone.mission, drone.terrain, drone.solid
+    flight = recorder.flight(drone.planned)
     report, problems = judge(flight, mission, solid=solid, terrain=terrain, limits=limits)
     completed = exit_status == "complete" and (
         report["waypoints_reached"] == report["waypoints_total"]
@@ -297,13 +400,9 @@ def validate_mission(
         "passed": not problems,
         "problems": problems,
         "limits": {k: getattr(limits, k) for k in ValidationLimits.__dataclass_fields__},
-        "flight_model": type(autopilot.model).__name__,
+        "flight_model": type(drone.autopilot.model).__name__,
         "telemetry_rows": len(flight.t_s),
-        "link": {
-            "url": f"udp 127.0.0.1:{port}",
-            "sitl_received": sitl.received,
-            "sitl_sent": sitl.sent,
-        },
+        "link": link_info,
     }
     plots: dict[str, Path] = {}
     if plots_dir is not None:
