@@ -64,6 +64,8 @@ class RouteOptions:
     search: str = "theta"
     leg_costs: str = "lazy"  # "full": every pair searched (the reference for small fields)
     separation_m: float = 5.0  # between the launch pads of several drones
+    # the pads of drones 2..K chosen by the operator (ENU x, y); empty: spaced automatically
+    pads_enu: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         checks = {
@@ -226,6 +228,8 @@ def launch_pads(
         return home[None, :].copy()
     spacing = options.separation_m
     keep_off = options.clearance_m + spacing / 2.0
+    if options.pads_enu:
+        return _chosen_pads(terrain, obstacles, home, drones, options)
     for dx, dy in _PAD_DIRECTIONS:
         xy = home[:2] + np.outer(np.arange(drones), [dx * spacing, dy * spacing])
         ground = terrain.height_at(xy)
@@ -239,6 +243,37 @@ def launch_pads(
         f"no room for {drones} launch pads {spacing:g} m apart in a line from home (each "
         f"{keep_off:g} m clear of obstacles, on the DEM): move home or lower --separation"
     )
+
+
+def _chosen_pads(
+    terrain: Terrain, obstacles: Obstacles, home: FloatArray, drones: int, options: RouteOptions
+) -> FloatArray:
+    """Home and the operator's pads of drones 2..K (options.pads_enu), checked: one per drone,
+    on the DEM, at least options.separation_m apart and clear of obstacles by the clearance."""
+    chosen = np.asarray(options.pads_enu, dtype=np.float64).reshape(-1, 2)
+    if len(chosen) != drones - 1:
+        raise PlanningError(
+            f"{len(chosen) + 1} launch points (--home) for {drones} drones: give one per drone, "
+            "or only the first (the others are then spaced by --separation)"
+        )
+    xy = np.vstack([home[None, :2], chosen])
+    ground = terrain.height_at(xy)
+    for k in range(1, drones):
+        where = f"drone {k + 1}'s launch point"
+        if not math.isfinite(float(ground[k])):
+            raise PlanningError(f"{where} is outside the DEM")
+        gaps = np.hypot(*(xy[:k] - xy[k]).T)
+        if gaps.min() < options.separation_m:
+            other = int(np.argmin(gaps)) + 1
+            raise PlanningError(
+                f"{where} is {gaps.min():.1f} m from drone {other}'s, less than the separation "
+                f"({options.separation_m:g} m)"
+            )
+        near = [i.name or i.kind for i in obstacles.items
+                if (i.distance_to(xy[k : k + 1]) < options.clearance_m).any()]  # fmt: skip
+        if near:
+            raise PlanningError(f"{where} is within the clearance of {near[0]}")
+    return np.column_stack([xy, ground])
 
 
 def _depots(terrain: Terrain, home_enu: FloatArray, options: RouteOptions) -> FloatArray:

@@ -18,8 +18,10 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--home",
         type=lat_lon_arg,
+        action="append",
         metavar="LAT,LON",
-        help="launch point (default: centre of the targets' south edge)",
+        help="launch point (default: centre of the targets' south edge); with several drones "
+        "give it once per drone for their own launch points (drone 1 first)",
     )
     parser.add_argument(
         "--clearance",
@@ -227,7 +229,8 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
         spacing_m=args.spacing,
         angle_deg=args.angle,
         margin_m=args.margin,
-        home=args.home,
+        home=args.home[0] if args.home else None,
+        pads=tuple(args.home[1:]) if args.home else (),
         clearance_m=args.clearance,
         voxel_m=args.voxel,
         speed_m_s=args.speed,

@@ -49,6 +49,7 @@ class PlanRequest:
     angle_deg: float | None = None
     margin_m: float = 1.0
     home: tuple[float, float] | None = None
+    pads: tuple[tuple[float, float], ...] = ()  # drones 2..K's launch points (lat, lon)
     clearance_m: float = 1.0
     voxel_m: float = 0.5
     speed_m_s: float = 5.0
@@ -189,6 +190,8 @@ def route_options(
 ) -> RouteOptions:
     refill_enu = [geodetic_to_enu(terrain.origin, lat, lon) for lat, lon in request.refill]
     refill_xy = tuple((float(p[0]), float(p[1])) for p in refill_enu)
+    pads_enu = [geodetic_to_enu(terrain.origin, lat, lon) for lat, lon in request.pads]
+    pads_xy = tuple((float(p[0]), float(p[1])) for p in pads_enu)
     return RouteOptions(
         spray_height_m=request.spray_height_m,
         clearance_m=request.clearance_m,
@@ -203,6 +206,7 @@ def route_options(
         refill_enu=refill_xy,
         seed=request.seed,
         separation_m=request.separation_m,
+        pads_enu=pads_xy,
     )
 
 

@@ -95,3 +95,59 @@ def test_drone_two_is_validated_from_its_pad_with_the_plans_terrain(vineyard) ->
     assert check.terrain.origin.alt_m == pytest.approx(
         result.inputs.terrain.origin.alt_m + pad[2], abs=0.05
     )
+
+
+def _pad_options(pads: tuple[tuple[float, float], ...]) -> RouteOptions:
+    return RouteOptions(separation_m=5.0, pads_enu=pads)
+
+
+def test_the_operators_launch_points_are_the_pads_when_they_are_sound() -> None:
+    origin = GeoOrigin(lat_deg=44.6, lon_deg=7.9, alt_m=100.0)
+    slope = np.add.outer(np.arange(61) * 0.1, np.zeros(61))  # rises 0.1 m per metre north
+    terrain = Terrain(origin=origin, x0_m=-30, y0_m=-30, cell_m=1.0, heights_m=slope)
+    footprint = np.array([[3.0, -2.0], [8.0, -2.0], [8.0, 2.0], [3.0, 2.0]])
+    shed = Obstacles(items=(Obstacle(kind="building", name="shed", height_m=4.0,
+                                     polygon_enu=footprint),))  # fmt: skip
+    home = np.array([0.0, 0.0, float(terrain.height_at(np.zeros(2)))])
+    pads = launch_pads(terrain, shed, home, 3, _pad_options(((0.0, 12.0), (-9.0, -3.0))))
+    assert np.allclose(pads[:, :2], [[0.0, 0.0], [0.0, 12.0], [-9.0, -3.0]])
+    assert np.allclose(pads[:, 2], terrain.height_at(pads[:, :2]))  # on the ground
+    bad = {
+        "2 launch points .* for 3 drones": ((0.0, 12.0),),
+        "drone 3's launch point is 3.0 m from drone 1's": ((0.0, 12.0), (0.0, -3.0)),
+        "drone 2's launch point is outside the DEM": ((0.0, 90.0), (-9.0, -3.0)),
+        "drone 2's launch point is within the clearance of shed": ((5.0, 0.0), (-9.0, -3.0)),
+    }
+    for message, chosen in bad.items():
+        with pytest.raises(PlanningError, match=message):
+            launch_pads(terrain, shed, home, 3, _pad_options(chosen))
+
+
+def test_cli_home_per_drone_gives_each_mission_its_home(vineyard, tmp_path) -> None:
+    from planner.geo import enu_to_geodetic, geodetic_to_enu
+
+    origin = GeoOrigin(lat_deg=vineyard.home_lat_deg, lon_deg=vineyard.home_lon_deg, alt_m=0.0)
+    lat2, lon2, _ = enu_to_geodetic(origin, np.array([-7.0, 0.0, 0.0]))
+    report = tmp_path / "plan.json"
+    done = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "plan", "--dem", str(vineyard.dem), "--targets",
+         str(vineyard.targets), "--home", vineyard.home_arg, "--home",
+         f"{float(lat2):.8f},{float(lon2):.8f}", "--drones", "2", "-o", str(tmp_path / "m.plan"),
+         "--report", str(report), "--no-progress"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    launch = json.loads(report.read_text())["launch"]
+    assert [p["from_home_m"] for p in launch] == pytest.approx([0.0, 7.0], abs=0.01)
+    home2 = json.loads((tmp_path / "m-2.plan").read_text())["mission"]["plannedHomePosition"]
+    xy = geodetic_to_enu(origin, home2[0], home2[1])[:2]
+    assert xy == pytest.approx([-7.0, 0.0], abs=0.01)
+    refused = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "plan", "--dem", str(vineyard.dem), "--targets",
+         str(vineyard.targets), "--home", vineyard.home_arg, "--home", vineyard.home_arg,
+         "--drones", "2", "-o", str(tmp_path / "n.plan"), "--no-progress"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert refused.stderr.count("\n") == 1 and "0.0 m from drone 1's" in refused.stderr
+    assert not (tmp_path / "n-1.plan").exists()
