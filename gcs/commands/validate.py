@@ -1,5 +1,7 @@
-"""`gcs validate MISSION.plan --dem DEM [--obstacles GEOJSON] [--wind SPEED,FROM_DEG]
-[--speedup X] [--report REPORT.json] [--plots DIR]`.
+"""`gcs validate MISSION.plan [MISSION-2.plan ...] --dem DEM [--obstacles GEOJSON]
+[--wind SPEED,FROM_DEG] [--speedup X] [--report REPORT.json] [--plots DIR]`.
+
+With several mission files the drones fly together in one simulation (gcs/commands/_fleet.py).
 
 Flies the mission in the SITL over loopback MAVLink; exit 0 only when it completed within the
 safety limits (1 when it flew but broke a limit or did not complete).
@@ -12,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gcs.commands import _montecarlo
+from gcs.commands import _fleet, _montecarlo
 from gcs.commands._args import non_negative_float, parse_wind, positive_float
 from gcs.commands._first_run import notice_if_compiling
 from gcs.errors import MissionFileError
@@ -45,12 +47,15 @@ def register(subparsers: Any) -> None:
         "--min-clearance", type=non_negative_float, default=1.0, help="terrain limit, m (1)"
     )
     _montecarlo.add_arguments(parser)  # --runs N ...: Monte-Carlo (gcs/commands/_montecarlo.py)
+    _fleet.add_arguments(parser)  # more missions: several drones at once (gcs/commands/_fleet.py)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     if _montecarlo.wanted(args):
         return _montecarlo.run(args)
+    if _fleet.wanted(args):
+        return _fleet.run(args)
     mission = read_mission(args.mission)
     if not mission.items:
         raise MissionFileError(args.mission, "the mission has no items: nothing to fly")
