@@ -57,7 +57,7 @@ def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
 
     if scheduler is not None:
         try:
-            return Client(scheduler, timeout="10s"), None  # type: ignore[no-untyped-call]
+            return Client(scheduler, timeout="5s"), None  # type: ignore[no-untyped-call]
         except (OSError, TimeoutError, ValueError) as exc:
             raise MonteCarloError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
     n = workers if workers is not None else (os.cpu_count() or 1)

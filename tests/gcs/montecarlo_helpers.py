@@ -1,4 +1,4 @@
-"""A tiny mission over flat terrain for the Monte-Carlo tests (a run flies ~15 s in ~20 ms)."""
+"""A tiny mission over flat terrain for the Monte-Carlo tests (a run flies ~50 s in ~0.1 s)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def tiny_mission(hold_s: float = 1.0) -> Mission:
         MissionItem.waypoint(*at(15.0, 10.0), 3.0, hold_s=hold_s),
         MissionItem.sprayer(False),
         MissionItem.waypoint(*at(0.0, 10.0), 3.0),
-        MissionItem.land(*at(0.0, 0.0)),
+        MissionItem.return_to_launch(),
     ]
     return Mission(items=tuple(items), home_lat_deg=HOME.lat_deg, home_lon_deg=HOME.lon_deg,
                    home_alt_m=HOME.alt_m)  # fmt: skip
