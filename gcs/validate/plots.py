@@ -1,5 +1,11 @@
 """Figures of a validation flight from its telemetry: track over the terrain; height, speed,
-cross-track, battery and attitude against time."""
+cross-track, battery, the pump and attitude against time.
+
+The pump trace: ArduPilot's sprayer sends nothing over MAVLink when it switches, so the pump's
+windows come from the mission and the items reached: a spray-on item runs once the navigation
+item before it is reached, and its spray-off once the hover after it ends (that hover's
+MISSION_ITEM_REACHED). With SPRAY_SPEED_MIN 0 (what `gcs fly` checks) the pump runs all along.
+"""
 
 from __future__ import annotations
 
@@ -16,9 +22,36 @@ from planner.atomic import atomic_path
 from planner.terrain import Terrain
 
 if TYPE_CHECKING:
+    from gcs.mission.items import Mission
     from gcs.validate.judge import FlightLog
 
-__all__ = ["write_validation_plots"]
+__all__ = ["spray_windows_s", "write_validation_plots"]
+
+_NAV_LAST = 95  # MAV_CMD_NAV_LAST
+
+
+def spray_windows_s(
+    mission: Mission, reached: tuple[tuple[int, float], ...]
+) -> list[tuple[float, float]]:
+    """(start, end) times (s, the telemetry's clock) the pump ran for each plant whose hover was
+    reached: from the navigation item before its spray-on item to the end of its hover."""
+    from gcs.mavlink.flight import plants_of
+
+    offset = 1 if mission.firmware == "ardupilot" else 0  # ArduPilot keeps home at seq 0
+    first_t: dict[int, float] = {}
+    for seq, t_s in reached:
+        first_t.setdefault(seq, t_s)
+    items = mission.items
+    out = []
+    for plant in plants_of(mission):
+        end = first_t.get(plant.hold_seq)
+        if end is None:
+            continue
+        before = [j for j in range(plant.on_index) if items[j].command <= _NAV_LAST]
+        start = first_t.get(before[-1] + offset) if before else None
+        hold_s = float(items[plant.hold_seq - offset].param1)  # NAV_WAYPOINT: hold (s)
+        out.append((end - hold_s if start is None or start > end else start, end))
+    return out
 
 
 def _hillshade(z: np.ndarray, cell_m: float) -> np.ndarray:
@@ -32,11 +65,12 @@ def _hillshade(z: np.ndarray, cell_m: float) -> np.ndarray:
 
 
 def write_validation_plots(
-    flight: FlightLog, terrain: Terrain, out_dir: str | Path, *, name: str = "flight.png"
+    flight: FlightLog, terrain: Terrain, out_dir: str | Path, *, name: str = "flight.png",
+    mission: Mission | None = None,
 ) -> dict[str, Path]:
     """`name` (flight.png: plan view; height above terrain, ground speed, cross-track distance
-    to the planned path, battery and roll/pitch against time; grey lines where a waypoint was
-    reached) in `out_dir`."""
+    to the planned path, battery, the pump (with `mission`) and roll/pitch against time; grey
+    lines where a waypoint was reached) in `out_dir`."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fig = plt.figure(figsize=(13, 7), layout="constrained")
@@ -66,7 +100,7 @@ def write_validation_plots(
     ax.set_ylabel("north (m)")
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title("validation flight (telemetry)")
-    axes = right.subplots(6, 1, sharex=True)
+    axes = right.subplots(7, 1, sharex=True, height_ratios=[1, 1, 1, 1, 0.5, 1, 1])
     axes[0].plot(flight.t_s, flight.agl_m, color="tab:green", lw=1)
     axes[0].set_ylabel("AGL (m)", fontsize=8)
     if len(flight.speed_m_s) == len(flight.t_s):
@@ -77,9 +111,14 @@ def write_validation_plots(
     if len(flight.battery_t_s):
         axes[3].plot(flight.battery_t_s, flight.battery_pct, color="tab:purple", lw=1)
     axes[3].set_ylabel("battery (%)", fontsize=8)
+    windows = spray_windows_s(mission, flight.reached) if mission is not None else []
+    for start, end in windows:
+        axes[4].axvspan(start, end, color="tab:cyan", lw=0)
+    axes[4].set_yticks([])
+    axes[4].set_ylabel("pump" if mission is not None else "pump\n(n/a)", fontsize=8)
     for i, angle in enumerate(("roll", "pitch")):
-        axes[i + 4].plot(flight.att_t_s, np.degrees(flight.euler_rad[:, i]), lw=0.8)
-        axes[i + 4].set_ylabel(f"{angle} (deg)", fontsize=8)
+        axes[i + 5].plot(flight.att_t_s, np.degrees(flight.euler_rad[:, i]), lw=0.8)
+        axes[i + 5].set_ylabel(f"{angle} (deg)", fontsize=8)
     for seq_t in flight.reached:  # the waypoints reached, on the height and speed traces
         for a in axes[:2]:
             a.axvline(seq_t[1], color="0.7", lw=0.5)
