@@ -188,6 +188,10 @@ def validate_fleet(
     pairs = zip(recorders, results, strict=True)
     tracks = [_track(d, r, res, t0) for d, (r, res) in enumerate(pairs, 1)]
     approach = closest_airborne_approach(tracks)
+    for result, track, delay in zip(results, tracks, delays, strict=True):
+        airborne = track.t_s[track.agl_m > 1.0]
+        result.report["start_delay_s"] = delay
+        result.report["takeoff_at_s"] = round(float(airborne[0]), 2) if len(airborne) else None
     return _verdict(results, approach, delays, separation_m, sim_time_s, wall_s)
 
 
@@ -293,6 +297,7 @@ def _verdict(
         "per_drone": [
             {"drone": d, "passed": r.passed, "completed": r.report["completed"],
              "exit_status": r.report["exit_status"],
+             "start_delay_s": r.report["start_delay_s"], "takeoff_at_s": r.report["takeoff_at_s"],
              "waypoints_reached": r.report["waypoints_reached"],
              "waypoints_total": r.report["waypoints_total"]}
             for d, r in enumerate(results, start=1)

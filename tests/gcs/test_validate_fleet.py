@@ -1,0 +1,110 @@
+"""Several drones validated together: one SITL, one link, min_separation_m from telemetry."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gcs.cli import main
+from gcs.mission.files import read_plan
+from gcs.validate.separation import DroneTrack, closest_airborne_approach
+from planner.geo import GeoOrigin, enu_to_geodetic
+
+ORIGIN = GeoOrigin(lat_deg=45.0, lon_deg=7.6, alt_m=100.0)
+
+
+def _track(drone: int, t: np.ndarray, enu: np.ndarray, agl: np.ndarray) -> DroneTrack:
+    lat, lon, alt = enu_to_geodetic(ORIGIN, enu)
+    return DroneTrack(drone=drone, t_s=t, lat_deg=np.asarray(lat), lon_deg=np.asarray(lon),
+                      alt_m=np.asarray(alt), agl_m=agl)  # fmt: skip
+
+
+def test_closest_approach_is_time_aligned_and_airborne_only() -> None:
+    t = np.arange(0.0, 20.0, 0.25)
+    # drone 1 flies east along y = 0 at 10 m; drone 2 flies west along y = 3 m, sampled at
+    # other instants: they pass each other at t = 10 s, 3 m apart
+    a = np.column_stack([t - 10.0, np.zeros_like(t), np.full_like(t, 10.0)])
+    t2 = t + 0.125
+    b = np.column_stack([10.0 - t2, np.full_like(t2, 3.0), np.full_like(t2, 10.0)])
+    found = closest_airborne_approach(
+        [_track(1, t, a, np.full_like(t, 10.0)), _track(2, t2, b, np.full_like(t2, 10.0))]
+    )
+    assert found is not None and found.drones == (1, 2)
+    assert found.distance_m == pytest.approx(3.0, abs=0.05)
+    assert found.t_s == pytest.approx(10.0, abs=0.1)
+    # the same paths at the same place but 30 s apart in time never come close
+    late = closest_airborne_approach(
+        [_track(1, t, a, np.full_like(t, 10.0)), _track(2, t2 + 30.0, b, np.full_like(t2, 10.0))]
+    )
+    assert late is None  # never two in the air at once
+    # standing on the ground next to each other does not count
+    ground = closest_airborne_approach(
+        [_track(1, t, np.zeros((len(t), 3)), np.zeros_like(t)),
+         _track(2, t, np.tile([1.0, 0.0, 0.0], (len(t), 1)), np.zeros_like(t))]
+    )  # fmt: skip
+    assert ground is None
+
+
+def _plan_two(vineyard, tmp_path):  # type: ignore[no-untyped-def]
+    assert main([
+        "plan", "--dem", str(vineyard.dem), "--targets", str(vineyard.targets),
+        "--obstacles", str(vineyard.obstacles), "--home", vineyard.home_arg,
+        "--drones", "2", "-o", str(tmp_path / "mission.plan"),
+        "--report", str(tmp_path / "plan.json"),
+    ]) == 0  # fmt: skip
+    return tmp_path / "mission-1.plan", tmp_path / "mission-2.plan"
+
+
+def test_two_drones_fly_the_vineyard_together_and_keep_apart(vineyard, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """The 30-plant vineyard planned for 2 drones, flown at once in one SITL over real UDP:
+    each completes, and the closest two airborne drones came is at least the separation."""
+    one, two = _plan_two(vineyard, tmp_path)
+    homes = {(m.home_lat_deg, m.home_lon_deg) for m in map(read_plan, (one, two))}
+    assert len(homes) == 2  # each drone from its own pad
+    report = tmp_path / "fleet.json"
+    code = main([
+        "validate", str(one), str(two), "--dem", str(vineyard.dem),
+        "--obstacles", str(vineyard.obstacles), "--plan-report", str(tmp_path / "plan.json"),
+        "--report", str(report), "--speedup", "200",
+    ])  # fmt: skip
+    out = capsys.readouterr().out
+    data = json.loads(report.read_text())
+    assert code == 0, (out, data["problems"])
+    assert data["drones"] == 2 and data["passed"] and data["completed"]
+    assert data["separation"]["required_m"] == 5.0
+    assert data["min_separation_m"] is not None and data["min_separation_m"] >= 5.0
+    assert data["separation"]["drones"] == [1, 2]
+    for k, r in enumerate(data["reports"], start=1):
+        assert r["completed"] and r["exit_status"] == "complete", r["problems"]
+        assert r["waypoints_reached"] == r["waypoints_total"] > 10
+        assert r["link"]["system_id"] == k
+        assert r["min_separation_m"] == data["min_separation_m"]  # DESIGN.md key, each report
+        assert r["start_delay_s"] == 0.0 and r["takeoff_at_s"] < 10.0  # started together
+    # both on one link: the SITL heard both drones' traffic on the same port
+    assert data["reports"][0]["link"]["url"] == data["reports"][1]["link"]["url"]
+    assert "min_separation_m" in out and out.count("PASSED") == 3
+
+
+@pytest.mark.slow
+def test_staggered_start_and_a_separation_not_kept(vineyard, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Drone 2 started 40 s after drone 1 takes off 40 s later (from telemetry); asking for
+    more separation than the pads allow fails the validation and names the pair."""
+    one, two = _plan_two(vineyard, tmp_path)
+    report = tmp_path / "fleet.json"
+    code = main([
+        "validate", str(one), str(two), "--dem", str(vineyard.dem),
+        "--obstacles", str(vineyard.obstacles), "--start-delays", "0,40",
+        "--separation", "60", "--report", str(report), "--model", "kinematic",
+    ])  # fmt: skip
+    data = json.loads(report.read_text())
+    assert code == 1 and not data["passed"]
+    assert data["start_delays_s"] == {"1": 0.0, "2": 40.0}
+    assert data["completed"]  # both flew to the end; only the separation failed
+    assert any("drones 1 and 2 came" in p for p in data["problems"])
+    assert data["min_separation_m"] < 60.0
+    first, second = (r["takeoff_at_s"] for r in data["reports"])
+    assert first < 10.0  # airborne (> 1 m above the ground) within seconds of its start
+    assert second - first == pytest.approx(40.0, abs=2.0)  # measured from telemetry
+    assert "FAILED" in capsys.readouterr().out
