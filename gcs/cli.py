@@ -67,6 +67,32 @@ def _catch_termination() -> None:
         signum = getattr(signal, name, None)
         if signum is not None and signal.getsignal(signum) in (signal.SIG_DFL, None):
             signal.signal(signum, _raise_terminated)
+    if sys.unraisablehook is not _signal_not_lost:
+        global _default_unraisablehook
+        _default_unraisablehook = sys.unraisablehook
+        sys.unraisablehook = _signal_not_lost
+
+
+_default_unraisablehook = sys.unraisablehook
+_RESEND_AFTER_S = 0.02
+
+
+def _signal_not_lost(unraisable: sys.UnraisableHookArgs) -> None:
+    """A signal's exception raised inside a C callback (numba's LLVM object cache calls back
+    through ctypes while it compiles) cannot propagate: Python would print "Exception ignored"
+    and carry on as if nothing came. Print nothing and send the signal again a moment later,
+    when the callback has returned, so that it stops the program the usual way."""
+    exc = unraisable.exc_value
+    if isinstance(exc, Terminated):
+        signum = exc.signum
+    elif isinstance(exc, KeyboardInterrupt):
+        signum = int(signal.SIGINT)
+    else:
+        _default_unraisablehook(unraisable)
+        return
+    resend = threading.Timer(_RESEND_AFTER_S, os.kill, args=(os.getpid(), signum))
+    resend.daemon = True
+    resend.start()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -30,8 +30,8 @@ def _snapshot(folder: Path) -> dict[str, tuple[int, bytes]]:
     return {p.name: (p.stat().st_ino, p.read_bytes()) for p in sorted(folder.iterdir())}
 
 
-# slow: in a fresh clone a SIGTERM can land inside numba's LLVM cache callback, where Python
-# prints the ignored exception (more than one line); see the #10 note
+# slow (eight plans); a SIGTERM that lands inside numba's LLVM cache callback is sent again by
+# the CLI (tests/gcs/test_cli_signals.py), it used to print "Exception ignored" and be lost
 @pytest.mark.slow
 def test_a_plan_killed_at_any_moment_is_all_old_or_all_new(vineyard, tmp_path: Path) -> None:
     old = subprocess.run(_plan_cmd(vineyard, tmp_path, "4"), capture_output=True, timeout=120)
