@@ -67,6 +67,13 @@ class Leg:
     hold_s: float = 0.0
     spray_l: float = 0.0
     seqs: tuple[int, ...] = ()  # wire seqs (home 0) of the mission items reached here
+    seq_holds_s: tuple[float, ...] = ()  # each seq's own hold (merged legs), default hold_s
+
+    def reached_offsets_s(self) -> tuple[float, ...]:
+        """When each seq counts as reached, before the leg is left (s): an item is reached
+        once its own hold is over, so the earlier items of a merged stop come earlier."""
+        holds = self.seq_holds_s or (self.hold_s,) * len(self.seqs)
+        return tuple(float(sum(holds[i + 1 :])) for i in range(len(self.seqs)))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -148,10 +155,17 @@ def _merged(legs: list[Leg]) -> list[Leg]:
             prev = out[-1]
             out[-1] = Leg(pos_enu=prev.pos_enu, speed_m_s=prev.speed_m_s,
                           hold_s=prev.hold_s + leg.hold_s, spray_l=prev.spray_l + leg.spray_l,
-                          seqs=prev.seqs + leg.seqs)  # fmt: skip
+                          seqs=prev.seqs + leg.seqs,
+                          seq_holds_s=_holds(prev) + _holds(leg))  # fmt: skip
         else:
             out.append(leg)
     return out
+
+
+def _holds(leg: Leg) -> tuple[float, ...]:
+    if leg.seq_holds_s:
+        return leg.seq_holds_s
+    return (leg.hold_s,) + (0.0,) * (len(leg.seqs) - 1) if leg.seqs else ()
 
 
 def _planned_times(start: FloatArray, legs: list[Leg]) -> FloatArray:
@@ -205,8 +219,11 @@ def fly_run(problem: FastProblem, params: RunParams) -> FlownRun:
                 continue
             after = np.flatnonzero(path_index > j)
             if len(after):
-                t_reached = float(flight.t_s[after[0]]) + t0
-                reached.extend((seq, t_reached) for seq in legs[int(mission_k)].seqs)
+                t_left = float(flight.t_s[after[0]]) + t0
+                leg = legs[int(mission_k)]
+                reached.extend((seq, t_left - back)
+                               for seq, back in zip(leg.seqs, leg.reached_offsets_s(),
+                                                    strict=True))  # fmt: skip
         energy_wh += flight.energy_used_wh
         sim_s += flight.sim_time_s
         distance_m += flight.distance_m
