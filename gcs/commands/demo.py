@@ -1,7 +1,10 @@
 """`gcs demo`: the whole job on the paper's hillside vineyard, written to a folder.
 
 Writes the vineyard (dem.tif, targets.csv, rows.geojson), plans it (mission.plan, plan.json,
-route.png), then flies it in the simulator over MAVLink (validation.json, flight.png).
+route.png), then flies it in the simulator over MAVLink (validation.json, flight.png). With
+`--drones K` the K drones fly together in one simulation (one SITL, system ids 1..K), started
+at the plan's staggered starts; validation-K.json / flight-K.png per drone and the closest
+approach (`min_separation_m`) printed.
 """
 
 from __future__ import annotations
@@ -116,6 +119,15 @@ def run(args: argparse.Namespace) -> int:
             )
             for problem in check.problems:
                 print(f"    - {problem}")
+        if len(flights) > 1:  # flown together in one simulation: how close they came
+            sep = flights[0].result.report.get("separation") or {}
+            closest = sep.get("min_separation_m")
+            apart = "never two in the air at once" if closest is None else (
+                f"{closest:.2f} m (drones {sep['drones'][0]} and {sep['drones'][1]} at "
+                f"{sep['at_s']:.0f} s)"
+            )  # fmt: skip
+            print(f"  drones flown together: min_separation_m {apart}, required "
+                  f"{sep.get('required_m', 5.0):g} m")  # fmt: skip
         status = 0 if all(f.result.passed for f in flights) else 1
     print(f"demo done in {time.perf_counter() - t0:.1f} s; outputs in {out}/")
     return status

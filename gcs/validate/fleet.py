@@ -25,7 +25,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -274,10 +274,16 @@ def _verdict(
         separation = approach.as_report(separation_m)
         if approach.distance_m < separation_m:
             a, b = approach.drones
-            problems.append(
+            text = (
                 f"drones {a} and {b} came {approach.distance_m:.1f} m apart at "
                 f"{approach.t_s:.0f} s (< {separation_m:g} m)"
             )
+            problems.append(text)
+            for d in (a, b):  # the pair's own validations fail too
+                r = results[d - 1]
+                r.report["problems"] = [*r.report["problems"], text]
+                r.report["passed"] = False
+                results[d - 1] = replace(r, passed=False, problems=(*r.problems, text))
     min_sep = None if approach is None else round(approach.distance_m, 2)
     for r in results:  # each drone's report carries the fleet's separation (DESIGN.md key)
         r.report["min_separation_m"] = min_sep

@@ -465,22 +465,38 @@ class DemoValidation:
 
 
 def validate_demo(result: Any, out_dir: str | Path) -> list[DemoValidation]:
-    """`gcs demo`'s validation step: fly every drone's mission of a PlanResult, one after the
-    other, and write validation.json and flight.png (drone 1) or validation-K.json and
-    flight-K.png (drone K >= 2) into `out_dir`."""
+    """`gcs demo`'s validation step: fly the drones' missions of a PlanResult and write
+    validation.json and flight.png (drone 1) or validation-K.json and flight-K.png (drone
+    K >= 2) into `out_dir`. Several drones fly together in one simulation (gcs.validate.fleet),
+    started at the plan's staggered starts and judged on their separation too: each report
+    then carries `min_separation_m` and `separation`."""
     folder = Path(out_dir)
+    missions = list(result.missions)
+    suffixes = ["" if d == 1 else f"-{d}" for d in range(1, len(missions) + 1)]
+    paths = [folder / f"validation{s}.json" for s in suffixes]
+    for path in paths:
+        check_output_file(path)
+    if len(missions) == 1:
+        one = validate_mission(
+            missions[0], terrain=result.inputs.terrain, obstacles=result.inputs.obstacles,
+            plots_dir=folder, plot_name="flight.png",
+        )  # fmt: skip
+        checks = [one]
+    else:
+        from gcs.validate import fleet as fleet_module
+
+        apart = dict(getattr(result, "report", {}) or {}).get("separation") or {}
+        given = apart.get("start_delays_s") or {}
+        delays = [float(given.get(str(d), 0.0)) for d in range(1, len(missions) + 1)]
+        fleet = fleet_module.validate_fleet(
+            missions, terrain=result.inputs.terrain, obstacles=result.inputs.obstacles,
+            start_delays_s=delays,
+            separation_m=float(apart.get("required_m", fleet_module.DEFAULT_SEPARATION_M)),
+            plots_dir=folder, plot_names=[f"flight{s}.png" for s in suffixes],
+        )  # fmt: skip
+        checks = list(fleet.results)
     done: list[DemoValidation] = []
-    for drone, mission in enumerate(result.missions, start=1):
-        suffix = "" if drone == 1 else f"-{drone}"
-        report_path = folder / f"validation{suffix}.json"
-        check_output_file(report_path)
-        check = validate_mission(
-            mission,
-            terrain=result.inputs.terrain,
-            obstacles=result.inputs.obstacles,
-            plots_dir=folder,
-            plot_name=f"flight{suffix}.png",
-        )
+    for drone, (check, report_path) in enumerate(zip(checks, paths, strict=True), start=1):
         path = write_report(check.report, report_path)
         done.append(DemoValidation(drone=drone, result=check, report_path=path))
     return done

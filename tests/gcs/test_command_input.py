@@ -298,13 +298,34 @@ def _fake_validation(calls: list[Any]) -> Any:
     return fake
 
 
+def _fake_fleet(calls: list[Any]) -> Any:
+    """validate_fleet as the fake validate_mission per drone, plus the fleet's separation."""
+    from gcs.validate.fleet import FleetValidation
+
+    one = _fake_validation(calls)
+
+    def fake(missions: Any, **kw: Any) -> FleetValidation:
+        results = []
+        for mission, name in zip(missions, kw["plot_names"], strict=True):
+            r = one(mission, plots_dir=kw["plots_dir"], plot_name=name)
+            r.report["separation"] = {"min_separation_m": 6.0, "at_s": 3.0, "drones": [1, 2],
+                                      "required_m": kw["separation_m"]}  # fmt: skip
+            r.report["min_separation_m"] = 6.0
+            results.append(r)
+        return FleetValidation(results=tuple(results), report={}, passed=True, problems=(),
+                               approach=None)  # fmt: skip
+
+    return fake
+
+
 def test_validate_demo_flies_every_drone_and_prints_nothing(
     monkeypatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    import gcs.validate.fleet as fleet
     import gcs.validate.run as validate
 
     calls: list[Any] = []
-    monkeypatch.setattr(validate, "validate_mission", _fake_validation(calls))
+    monkeypatch.setattr(fleet, "validate_fleet", _fake_fleet(calls))  # flown together
     one, two = small_mission(), small_mission()
     plan = SimpleNamespace(
         missions=(one, two), inputs=SimpleNamespace(terrain=object(), obstacles=None)
@@ -321,18 +342,20 @@ def test_validate_demo_flies_every_drone_and_prints_nothing(
 def test_demo_prints_one_validation_line_per_drone(
     monkeypatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import gcs.validate.run as validate
+    import gcs.validate.fleet as fleet
     from gcs.cli import main
 
     calls: list[Any] = []
-    monkeypatch.setattr(validate, "validate_mission", _fake_validation(calls))
+    monkeypatch.setattr(fleet, "validate_fleet", _fake_fleet(calls))  # flown together
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--targets", "8", "--drones", "2"]) == 0
-    lines = [x for x in capsys.readouterr().out.splitlines() if "validation" in x]
+    capsys_out = capsys.readouterr().out
+    lines = [x for x in capsys_out.splitlines() if "validation" in x]
     assert len(calls) == 2 and len(lines) == 2, lines
     assert lines[0].startswith("  validation drone 1: passed (complete, ")
     assert lines[1].startswith("  validation drone 2: passed (complete, ")
     assert lines[1].endswith(f"wrote {out / 'validation-2.json'}")
+    assert "drones flown together: min_separation_m 6.00 m (drones 1 and 2" in capsys_out
     assert (out / "validation.json").exists() and (out / "flight-2.png").exists()
 
 
