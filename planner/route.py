@@ -25,7 +25,8 @@ from planner.leg_lazy import LazyLegCosts, solve_exactly
 from planner.obstacles import Obstacles
 from planner.paths import ClearanceProbe, flyable_path, polyline_length
 from planner.progress import Progress, silent, steps
-from planner.sorties import Sortie, SortiePlan, SortieProblem, solve_sorties
+from planner.sorties import Sortie, SortiePlan, solve_sorties
+from planner.sorties_problem import SortieProblem
 from planner.targets import Targets
 from planner.terrain import Terrain
 from planner.voxels import CEILING_AGL_M, VoxelGrid, voxelize

@@ -10,7 +10,7 @@ import numpy.typing as npt
 from planner import tsp
 
 if TYPE_CHECKING:
-    from planner.sorties import SortieProblem
+    from planner.sorties_problem import SortieProblem
     from planner.sorties_split import Trip
 
 IntArray = npt.NDArray[np.int64]

@@ -23,7 +23,7 @@ from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria, NoImprovemen
 from planner.sorties_split import Trip
 
 if TYPE_CHECKING:
-    from planner.sorties import SortieProblem
+    from planner.sorties_problem import SortieProblem
 
 IntArray = npt.NDArray[np.int64]
 

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from planner import tsp
-from planner.sorties import SortieProblem, solve_sorties
+from planner.sorties import solve_sorties
+from planner.sorties_problem import SortieProblem
 
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "tests" / "data" / "cube_best_known.json"

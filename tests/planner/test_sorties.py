@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from planner import tsp
 from planner.errors import CapacityError, TourError
-from planner.sorties import SortiePlan, SortieProblem, solve_sorties
+from planner.sorties import SortiePlan, solve_sorties
+from planner.sorties_problem import SortieProblem
 
 
 def field(n: int, depots: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
