@@ -1,5 +1,7 @@
 """`gcs fly MISSION.plan --connect URL [--signing-key HEX] [--yes] [--report flight.json]`.
 
+Several mission files fly several drones on the one link (gcs/commands/_fly_fleet.py).
+
 Pre-flight checks (mavlink.flight.preflight), "arm and fly?" (skipped with --yes), arm, AUTO, then
 a live status line until the flight ends. Ctrl-C asks: RTL, pause (BRAKE, else LOITER) or
 continue (a second Ctrl-C or end of input at that question means RTL). The telemetry log
@@ -16,6 +18,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from gcs.commands import _fly_fleet
 from gcs.commands._args import add_link_arguments, non_negative_float
 from gcs.errors import GcsError, MissionError, MissionFileError
 from gcs.mavlink.connection import parse_connection
@@ -51,6 +54,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--obstacles", type=Path, help="with --dem: obstacles (GeoJSON)")
     parser.add_argument("--clearance", type=non_negative_float, default=1.0, metavar="M",
                         help="with --dem: safety clearance of that path (default 1 m)")  # fmt: skip
+    _fly_fleet.add_arguments(parser)  # more mission files: K drones on one link
     parser.set_defaults(func=run)
 
 
@@ -154,6 +158,8 @@ def run(args: argparse.Namespace) -> int:
         return _resume(args)
     if not args.mission:
         raise GcsError("give the mission file (or --resume FLIGHT.json)")
+    if _fly_fleet.wanted(args):
+        return _fly_fleet.run(args, _read)
     return fly_file(args, Path(args.mission), _read(args.mission))
 
 

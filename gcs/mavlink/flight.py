@@ -619,14 +619,30 @@ class TlogLink(Link):
     a big-endian 64-bit microsecond UNIX time before each MAVLink frame, as QGroundControl and
     MAVProxy write it; pymavlink's mavutil.mavlink_connection(path) reads it back)."""
 
-    def __init__(self, url: str, *, tlog: Path, signing_key: bytes | None = None) -> None:
+    def __init__(
+        self, url: str, *, tlog: Path | None, signing_key: bytes | None = None
+    ) -> None:
         super().__init__(url, signing_key=signing_key)
+        self._tlog: Any = None
+        self.tlog_path = tlog
+        if tlog is None:  # several vehicles: each `for_system` view keeps its own log
+            return
         try:
-            self._tlog: Any = open(tlog, "wb")  # noqa: SIM115 (closed in close())
+            self._tlog = open(tlog, "wb")  # noqa: SIM115 (closed in close())
         except OSError:
             super().close()
             raise
-        self.tlog_path = tlog
+
+    def for_system(self, system_id: int, *, tlog: Path | None = None) -> TlogLink:
+        """A view on vehicle `system_id` (Link.for_system) writing its own telemetry log."""
+        base = Link.for_system(self, system_id)
+        view = object.__new__(TlogLink)
+        view.__dict__.update(base.__dict__)
+        view._tlog = None
+        view.tlog_path = tlog
+        if tlog is not None:
+            view._tlog = open(tlog, "wb")  # noqa: SIM115 (closed in close())
+        return view
 
     def _write(self, msg: Any) -> None:
         if self._tlog is None:
