@@ -104,7 +104,7 @@ def fly_mission(
             return None
 
         return fly(link, monitor, on_status=on_status, hook=hook, on_action=_said,
-                   status_every_s=0.5)  # fmt: skip
+                   status_every_s=0.25)  # fmt: skip
 
 
 def _said(done: str) -> None:

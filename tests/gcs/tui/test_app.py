@@ -13,10 +13,11 @@ from tui_helpers import errors, settle, until
 from gcs.mission.files import read_mission
 from gcs.mission.planning import PlanRequest, plan
 from gcs.tui.app import SprayGcsApp
-from gcs.tui.map_raster import DRONE_BASE, HOME_GLYPH, TARGET_GLYPH
+from gcs.tui.map_raster import DRONE_BASE, HOME_GLYPH, SPRAYED_GLYPH, TARGET_GLYPH, VEHICLE_GLYPH
 from gcs.tui.widgets.actions_panel import ActionsPanel
 from gcs.tui.widgets.field_map import FieldMap
 from gcs.tui.widgets.inputs_form import InputsForm
+from gcs.tui.widgets.mission_list import MissionList
 from gcs.tui.widgets.params_form import ParamsForm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/gcs: sitl_helpers
@@ -274,11 +275,27 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
         # validation flies the mission in the SITL over loopback MAVLink, with progress; the
         # kinematic flight model here (the 6-DoF one compiles for a minute on a cold cache)
         app.sim_model = "kinematic"
+        drawn: list[int] = []  # flown track points at each map update during the validation
+        app.watch(field_map, "map_layers", lambda layers: drawn.append(len(layers.flown_xy)),
+                  init=False)  # fmt: skip
         await pilot.press("v")
         await settle(app, pilot, timeout_s=120.0)
         assert len(errors(app)) == 2
         report = app.validation
         assert report is not None and report["completed"] is True
+        # the validation flight was drawn live, as a real one: vehicle, track, sprayed plants,
+        # the HUD and the item list (the drone validated is drone 2, picked in the table)
+        sim = app.sim_flight
+        assert sim is not None and sim.simulated and app.flight is None
+        assert len(drawn) >= 3 and drawn == sorted(drawn) and drawn[-1] >= 3
+        assert sim.status.sprayed == sim.status.plants_total == len(mission.spray_targets)
+        assert "validation flight in the simulator" in str(app.query_one("#flight").render())
+        items = app.query_one(MissionList)
+        assert len(items.rows) == len(mission.items)
+        hovers = [r.number for r in items.rows if r.what.startswith("spray plant")]
+        assert hovers and set(hovers) <= items.reached
+        assert field_map.raster.count(VEHICLE_GLYPH) == 1
+        assert field_map.raster.count(SPRAYED_GLYPH) >= 1
         assert report["waypoints_reached"] == report["waypoints_total"] >= 3
         line = str(app.query_one("#validation-result").render())
         assert line.startswith("validation: PASSED: completed (complete)")

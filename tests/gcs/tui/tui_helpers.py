@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import subprocess
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 from textual.pilot import Pilot
 
@@ -39,3 +43,30 @@ async def until(pilot: Pilot, check: Callable[[], bool], timeout_s: float = 5.0)
             raise AssertionError(f"not reached in {timeout_s} s: {check}")
         await pilot.pause()
         await asyncio.sleep(0.02)
+
+
+@contextlib.contextmanager
+def gcs_sim(dem: Path, home: str, *, speedup: float) -> Iterator[str]:
+    """`gcs sim` (kinematic model) in its own process, as an operator runs it; yields the URL
+    the TUI connects to. Its own process: a SITL thread in the test's process would keep the
+    CPU busy and every Pilot pause waits for an idle CPU (up to 1 s each)."""
+    from sitl_helpers import free_udp_port
+
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "sim", "--dem", str(dem), "--home", home,
+         "--connect", f"udpin:127.0.0.1:{port}", "--model", "kinematic",
+         "--speedup", f"{speedup:g}", "--duration", "120"],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stderr is not None
+        for line in proc.stderr:  # the vehicle heartbeats only once it says it is ready
+            if "ready" in line:
+                break
+        else:
+            raise AssertionError(f"gcs sim ended before it was ready: {proc.wait()}")
+        yield f"udpout:127.0.0.1:{port}"
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)
