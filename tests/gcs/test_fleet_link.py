@@ -125,3 +125,70 @@ def test_mavsdk_sees_two_systems_and_flies_the_second() -> None:
             assert sitl.fleet[1].model.armed and not sitl.fleet[0].model.armed
         finally:
             gcs.destroy()
+
+
+def test_shared_link_hands_each_view_its_own_system_in_order_across_threads() -> None:
+    """No vehicle: the socket is replaced by a stream of messages from systems 1, 2 and a
+    GCS (255). Two threads reading views 1 and 2 get exactly their system's messages, in
+    order; the other system's and the GCS's never reach them."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    packers = {s: mavlink2.MAVLink(None, s, 1) for s in (1, 2, 255)}
+    stream = []
+    for n in range(300):
+        src = (1, 2, 255)[n % 3]
+        raw = packers[src].system_time_encode(n, n).pack(packers[src])
+        stream.append(packers[src].parse_char(raw))  # a parsed message with its header
+    feed = iter(stream)
+    lock = threading.Lock()
+    with Link(f"udpout:127.0.0.1:{free_udp_port()}") as link:
+
+        def fake_raw(timeout_s: float):  # type: ignore[no-untyped-def]
+            with lock:
+                return next(feed, None)
+
+        link._recv_raw = fake_raw  # type: ignore[method-assign]
+        views = {s: link.for_system(s) for s in (1, 2)}
+        for view in views.values():
+            view._recv_raw = fake_raw  # type: ignore[method-assign]
+        got: dict[int, list[tuple[int, int]]] = {1: [], 2: []}
+
+        def read(s: int) -> None:
+            while (msg := views[s].recv(0.3)) is not None:
+                got[s].append((msg.get_srcSystem(), int(msg.time_boot_ms)))
+
+        threads = [threading.Thread(target=read, args=(s,)) for s in (1, 2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(10.0)
+    for s in (1, 2):
+        assert [src for src, _ in got[s]] == [s] * 100
+        assert [n for _, n in got[s]] == list(range(s - 1, 300, 3))
+
+
+def test_gcs_sim_vehicle_homes(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """`gcs sim` pads: --home repeated, --plan files' homes, or --vehicles K spaced eastwards."""
+    from argparse import Namespace
+
+    from gcs.commands.sim import vehicle_homes
+    from gcs.errors import GcsError
+    from gcs.mission.files import write_plan
+    from planner.geo import GeoOrigin, geodetic_to_enu
+
+    def ns(**kw):  # type: ignore[no-untyped-def]
+        return Namespace(**{"home": [], "plan": [], "vehicles": None, "spacing": 5.0, **kw})
+
+    assert vehicle_homes(ns(home=["45,7.6", "45.001,7.6"])) == [(45.0, 7.6), (45.001, 7.6)]
+    plan = write_plan(_shifted(survey(6), 2e-4), tmp_path / "m-2.plan")
+    assert vehicle_homes(ns(home=["45,7.6"], plan=[str(plan)])) == [
+        (45.0, 7.6), (HOME[0], HOME[1] + 2e-4)
+    ]  # fmt: skip
+    three = vehicle_homes(ns(home=["45,7.6"], vehicles=3, spacing=6.0))
+    origin = GeoOrigin(lat_deg=45.0, lon_deg=7.6, alt_m=0.0)
+    east = [float(geodetic_to_enu(origin, lat, lon, 0.0)[0]) for lat, lon in three]
+    assert east == pytest.approx([0.0, 6.0, 12.0], abs=0.01)
+    with pytest.raises(GcsError, match="--vehicles 1 but 2 homes"):
+        vehicle_homes(ns(home=["45,7.6", "45.001,7.6"], vehicles=1))
+    with pytest.raises(GcsError, match="--home"):
+        vehicle_homes(ns())
