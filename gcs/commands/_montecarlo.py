@@ -199,6 +199,12 @@ def _replay_command(args: argparse.Namespace) -> Any:
             parts += [f"--{name.replace('_', '-')}", str(value)]
     if getattr(args, "wind", None) and not args.wind_speed:
         parts += ["--wind", args.wind]
+    if args.min_battery is not None:
+        parts += ["--min-battery", str(args.min_battery)]
+    if args.max_cross_track != 3.0:
+        parts += ["--max-cross-track", f"{args.max_cross_track:g}"]
+    if args.min_clearance != 1.0:
+        parts += ["--min-clearance", f"{args.min_clearance:g}"]
 
     def command(seed: int) -> str:
         return " ".join([*parts, "--seed", str(seed), "--plots", f"replay-{seed}"])
