@@ -76,6 +76,9 @@ def _start_delays(args: argparse.Namespace, k: int, plan: dict[str, Any]) -> lis
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "runs", None) is not None or getattr(args, "seed", None) is not None:
+        raise GcsError("--runs / --seed take one mission file: validate the drones together "
+                       "without them, or each mission alone with them")  # fmt: skip
     files = [args.mission, *args.more]
     missions = [read_mission(f) for f in files]
     for f, m in zip(files, missions, strict=True):

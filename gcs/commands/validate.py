@@ -52,10 +52,10 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if _fleet.wanted(args):  # several missions (refuses --runs: one mission per Monte-Carlo)
+        return _fleet.run(args)
     if _montecarlo.wanted(args):
         return _montecarlo.run(args)
-    if _fleet.wanted(args):
-        return _fleet.run(args)
     mission = read_mission(args.mission)
     if not mission.items:
         raise MissionFileError(args.mission, "the mission has no items: nothing to fly")

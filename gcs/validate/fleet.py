@@ -216,12 +216,12 @@ def _fly(
     wall_limit_s = 60.0 + sim_limit_s / max(speedup, 1.0) * 4.0
     while True:
         now_sim = sitl.ap.t_s
-        for i in sorted(waiting):
-            if now_sim - t0 >= delays[i]:
-                waiting.discard(i)
-                views[i].drain()  # copies the fleet loop below already recorded
-                log.info("starting drone %d at %.1f s", i + 1, now_sim - t0)
-                start_mission(views[i])  # GUIDED, arm, MISSION_START, as for one drone
+        due = [i for i in sorted(waiting) if now_sim - t0 >= delays[i]]
+        if due:
+            waiting.difference_update(due)
+            _start_together([views[i] for i in due])
+            for i in due:
+                log.info("drone %d started at %.1f s", i + 1, now_sim - t0)
                 watches[i].started(sitl.fleet[i].t_s)
         msg = link.recv(0.2)
         if msg is not None:
@@ -247,6 +247,30 @@ def _fly(
         src = msg.get_srcSystem()
         if 1 <= src <= k:
             recorders[src - 1].feed(msg)
+
+
+def _start_together(views: list[Link]) -> None:
+    """GUIDED, arm, MISSION_START (as for one drone) to every view at once, one thread each:
+    the drones due at the same time leave together, not one command exchange after another
+    (at 200x a command's round trip is seconds of simulated time)."""
+    import threading
+
+    errors: list[BaseException] = []
+
+    def start(view: Link) -> None:
+        try:
+            view.drain()  # copies the fleet loop already recorded
+            start_mission(view)
+        except BaseException as exc:  # raised below, in the caller's thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=start, args=(v,), daemon=True) for v in views]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30.0)
+    if errors:
+        raise errors[0]
 
 
 def _track(drone: int, recorder: Recorder, result: ValidationResult, t0: float) -> DroneTrack:
