@@ -108,3 +108,17 @@ def test_staggered_start_and_a_separation_not_kept(vineyard, tmp_path, capsys) -
     assert first < 10.0  # airborne (> 1 m above the ground) within seconds of its start
     assert second - first == pytest.approx(40.0, abs=2.0)  # measured from telemetry
     assert "FAILED" in capsys.readouterr().out
+
+
+def test_several_missions_with_runs_is_refused_in_one_line(vineyard, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from gcs.mission.files import write_plan
+    from gcs.mission.items import Mission, MissionItem
+
+    m = Mission(items=(MissionItem.takeoff(5.0), MissionItem.return_to_launch()),
+                home_lat_deg=vineyard.home_lat_deg, home_lon_deg=vineyard.home_lon_deg,
+                home_alt_m=0.0)  # fmt: skip
+    a, b = write_plan(m, tmp_path / "a.plan"), write_plan(m, tmp_path / "b.plan")
+    code = main(["validate", str(a), str(b), "--dem", str(vineyard.dem), "--runs", "3"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--runs / --seed take one mission file" in err
+    assert len(err.strip().splitlines()) == 1
