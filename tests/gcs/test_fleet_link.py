@@ -192,3 +192,25 @@ def test_gcs_sim_vehicle_homes(tmp_path) -> None:  # type: ignore[no-untyped-def
         vehicle_homes(ns(home=["45,7.6", "45.001,7.6"], vehicles=1))
     with pytest.raises(GcsError, match="--home"):
         vehicle_homes(ns())
+
+
+def test_gcs_sim_with_two_vehicles_answers_as_two_systems() -> None:
+    """`gcs sim --vehicles 2` as a user runs it: one port, heartbeats from systems 1 and 2."""
+    import subprocess
+    import sys
+
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "sim", "--home", "45.0,7.6", "--vehicles", "2",
+         "--model", "kinematic", "--connect", f"udpin:127.0.0.1:{port}", "--duration", "20"],
+        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    try:
+        with Link(f"udpout:127.0.0.1:{port}") as link:
+            seen = {v.wait_vehicle(15.0, identify=False).system_id
+                    for v in (link.for_system(1), link.for_system(2))}  # fmt: skip
+        assert seen == {1, 2}
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=10)
+    assert "SITL vehicle 2/2 at 45.0000000,7.6000634" in err and err.rstrip().endswith("ready")

@@ -122,3 +122,17 @@ def test_several_missions_with_runs_is_refused_in_one_line(vineyard, tmp_path, c
     err = capsys.readouterr().err
     assert code == 2 and "--runs / --seed take one mission file" in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_demo_with_two_drones_flies_them_together(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--drones", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert "drones flown together: min_separation_m" in printed
+    reports = [json.loads((out / n).read_text()) for n in ("validation.json", "validation-2.json")]
+    for r in reports:
+        assert r["completed"] and r["passed"], r["problems"]
+        assert r["min_separation_m"] >= 5.0 and r["separation"]["required_m"] == 5.0
+    assert reports[0]["link"]["system_id"] == 1 and reports[1]["link"]["system_id"] == 2
+    assert (out / "flight.png").exists() and (out / "flight-2.png").exists()
