@@ -280,6 +280,7 @@ def _monte_carlo(
 ) -> int:  # fmt: skip
     import logging
 
+    import distributed  # noqa: F401 - importing it sets its loggers up: quieten them after
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
