@@ -12,7 +12,8 @@ libraries/AP_Mission/AP_Mission.cpp):
   takeoff (`AP_Mission::continue_after_land_check_for_takeoff`); then the mission goes on. The
   SITL then stands `refill_wait_s` on the ground (the crew refilling the tank) before it.
 - A mission that ends in the air holds there; one that ends on the ground disarms
-  (`exit_mission`); the mission RTL item completes on the ground (`verify_RTL`).
+  (`exit_mission`); the mission RTL item flies RTL's path (`rtl_start`: to home or the best
+  rally point, as RTL mode does) and completes on the ground (`verify_RTL`).
 - NAV_DELAY holds for param1 seconds; DO_CHANGE_SPEED types 0/1 (horizontal), 2 (climb),
   3 (descent).
 - Fast waypoints (ModeAuto::set_next_wp, AC_WPNav::set_wp_destination_next): a NAV_WAYPOINT
@@ -31,6 +32,7 @@ from collections.abc import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim.sitl.fence import rtl_return
 from sim.sitl.flight import FlightExecutor
 from sim.sitl.mission_server import MISSION, StoredItem
 from sim.sitl.sprayer import SprayEvent
@@ -129,10 +131,12 @@ class MissionExecutor(FlightExecutor):
                 self._land_here()
                 self._item_phase = "landing"
             return True
-        if cmd == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:  # ModeAuto::rtl_start: RTL's own speed
+        if cmd == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            # ModeAuto::rtl_start runs ModeRTL's path: its speed, and its return target
+            # (compute_return_target: home or the best rally point, at the return altitude)
             self.speed_m_s = self.rtl_speed_m_s
-            alt = max(self.home_enu[2] + self.rtl_alt_m, float(pos[2]))
-            self._goto(np.array([pos[0], pos[1], alt]))
+            self._rtl_dest_xy, return_up = rtl_return(self)
+            self._goto(np.array([pos[0], pos[1], return_up]))
             self._item_phase = "rtl_climb"
             return True
         self._do(item)
@@ -230,7 +234,8 @@ class MissionExecutor(FlightExecutor):
                 self.statustext("Refilled, taking off")
                 self._start_item()
         elif phase == "rtl_climb" and abs(pos[2] - target[2]) <= 0.5:
-            self._goto(np.array([self.home_enu[0], self.home_enu[1], target[2]]))
+            dest = self.home_enu[:2] if self._rtl_dest_xy is None else self._rtl_dest_xy
+            self._goto(np.array([dest[0], dest[1], target[2]]))
             self._item_phase = "goto_land"
 
     def _touched_down(self) -> None:

@@ -178,6 +178,29 @@ def test_rtl_flies_to_the_nearest_rally_point_inside_the_fence() -> None:
     assert v.ap.model.pos_enu[:2] == pytest.approx([50.0, 0.0], abs=1.5)
 
 
+def test_the_missions_own_rtl_item_goes_to_the_rally_point_too() -> None:
+    """ModeAuto::rtl_start flies ModeRTL's path: a mission ending in NAV_RETURN_TO_LAUNCH near
+    a rally point lands there, at the rally point's altitude on the way, not at home."""
+    v = Vehicle()
+    upload_list(v, 2, [(5100, 3, 0.0, 50.0, 0.0, 18.0)])
+    v.upload([(22, 3, 0.0, 0.0, NAN, NAN, 10.0), (16, 3, 0.0, 0.0, 55.0, 30.0, 10.0),
+              (20, 3, 0.0, 0.0, 0.0, 0.0, 0.0)])  # fmt: skip
+    assert v.command(176, 1.0, Mode.GUIDED) == R.MAV_RESULT_ACCEPTED
+    assert v.command(400, 1.0) == R.MAV_RESULT_ACCEPTED
+    assert v.command(176, 1.0, Mode.AUTO) == R.MAV_RESULT_ACCEPTED
+    top = 0.0
+
+    def watch(ap: object) -> bool:
+        nonlocal top
+        top = max(top, float(v.ap.model.pos_enu[2]))
+        return not v.ap.model.armed
+
+    v.fly(300.0, until=watch)
+    assert not v.ap.model.armed and v.ap.mode == Mode.AUTO
+    assert v.ap.model.pos_enu[:2] == pytest.approx([50.0, 0.0], abs=1.5)
+    assert top >= 18.0 - 0.6  # the rally point's altitude, above RTL_ALT's 15 m
+
+
 def test_rally_choice_rules() -> None:
     rally = [(50.0, 0.0, 10.0), (0.0, 400.0, 10.0)]
 
