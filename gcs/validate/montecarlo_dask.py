@@ -4,8 +4,9 @@
   core), one thread each (the flight model is compiled Python holding the GIL); a
   `tcp://HOST:8786` address joins a running `dask scheduler` with its `dask worker`s.
 - Workers: the shared problem (mission, terrain, voxels, limits) is scattered once to every
-  worker; each worker loads the compiled flight model once before the first task (numba's
-  on-disk cache: `cache=True` kernels, compiled by the first process that needs them).
+  worker; each worker loads the compiled flight model once, before its first task, through a
+  worker plugin (so a worker that joins or is restarted mid-run is warmed too; numba's on-disk
+  cache: `cache=True` kernels, compiled by the first process that needs them).
 - Tasks: batches of consecutive seeds, sized so each worker gets about eight (load balance,
   a prompt --max-runtime) and a batch lasts long enough that Dask's ~1 ms per task is lost in
   it; each task may be retried `retries` times after an error.
@@ -69,6 +70,18 @@ def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
     return Client(cluster), cluster  # type: ignore[no-untyped-call]
 
 
+def _warm_plugin() -> Any:
+    """A WorkerPlugin whose setup loads the compiled flight model (once per worker process)."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class WarmUp(WorkerPlugin):
+        def setup(self, worker: Any) -> None:
+            del worker
+            warm_up()
+
+    return WarmUp()
+
+
 def _batch(problem: FastProblem, scenario: Scenario, seeds: list[int]) -> list[dict[str, Any]]:
     return run_seeds(problem, scenario, seeds)
 
@@ -101,7 +114,7 @@ def run_dask(
         t0 = time.monotonic()
         info = client.scheduler_info(n_workers=-1)
         n_workers = max(1, len(info.get("workers", {})))
-        client.run(warm_up)  # load the compiled model on every worker once
+        client.register_plugin(_warm_plugin(), name="spray-gcs-warm-up")
         size = batch_size or batch_size_for(len(seeds), n_workers)
         shared = client.scatter(problem, broadcast=True, hash=False)
         shared_scenario = client.scatter(scenario, broadcast=True, hash=False)
