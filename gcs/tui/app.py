@@ -58,6 +58,7 @@ log = logging.getLogger(__name__)
 
 SMALL_WIDTH = 110  # columns below which the side panel folds away and the map comes first
 SMALL_HEIGHT = 30  # rows below which the event log starts folded (l shows it)
+ITEMS_WIDTH = 160  # columns below which the mission item list starts folded (i shows it)
 EVENT_LINES = 500
 CONFIRM_S = 3.0  # a flight key pressed twice within this many seconds acts
 #: keys for the ground only (hidden and inactive while a flight is watched: a new plan, demo or
@@ -82,7 +83,7 @@ class SprayGcsApp(WorkerApp):
         Binding("b", "flight_action('pause')", "pause"),
         Binding("g", "flight_action('continue')", "go on"),
         Binding("n", "flight_action('land')", "land"),
-        Binding("d", "demo", "demo"),
+        Binding("d", "demo", "demo", show=False),
         Binding("c", "cancel", "cancel"),
         Binding("m", "toggle_side", "side"),
         Binding("i", "toggle_items", "items"),
@@ -92,7 +93,7 @@ class SprayGcsApp(WorkerApp):
         Binding("minus", "zoom(0.5)", "zoom out", show=False),
         Binding("0", "zoom(0)", "whole field", show=False),
         Binding("escape", "leave_field", "leave field", show=False),
-        Binding("q", "quit", "quit"),
+        Binding("q", "quit", "quit", show=False),  # the footer fits 80 columns; ? lists it
     ]
 
     def __init__(
@@ -118,6 +119,7 @@ class SprayGcsApp(WorkerApp):
         self.busy: set[str] = set()
         self.validation: dict[str, Any] | None = None
         self._small = False
+        self._narrow = False
         self.errors: list[str] = []  # every error line shown, oldest first
         self.events: list[str] = []  # every notification, "HH:MM:SS severity: text"
         self.flight: FlightView | None = None  # the last telemetry of the flight watched
@@ -144,7 +146,7 @@ class SprayGcsApp(WorkerApp):
                 yield PlanSummary(id="summary")
                 yield Log(id="events", max_lines=EVENT_LINES)
             yield MissionList(id="items")
-        yield Footer()
+        yield Footer(compact=True, show_command_palette=False)  # every key fits in 80 columns
 
     def notify(
         self,
@@ -167,13 +169,17 @@ class SprayGcsApp(WorkerApp):
 
     def _fit(self, width: int, height: int) -> None:
         """Below SMALL_WIDTH columns the map comes first: the side panel folds away (m shows
-        it); below SMALL_HEIGHT rows the event log starts folded (l shows it)."""
+        it); below SMALL_HEIGHT rows the event log starts folded (l shows it); below
+        ITEMS_WIDTH the mission item list does (i shows it)."""
         small = width < SMALL_WIDTH
         if small != self._small:
             self._small = small
             self.query_one("#side").set_class(small, "-hidden")
-            self.query_one("#items").set_class(small, "-hidden")
             self.query_one("#events").set_class(height < SMALL_HEIGHT, "-hidden")
+        narrow = width < ITEMS_WIDTH
+        if narrow != self._narrow:
+            self._narrow = narrow
+            self.query_one("#items").set_class(narrow, "-hidden")
 
     def on_mount(self) -> None:
         self._fit(self.size.width, self.size.height)

@@ -28,9 +28,21 @@ def _metres(value: float) -> str:
     return "?" if math.isnan(value) else f"{round(value, 1):g} m"
 
 
+#: the list's command column: short names of the MAV_CMDs a spraying mission holds
+_SHORT: dict[int, str] = {
+    MavCmd.NAV_TAKEOFF: "TAKEOFF", MavCmd.NAV_WAYPOINT: "WAYPOINT", MavCmd.NAV_LAND: "LAND",
+    MavCmd.NAV_LOITER_TIME: "LOITER_T", MavCmd.NAV_RETURN_TO_LAUNCH: "RTL",
+    MavCmd.DO_SPRAYER: "SPRAYER", MavCmd.DO_SET_SERVO: "SERVO", MavCmd.DO_SET_RELAY: "RELAY",
+    MavCmd.DO_CHANGE_SPEED: "SPEED", MavCmd.DO_JUMP: "JUMP",
+}  # fmt: skip
+
+
 def _short(command: int) -> str:
-    name = command_name(command)
-    return name.removeprefix("NAV_").removeprefix("MAV_CMD ")
+    """At most 8 characters: the MAV_CMD name without NAV_/DO_ (the number when unnamed)."""
+    if command in _SHORT:
+        return _SHORT[command]
+    name = command_name(command).removeprefix("MAV_CMD ")
+    return name.removeprefix("NAV_").removeprefix("DO_")[:8]
 
 
 def mission_rows(mission: Mission) -> tuple[ItemRow, ...]:
@@ -67,7 +79,7 @@ def _what(
     cmd = item.command
     plant = hover_of.get(k)
     if cmd == MavCmd.NAV_TAKEOFF:
-        again = " (after the refill)" if taken_off else ""
+        again = " (refilled)" if taken_off else ""
         return f"take-off {_metres(item.alt_m)}{again}"
     if cmd == MavCmd.NAV_WAYPOINT:
         if plant is not None:
@@ -84,7 +96,7 @@ def _what(
     if cmd == MavCmd.NAV_LOITER_TIME:
         return f"refill at depot (hover {item.param1:g} s)"
     if cmd == MavCmd.NAV_RETURN_TO_LAUNCH:
-        return "RTL: return home and land"
+        return "RTL: home and land"
     if cmd == MavCmd.DO_CHANGE_SPEED:
         return f"speed {item.param2:g} m/s"
     if cmd in _SPRAY_COMMANDS:

@@ -16,6 +16,7 @@ from gcs.tui.mission_rows import ItemRow
 
 CURRENT_MARK = "▶"
 REACHED_MARK = "✓"
+WHAT_WIDTH = 24  # fixed: an automatic width would depend on when the rows arrive
 
 
 class MissionList(Vertical):
@@ -32,8 +33,8 @@ class MissionList(Vertical):
         table: DataTable[str] = DataTable(id="items-table", cursor_type="row", show_cursor=True)
         table.add_column(" ", key="mark", width=1)
         table.add_column("#", key="number", width=3)
-        table.add_column("command", key="command", width=9)
-        table.add_column("what", key="what")
+        table.add_column("command", key="command", width=8)
+        table.add_column("what", key="what", width=WHAT_WIDTH)
         yield table
 
     def show(self, title: str, rows: tuple[ItemRow, ...]) -> None:
@@ -45,7 +46,7 @@ class MissionList(Vertical):
         table = self.query_one("#items-table", DataTable)
         table.clear()
         for row in rows:
-            table.add_row(" ", str(row.number), row.command[:9], row.what, key=str(row.number))
+            table.add_row(" ", str(row.number), row.command, row.what, key=str(row.number))
 
     def follow(self, current: int, reached: Iterable[int]) -> None:
         """Mark the items reached and move the highlight to `current` (1..N), scrolling it

@@ -39,8 +39,8 @@ def test_every_item_is_numbered_and_said_in_the_operators_words() -> None:
     land = what.index("land at depot: refill")
     assert rows[land].command == "LAND"
     assert what[land - 1] == "to the depot"
-    assert what[land + 1] == "take-off 10 m (after the refill)"
-    assert what[-1].startswith("RTL") and rows[-1].command == "RETURN_TO_LAUNCH"
+    assert what[land + 1] == "take-off 10 m (refilled)"
+    assert what[-1].startswith("RTL") and rows[-1].command == "RTL"
     # the hover with the pump on comes after the plant's spray-on, as the vehicle flies it
     hover = what.index("spray plant T1 4 s")
     assert what.index("pump on (T1)") < hover < what.index("land at depot: refill")

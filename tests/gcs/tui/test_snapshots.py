@@ -1,0 +1,65 @@
+"""Snapshots of the TUI (pytest-textual-snapshot; `pytest --snapshot-update` rewrites them after a
+deliberate change of the screen; the SVGs in __snapshots__/ show what changed).
+
+Deterministic: the demo vineyard's fixed seed, inputs given as paths relative to the working
+folder (no temporary folder's name on screen), no notification toasts (they time out), the
+planning times in the totals line fixed (they are wall-clock measurements) and the event log
+emptied (its lines start with the time of day)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from textual.pilot import Pilot
+from tui_helpers import errors, settle
+
+from gcs.tui.app import SprayGcsApp
+from gcs.tui.widgets.plan_summary import PlanSummary
+from planner.vineyard import write_vineyard
+
+pytest.importorskip("pytest_textual_snapshot")
+
+_TIMES = ("planning_time_s", "tsp_time_s", "path_time_s")
+
+
+def _app(folder: Path, monkeypatch: pytest.MonkeyPatch) -> SprayGcsApp:
+    scenario = write_vineyard(folder, n_targets=30, seed=0)
+    monkeypatch.chdir(folder)
+    return SprayGcsApp(dem=Path(scenario.dem.name), targets=Path(scenario.targets.name),
+                       obstacles=Path(scenario.obstacles.name), home=scenario.home_arg)  # fmt: skip
+
+
+async def _planned(pilot: Pilot) -> None:
+    app = pilot.app
+    assert isinstance(app, SprayGcsApp)
+    await settle(app, pilot)
+    await pilot.press("p")
+    await settle(app, pilot)
+    assert app.planned is not None and not errors(app)
+    fixed = {**app.planned.report, **dict.fromkeys(_TIMES, 0.0)}
+    app.query_one(PlanSummary).show(fixed)
+    app.clear_notifications()
+    app.query_one("#events").clear()
+    await pilot.pause()
+
+
+def test_at_80x24_the_map_comes_first(snap_compare, tmp_path, monkeypatch) -> None:
+    """80x24 after planning: the side panel and the item list folded, the map, the legend,
+    the sorties and the footer's keys."""
+    assert snap_compare(_app(tmp_path, monkeypatch), terminal_size=(80, 24), run_before=_planned)
+
+
+def test_at_80x24_with_the_mission_items(snap_compare, tmp_path, monkeypatch) -> None:
+    """80x24 with i: the mission item list beside the map."""
+
+    async def run_before(pilot: Pilot) -> None:
+        await _planned(pilot)
+        await pilot.press("i")
+
+    assert snap_compare(_app(tmp_path, monkeypatch), terminal_size=(80, 24), run_before=run_before)
+
+
+def test_at_120x40_with_a_plan(snap_compare, tmp_path, monkeypatch) -> None:
+    """120x40 with a plan: inputs, parameters and actions, the map, the sorties, the items."""
+    assert snap_compare(_app(tmp_path, monkeypatch), terminal_size=(120, 40), run_before=_planned)
