@@ -122,3 +122,20 @@ def test_dryden_low_altitude_forms() -> None:
     with pytest.raises(ValueError):
         dryden_low_altitude("storm", alt_m=4.0, mean=ConstantWind(speed_m_s=0.0),
                             airspeed_m_s=5.0, seed=0)  # fmt: skip
+
+
+def test_draws_are_pinned_across_machines() -> None:
+    """The draws of a seed are fixed numbers (PCG64 and SeedSequence are specified bit for bit
+    by numpy, the same on every platform): a change here changes every published run."""
+    s = Scenario(
+        wind_speed_m_s=Dist(kind="uniform", mean=5.0, spread=2.0),
+        wind_from_deg=Dist(kind="uniform", mean=270.0, spread=20.0),
+        gusts="light", gnss_h_m=0.5, battery_wh=Dist(kind="normal", mean=1300.0, spread=50.0),
+    )  # fmt: skip
+    r = s.draw(7)
+    assert r.wind_speed_m_s == pytest.approx(4.025380394340642, abs=1e-12)
+    assert r.wind_from_deg == pytest.approx(258.6146348351928, abs=1e-10)
+    assert r.battery_wh == pytest.approx(1303.7106329252924, abs=1e-9)
+    assert (r.gust_seed, r.nav_seed) == (1457365217, 998521589)
+    e = r.nav_error_enu(np.array([0.0, 30.0]))[1]
+    assert e.tolist() == pytest.approx([-0.1936694490804268, 0.637026639777502, 0.0], abs=1e-12)
