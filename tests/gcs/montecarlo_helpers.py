@@ -39,3 +39,22 @@ def flat_terrain() -> Terrain:
 def tiny_problem(limits: ValidationLimits | None = None, hold_s: float = 1.0) -> FastProblem:
     return FastProblem(mission=tiny_mission(hold_s), terrain=flat_terrain(),
                        limits=limits or ValidationLimits())  # fmt: skip
+
+
+def refill_mission() -> Mission:
+    """Takeoff, a waypoint, a refill landing (NAV_LAND then NAV_TAKEOFF), a waypoint, RTL."""
+
+    def at(x: float, y: float) -> tuple[float, float]:
+        lat, lon, _ = enu_to_geodetic(HOME, np.array([x, y, 0.0]))
+        return float(lat), float(lon)
+
+    items = [
+        MissionItem.takeoff(3.0),
+        MissionItem.waypoint(*at(15.0, 0.0), 3.0),
+        MissionItem.land(*at(15.0, 10.0)),
+        MissionItem.takeoff(3.0),
+        MissionItem.waypoint(*at(0.0, 10.0), 3.0),
+        MissionItem.return_to_launch(),
+    ]
+    return Mission(items=tuple(items), home_lat_deg=HOME.lat_deg, home_lon_deg=HOME.lon_deg,
+                   home_alt_m=HOME.alt_m)  # fmt: skip

@@ -22,3 +22,21 @@ def test_fast_path_and_sitl_agree_on_the_sample() -> None:
         assert abs(d["battery_left_pct"]) < 2.0
         assert abs(d["distance_m"]) < 0.15 * s["fast_wind_only"]["distance_m"]
         assert abs(d["flight_time_s"]) < 0.2 * s["fast_wind_only"]["flight_time_s"]
+
+
+def test_a_refill_mission_is_two_sorties_on_both_paths() -> None:
+    """NAV_LAND then NAV_TAKEOFF: the fast path flies two sorties (tank refilled, battery
+    carried over), the SITL lands, refills and goes on (MIS_OPTIONS ContinueAfterLand)."""
+    from montecarlo_helpers import flat_terrain, refill_mission
+
+    from gcs.validate.montecarlo_flight import FastProblem, mission_sorties
+
+    problem = FastProblem(mission=refill_mission(), terrain=flat_terrain())
+    sorties = mission_sorties(problem.mission, problem.terrain)
+    assert [[leg.seqs for leg in s] for s in sorties] == [[(1,), (2,), (3,)], [(4,), (5,), (),
+                                                                             (6,)]]  # fmt: skip
+    (s,) = compare(problem, Scenario(), [0])
+    assert s["sitl"]["completed"] and s["fast_wind_only"]["completed"]
+    d = s["sitl_minus_fast"]
+    assert abs(d["energy_wh"]) < 0.15 * s["fast_wind_only"]["energy_wh"]
+    assert abs(d["flight_time_s"]) < 0.1 * s["fast_wind_only"]["flight_time_s"]
