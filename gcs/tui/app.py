@@ -218,6 +218,8 @@ class SprayGcsApp(WorkerApp):
             self.query_one(FieldMap).loading = True
         if task == "fly":
             self.refresh_bindings()
+            # a short terminal gives the sorties' rows to the map while the vehicle flies
+            self.query_one(PlanSummary).set_class(self.size.height < SMALL_HEIGHT, "-hidden")
         return True
 
     def _done(self, task: str) -> None:
@@ -226,6 +228,7 @@ class SprayGcsApp(WorkerApp):
             self.query_one(FieldMap).loading = False
         if task == "fly":
             self.refresh_bindings()
+            self.query_one(PlanSummary).remove_class("-hidden")
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         """The footer and the keys follow the phase: flight keys (RTL, pause, continue, land)

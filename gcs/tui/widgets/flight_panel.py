@@ -8,7 +8,7 @@ from textual.widgets import Static
 
 from gcs.mavlink.flight import FlightStatus
 
-KEYS_HINT = "r RTL  b pause  g continue  n land  (each twice to confirm)  c stop watching"
+KEYS_HINT = "r RTL  b pause  g go on  n land (each key twice)  c stop watching"
 SIM_HINT = "the validation flight in the simulator (c cancels it)"
 
 
@@ -21,13 +21,13 @@ def hud_text(status: FlightStatus, *, simulated: bool = False) -> str:
 
     litres = num(status.litres_to_spray_l, ".2f", " L")
     return (
-        f"[b]{status.mode}[/b] {'[red]ARMED[/]' if status.armed else 'disarmed'}   "
-        f"item {status.item}/{status.items_total}   "
+        f"[b]{status.mode}[/b] {'[red]ARMED[/]' if status.armed else 'disarmed'}  "
+        f"item {status.item}/{status.items_total}  "
         f"sprayed {status.sprayed}/{status.plants_total} ({litres} to go)\n"
-        f"battery {num(status.battery_pct, '.0f', ' %')}   "
-        f"height {num(status.height_m, '.1f', ' m')}   "
-        f"home {num(status.distance_home_m, '.0f', ' m')}   "
-        f"link {num(status.link_quality_pct, '.0f', ' %')}   t {status.flight_time_s:.0f} s\n"
+        f"battery {num(status.battery_pct, '.0f', ' %')}  "
+        f"height {num(status.height_m, '.1f', ' m')}  "
+        f"home {num(status.distance_home_m, '.0f', ' m')}  "
+        f"link {num(status.link_quality_pct, '.0f', ' %')}  t {status.flight_time_s:.0f} s\n"
         f"[dim]{SIM_HINT if simulated else KEYS_HINT}[/dim]"
         + (f"\n{escape(status.last_text)}" if status.last_text else "")
     )

@@ -16,6 +16,7 @@ from gcs.tui.mission_rows import ItemRow
 
 CURRENT_MARK = "▶"
 REACHED_MARK = "✓"
+CONTEXT_ROWS = 3  # items shown above the current one
 WHAT_WIDTH = 24  # fixed: an automatic width would depend on when the rows arrive
 
 
@@ -59,8 +60,9 @@ class MissionList(Vertical):
         self.current = current if 1 <= current <= count else 0
         for number in sorted(k for k in changed if 1 <= k <= count):
             table.update_cell(str(number), "mark", self.mark(number))
-        if self.current:
-            table.move_cursor(row=self.current - 1, animate=False)
+        if self.current:  # highlighted, with the last items reached above it in view
+            table.move_cursor(row=self.current - 1, animate=False, scroll=False)
+            table.scroll_to(y=max(self.current - 1 - CONTEXT_ROWS, 0), animate=False)
 
     def mark(self, number: int) -> str:
         if number == self.current:

@@ -14,7 +14,10 @@ import pytest
 from textual.pilot import Pilot
 from tui_helpers import errors, settle
 
+from gcs.mavlink.flight import FlightStatus
 from gcs.tui.app import SprayGcsApp
+from gcs.tui.fly_job import FlightView
+from gcs.tui.messages import FlightUpdate
 from gcs.tui.widgets.plan_summary import PlanSummary
 from planner.vineyard import write_vineyard
 
@@ -63,3 +66,32 @@ def test_at_80x24_with_the_mission_items(snap_compare, tmp_path, monkeypatch) ->
 def test_at_120x40_with_a_plan(snap_compare, tmp_path, monkeypatch) -> None:
     """120x40 with a plan: inputs, parameters and actions, the map, the sorties, the items."""
     assert snap_compare(_app(tmp_path, monkeypatch), terminal_size=(120, 40), run_before=_planned)
+
+
+def test_at_80x24_flying(snap_compare, tmp_path, monkeypatch) -> None:
+    """80x24 while a flight is watched (a fixed telemetry snapshot, no vehicle): the HUD, the
+    vehicle, its track and three sprayed plants on the map, and the footer's flight keys."""
+
+    async def run_before(pilot: Pilot) -> None:
+        await _planned(pilot)
+        app = pilot.app
+        assert isinstance(app, SprayGcsApp) and app.planned is not None
+        route = app.planned.result.route
+        assert app._start("fly")  # as action_fly does: the flight keys replace the ground keys
+        points = route.spray_points_enu[:4, :2]
+        status = FlightStatus(
+            mode="AUTO", armed=True, item=14, items_total=130, sprayed=3, plants_total=30,
+            litres_to_spray_l=6.75, battery_pct=87.0, height_m=4.1, distance_home_m=35.0,
+            link_quality_pct=100.0, heartbeat_age_s=0.2, flight_time_s=62.0,
+        )  # fmt: skip
+        for k in range(1, len(points) + 1):  # a short flown track, then where it is now
+            view = FlightView(
+                status=status, vehicle_xy=(float(points[k - 1, 0]), float(points[k - 1, 1])),
+                sprayed_ids=tuple(route.target_ids[: min(k, 3)]),
+                reached_items=tuple(range(1, 14)),
+            )  # fmt: skip
+            app.post_message(FlightUpdate(view))
+            await pilot.pause()
+        app.clear_notifications()
+
+    assert snap_compare(_app(tmp_path, monkeypatch), terminal_size=(80, 24), run_before=run_before)
