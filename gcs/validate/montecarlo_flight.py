@@ -5,7 +5,8 @@ SITL's ArduCopter-like AUTO executor would fly them: NAV_TAKEOFF climbs at home,
 with no hold time are fast waypoints (GuidanceConfig.fast_waypoints), a hold is a stop of
 param1 seconds within WPNAV_RADIUS, DO_CHANGE_SPEED sets the speed, the sprayer drains the
 tank during the holds it is on for, a NAV_LAND followed by a takeoff is a refill stop that
-splits the flight into sorties, RTL climbs to RTL_ALT, flies home and lands), flies them with
+splits the flight into sorties, RTL climbs to RTL_ALT (under the fence ceiling), flies home
+and lands), flies them with
 the run's airframe, wind and navigation error (sim.scenario.RunParams), turns the log into the
 same `FlightLog` the SITL's telemetry gives, and judges it with gcs.validate.judge, adding the
 battery reserve and the geofence as validate_mission does.
@@ -39,6 +40,7 @@ FloatArray = npt.NDArray[np.float64]
 #: ArduCopter defaults the SITL uses (sim.sitl.autopilot.AutopilotConfig)
 WPNAV_RADIUS_M = 1.0
 RTL_ALT_M = 15.0
+FENCE_MARGIN_M = 2.0
 SPRAY_RATE_L_S = 0.05
 REFILL_WAIT_S = 20.0
 _LOG_EVERY = 50  # one row every 50 ms at dt 1 ms (the SITL's telemetry is 4 Hz)
@@ -135,7 +137,7 @@ def mission_sorties(mission: Mission, terrain: Terrain) -> list[list[Leg]]:
             ground = float(terrain.height_at(np.array(here[:2])))
             here = (here[0], here[1], ground)
         elif cmd == 20:  # RTL: up to RTL_ALT above home (or stay higher), home, land
-            top = max(home_up + RTL_ALT_M, here[2])
+            top = max(home_up + _rtl_rel_m(mission), here[2])
             legs.append(Leg(pos_enu=(here[0], here[1], top), speed_m_s=speed))
             here = (0.0, 0.0, top)
             legs.append(Leg(pos_enu=here, speed_m_s=speed, seqs=(seq,)))
@@ -145,6 +147,17 @@ def mission_sorties(mission: Mission, terrain: Terrain) -> list[list[Leg]]:
     if legs:
         sorties.append(legs)
     return [_merged(s) for s in sorties if s]
+
+
+def _rtl_rel_m(mission: Mission) -> float:
+    """RTL_ALT, kept FENCE_MARGIN (2 m) under the fence ceiling when the mission has a fence
+    (`gcs upload --set-params` sets FENCE_ALT_MAX; ModeRTL::compute_return_target)."""
+    if not mission.fence:
+        return RTL_ALT_M
+    from gcs.mission.fence import ceiling_for
+
+    ceiling = ceiling_for(mission)
+    return RTL_ALT_M if ceiling is None else max(min(RTL_ALT_M, ceiling - FENCE_MARGIN_M), 0.0)
 
 
 def _merged(legs: list[Leg]) -> list[Leg]:

@@ -158,3 +158,28 @@ def test_cli_report_and_replay_of_the_worst_run(
         assert replay[key] == pytest.approx(worst["metrics"][key], abs=1e-9), key
     assert (tmp_path / "replay" / "flight.png").exists()
     assert np.isfinite(replay["energy_wh"])
+
+
+def test_a_track_outside_the_uploaded_fence_breaks_the_fence_limit() -> None:
+    import dataclasses
+
+    from gcs.mission.fence import fence_items
+    from planner.fence import Geofence
+
+    problem = tiny_problem()
+    ring = np.array([[-5.0, -5.0], [10.0, -5.0], [10.0, 20.0], [-5.0, 20.0]])  # x <= 10 m
+    fenced = dataclasses.replace(
+        problem.mission, fence=fence_items(Geofence(inclusion_enu=ring, alt_max_m=50.0),
+                                           problem.terrain.origin))  # fmt: skip
+    flown = fly_run(dataclasses.replace(problem, mission=fenced), Scenario().draw(0))
+    east = float(flown.flight.pos_enu[:, 0].max())  # 15 m and the corner's overshoot
+    assert flown.report["max_fence_breach_m"] == pytest.approx(east - 10.0, abs=0.05)
+    from gcs.mission.fence import ceiling_for
+
+    ceiling = ceiling_for(fenced)  # FENCE_ALT_MAX: 13 m; RTL kept FENCE_MARGIN under it
+    assert ceiling is not None and ceiling < 15.0
+    assert float(flown.flight.pos_enu[:, 2].max()) < ceiling - 1.5
+    assert not flown.limits_passed["fence"] and flown.limits_passed["completion"]
+    assert any("geofence" in p for p in flown.problems)
+    inside = fly_run(problem, Scenario().draw(0))
+    assert inside.report["max_fence_breach_m"] is None and inside.limits_passed["fence"]
