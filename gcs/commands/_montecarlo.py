@@ -4,6 +4,7 @@ one run (`--seed K` without --runs).
     gcs validate M.plan --dem D [--obstacles G] --runs N
         [--scenario FILE.json | --wind-speed LO-HI --wind-from DEG+-SPREAD
          --gusts none|light|moderate|severe --gnss-h M --gnss-v M --baro M
+         --height-source baro|gnss
          --mass-spread PCT --battery-spread PCT]
         [--scheduler tcp://HOST:8786] [--workers K] [--serial] [--max-runtime S] [--seed K]
         [--sitl-sample M] [--min-battery PCT] [--report R.json] [--plots DIR]
@@ -25,30 +26,37 @@ from gcs.validate.montecarlo_errors import MonteCarloError
 
 __all__ = ["add_arguments", "run", "scenario_from_args", "wanted"]
 
-_DIST_ARGS = ("wind_speed", "wind_from", "gusts", "gnss_h", "gnss_v", "baro", "mass_spread",
-              "battery_spread")  # fmt: skip
+_DIST_ARGS = ("wind_speed", "wind_from", "gusts", "gnss_h", "gnss_v", "height_source", "baro",
+              "mass_spread", "battery_spread")  # fmt: skip
+
+
+_OPTIONS = (
+    ("--runs", "N", "number of seeded flights (enables the Monte-Carlo)"),
+    ("--scenario", "FILE.json", "scenario JSON (sim.scenario.Scenario keys, 'limits')"),
+    ("--wind-speed", "LO-HI", "wind speed range LO-HI m/s (uniform), or one value"),
+    ("--wind-from", "DEG+-SPREAD", "wind direction DEG+-SPREAD (uniform), e.g. 270+-20"),
+    ("--gusts", "INTENSITY", "Dryden gusts: none, light, moderate, severe"),
+    ("--gnss-h", "M", "GNSS horizontal error sd, m"),
+    ("--gnss-v", "M", "GNSS vertical error sd, m (the height with --height-source gnss)"),
+    ("--height-source", "SOURCE", "the EKF's height source: baro (default) or gnss"),
+    ("--baro", "M", "barometer height error sd, m"),
+    ("--mass-spread", "PCT", "dry mass sd, percent of the airframe's"),
+    ("--battery-spread", "PCT", "battery capacity sd, percent of the airframe's"),
+    ("--min-battery", "PCT", "battery reserve limit, percent left (15)"),
+    ("--scheduler", "URL", "Dask scheduler address, e.g. tcp://HOST:8786"),
+    ("--workers", "K", "LocalCluster workers (default: one per core)"),
+    ("--max-runtime", "S", "stop after S seconds and report what finished"),
+    ("--seed", "K", "first seed (with --runs; default 0), or the run to replay"),
+    ("--sitl-sample", "M", "runs also flown in the SITL over MAVLink (default 3)"),
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The Monte-Carlo options of `gcs validate` (strings, checked in `run` for one-line errors)."""
     g = parser.add_argument_group("Monte-Carlo validation (with --runs N; --seed K alone replays)")
-    g.add_argument("--runs", help="number of seeded flights (enables the Monte-Carlo)")
-    g.add_argument("--scenario", help="scenario JSON (sim.scenario.Scenario keys, 'limits')")
-    g.add_argument("--wind-speed", help="wind speed range LO-HI m/s (uniform), or one value")
-    g.add_argument("--wind-from", help="wind direction DEG+-SPREAD (uniform), e.g. 270+-20")
-    g.add_argument("--gusts", help="Dryden gusts: none, light, moderate, severe")
-    g.add_argument("--gnss-h", help="GNSS horizontal error sd, m")
-    g.add_argument("--gnss-v", help="GNSS vertical error sd, m")
-    g.add_argument("--baro", help="barometer height error sd, m")
-    g.add_argument("--mass-spread", help="dry mass sd, percent of the airframe's")
-    g.add_argument("--battery-spread", help="battery capacity sd, percent of the airframe's")
-    g.add_argument("--min-battery", help="battery reserve limit, percent left (15)")
-    g.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://HOST:8786")
-    g.add_argument("--workers", help="LocalCluster workers (default: one per core)")
+    for flag, metavar, text in _OPTIONS:
+        g.add_argument(flag, metavar=metavar, help=text)
     g.add_argument("--serial", action="store_true", help="one process, no Dask")
-    g.add_argument("--max-runtime", help="stop after S seconds and report what finished")
-    g.add_argument("--seed", help="first seed (with --runs; default 0), or the run to replay")
-    g.add_argument("--sitl-sample", help="runs also flown in the SITL over MAVLink (default 3)")
     g.add_argument("--batch-size", help=argparse.SUPPRESS)
 
 
@@ -148,6 +156,8 @@ def scenario_from_args(args: argparse.Namespace) -> tuple[Any, dict[str, float]]
                                            spread=spread)  # fmt: skip
         if args.gusts is not None:
             kwargs["gusts"] = args.gusts
+        if args.height_source is not None:
+            kwargs["height_source"] = args.height_source
         for arg, key in (("gnss_h", "gnss_h_m"), ("gnss_v", "gnss_v_m"), ("baro", "baro_m")):
             value = _float(getattr(args, arg), f"--{arg.replace('_', '-')}")
             if value is not None:
