@@ -79,3 +79,15 @@ def test_a_worker_killed_mid_run_loses_and_duplicates_nothing(client: Any) -> No
         assert outcome.results[seed].same_flight(serial[seed])
     client.wait_for_workers(2, timeout=60)  # the nanny restarted the killed worker
     assert killed[0] not in client.run(os.getpid).values()
+
+
+def test_max_runtime_on_dask_reports_what_finished(client: Any) -> None:
+    problem = tiny_problem(hold_s=4.0)
+    seeds = list(range(200, 400))
+    outcome = run_dask(problem, SCENARIO, seeds, client=client, batch_size=2, max_runtime_s=1.5)
+    assert outcome.stopped_early
+    assert 0 < len(outcome.results) < len(seeds)
+    assert set(outcome.results) <= set(seeds)
+    first = min(outcome.results)
+    (again,) = run_serial(problem, SCENARIO, [first])[0].values()
+    assert outcome.results[first].same_flight(again)
