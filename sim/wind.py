@@ -25,6 +25,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from sim.errors import SimulationError
 from sim.state import FloatArray
@@ -153,9 +154,11 @@ class DrydenGusts:
         """Air velocity (k, 3) at times t_s (k,). The gust axes are along/across the mean
         wind (x, y horizontal) and vertical (down positive)."""
         del pos_ned
-        t = np.asarray(t_s, dtype=np.float64)
-        arg = self._freq[None, None, :] * t[:, None, None] + self._phase[None, :, :]
-        gust = np.sum(self._amp[None, :, :] * np.cos(arg), axis=2)  # (k, 3) in wind axes
+        t = np.ascontiguousarray(t_s, dtype=np.float64).reshape(-1)
+        steps = np.diff(t)
+        uniform = len(t) > 2 and bool(np.all(np.abs(steps - steps[0]) <= 1e-9 * max(
+            abs(float(steps[0])), 1e-12)))  # fmt: skip
+        gust = _gust_sum(t, self._freq, self._amp, self._phase, uniform)  # (k, 3) wind axes
         heading = math.radians(self.mean.from_deg + 180.0)
         c, s = math.cos(heading), math.sin(heading)
         out = np.empty((len(t), 3))
@@ -173,6 +176,43 @@ class DrydenGusts:
             "length_m": self.length_m,
             "seed": self.seed,
         }
+
+
+_RESEED = 64  # uniform samples between exact evaluations of the rotation recurrence
+
+
+@njit(cache=True, error_model="numpy")
+def _gust_sum(
+    t: FloatArray, freq: FloatArray, amp: FloatArray, phase: FloatArray, uniform: bool
+) -> FloatArray:  # pragma: no cover - compiled
+    """sum_m amp[a, m] cos(freq[m] t + phase[a, m]) for each time and axis, (k, 3). On a
+    uniform time grid each mode is advanced by a rotation (two multiply-adds a sample) and
+    re-evaluated exactly every _RESEED samples, so the error stays near 1e-13 m/s."""
+    k = t.shape[0]
+    out = np.zeros((k, 3))
+    n = freq.shape[0]
+    dt = t[1] - t[0] if k > 1 else 0.0
+    for a in range(3):
+        for m in range(n):
+            w = freq[m]
+            amp_am = amp[a, m]
+            if not uniform:
+                for i in range(k):
+                    out[i, a] += amp_am * math.cos(w * t[i] + phase[a, m])
+                continue
+            cd = math.cos(w * dt)
+            sd = math.sin(w * dt)
+            c = 0.0
+            s = 0.0
+            for i in range(k):
+                if i % _RESEED == 0:
+                    arg = w * t[i] + phase[a, m]
+                    c = math.cos(arg)
+                    s = math.sin(arg)
+                else:
+                    c, s = c * cd - s * sd, s * cd + c * sd
+                out[i, a] += amp_am * c
+    return out
 
 
 def sample_wind(wind: Wind, t_s: npt.ArrayLike, pos_ned: FloatArray) -> FloatArray:

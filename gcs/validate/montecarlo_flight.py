@@ -43,7 +43,7 @@ RTL_ALT_M = 15.0
 FENCE_MARGIN_M = 2.0
 SPRAY_RATE_L_S = 0.05
 REFILL_WAIT_S = 20.0
-_LOG_EVERY = 50  # one row every 50 ms at dt 1 ms (the SITL's telemetry is 4 Hz)
+_LOG_EVERY = 100  # one row every 0.1 s at dt 1 ms (the SITL's telemetry is 4 Hz)
 _SPRAY_CMDS = (216, 183, 181)  # DO_SPRAYER, DO_SET_SERVO, DO_SET_RELAY
 
 
