@@ -4,7 +4,10 @@ LocalClusters of 1 and 2 worker processes (1 thread each), on the demo vineyard 
 GNSS/baro errors). The same seeds in every configuration, and the records are checked equal.
 
 Cluster start-up and worker warm-up are timed apart from the runs (they are paid once per
-validation). `main()` prints a table and writes bench-out/montecarlo.json.
+validation). The CPU seconds per run (this process for the loop, the workers' for Dask) tell
+whether a worker does the same work as the loop: runs/s can only scale with the free cores (the
+load average before the bench is printed). `main()` prints a table and writes
+bench-out/montecarlo.json.
 """
 
 from __future__ import annotations
@@ -39,12 +42,13 @@ def main() -> dict[str, object]:
                            obstacles_path=vineyard / "rows.geojson")  # fmt: skip
     seeds = list(range(RUNS))
     warm_up()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     serial, _ = run_serial(problem, SCENARIO, seeds)
     serial_s = time.perf_counter() - t0
     rows: dict[str, dict[str, float]] = {
         "serial": {"workers": 1, "wall_s": round(serial_s, 3), "start_s": 0.0,
-                   "runs_per_s": round(RUNS / serial_s, 3)},
+                   "runs_per_s": round(RUNS / serial_s, 3),
+                   "cpu_s_per_run": round((time.process_time() - c0) / RUNS, 4)},
     }  # fmt: skip
     same = True
     for workers in (1, 2):
@@ -54,15 +58,18 @@ def main() -> dict[str, object]:
         client = Client(cluster)
         client.run(warm_up)
         start_s = time.perf_counter() - s0
+        cpu0 = sum(client.run(time.process_time).values())
         t0 = time.perf_counter()
         outcome = run_dask(problem, SCENARIO, seeds, client=client)
         wall = time.perf_counter() - t0
+        cpu = sum(client.run(time.process_time).values()) - cpu0
         client.close()
         cluster.close()
         same &= all(outcome.results[s].same_flight(serial[s]) for s in seeds)
         rows[f"dask {workers} worker{'s' if workers > 1 else ''}"] = {
             "workers": workers, "wall_s": round(wall, 3), "start_s": round(start_s, 3),
             "runs_per_s": round(RUNS / wall, 3), "batch_size": outcome.batch_size,
+            "cpu_s_per_run": round(cpu / RUNS, 4),  # in the workers
         }  # fmt: skip
     base = rows["serial"]["runs_per_s"]
     for row in rows.values():
@@ -80,10 +87,11 @@ def main() -> dict[str, object]:
         "records_equal_to_serial": same,
     }
     print(f"{'config':16s} {'workers':>7s} {'start s':>8s} {'wall s':>8s} {'runs/s':>8s} "
-          f"{'vs serial':>9s}")  # fmt: skip
+          f"{'vs serial':>9s} {'cpu s/run':>9s}")  # fmt: skip
     for name, row in rows.items():
         print(f"{name:16s} {row['workers']:7d} {row['start_s']:8.2f} {row['wall_s']:8.2f} "
-              f"{row['runs_per_s']:8.2f} {row['speedup_vs_serial']:9.2f}")  # fmt: skip
+              f"{row['runs_per_s']:8.2f} {row['speedup_vs_serial']:9.2f} "
+              f"{row['cpu_s_per_run']:9.3f}")  # fmt: skip
     print(f"scaling 2 vs 1 worker: {result['scaling_2_vs_1_worker']}; records equal to the "
           f"serial loop: {same}; load average {result['load_average_1min']}")  # fmt: skip
     out = ROOT / "bench-out"
