@@ -14,6 +14,7 @@ from sim.sitl.routing import recipients
 from sim.sitl.sitl import Sitl, build_autopilot, build_fleet
 
 HOME = (45.0, 7.6)
+GCS = mavlink2.MAVLink(None, 255, 190)
 
 
 def free_udp_port() -> int:
@@ -113,3 +114,33 @@ def test_three_vehicles_on_one_udp_port_seen_by_pymavlink() -> None:
             assert pos[3] - pos[1] == pytest.approx(2e-4, abs=1e-6)
         finally:
             conn.close()
+
+
+def test_a_nav_delay_before_takeoff_on_the_ground_ends_in_the_disarm_delay() -> None:
+    """Why gcs starts the drones of a fleet at their delays itself: a NAV_DELAY before the
+    takeoff is accepted on the ground (AP_Mission::is_takeoff_next skips it), but the armed,
+    landed copter then idles and Copter::auto_disarm_check disarms it after DISARM_DELAY
+    (10 s) long before a 30 s delay ends. With DISARM_DELAY 0 the delayed takeoff happens."""
+    from test_sitl import NAN, Harness
+
+    def run(disarm_delay_s: float) -> Harness:
+        h = Harness()
+        if disarm_delay_s != 10.0:
+            h.send(GCS.param_set_encode(1, 1, b"DISARM_DELAY", disarm_delay_s, 4))
+        h.upload([(93, 2, 30.0, 0.0, NAN, NAN, NAN), (22, 3, 0.0, 0.0, NAN, NAN, 5.0),
+                  (20, 2, 0.0, 0.0, NAN, NAN, NAN)])  # fmt: skip
+        assert h.command(176, 1.0, 4.0) == 0  # GUIDED
+        assert h.command(400, 1.0) == 0  # arm
+        assert h.command(300, 0.0, 0.0) == 0  # MISSION_START: AUTO
+        return h
+
+    h = run(10.0)
+    h.fly(25.0)
+    assert not h.ap.model.armed and h.ap.model.landed
+    assert any("disarm delay" in m.text for m in h.of_type("STATUSTEXT"))
+    h = run(0.0)
+    h.fly(29.0)
+    assert h.ap.model.armed and h.ap.model.landed  # still waiting out the delay
+    h.fly(8.0)
+    assert not h.ap.model.landed and h.ap.model.pos_enu[2] > 2.0  # then it took off
+
