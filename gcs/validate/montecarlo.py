@@ -136,6 +136,8 @@ def run_one(problem: FastProblem, scenario: Scenario, seed: int) -> RunResult:
     flown = fly_run(problem, params)
     r = flown.report
     metrics = {k: (None if r.get(k) is None else float(r[k])) for k in METRICS}
+    total = int(r["waypoints_total"])
+    metrics["waypoints_reached_frac"] = int(r["waypoints_reached"]) / total if total else 1.0
     return RunResult(
         seed=seed, completed=bool(r["completed"]), passed=all(flown.limits_passed.values()),
         limits=dict(flown.limits_passed), metrics=metrics, params=params.to_json(),
@@ -191,12 +193,14 @@ def _distribution(values: Iterable[float | None]) -> dict[str, object]:
 
 
 def margin(result: RunResult, limits: ValidationLimits) -> float:
-    """How close run came to its tightest limit, as a fraction (< 0: broken). Failed
-    completion counts as -1 (and an error as -2) so those come first among the worst."""
+    """How close run came to its tightest limit, as a fraction (< 0: broken). A run that did not
+    complete counts -1 less the share of waypoints it missed (an error -3), so those come first
+    among the worst, the earliest stops first."""
     if result.exit_status == "error":
-        return -2.0
+        return -3.0
     if not result.completed:
-        return -1.0
+        frac = result.metrics.get("waypoints_reached_frac")
+        return -1.0 - (1.0 - float(frac if frac is not None else 0.0))
     m = result.metrics
     margins = [1.0]
     if m.get("max_cross_track_m") is not None and limits.max_cross_track_m > 0:

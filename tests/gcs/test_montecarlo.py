@@ -183,3 +183,26 @@ def test_a_track_outside_the_uploaded_fence_breaks_the_fence_limit() -> None:
     assert any("geofence" in p for p in flown.problems)
     inside = fly_run(problem, Scenario().draw(0))
     assert inside.report["max_fence_breach_m"] is None and inside.limits_passed["fence"]
+
+
+def test_a_run_that_raises_is_a_failed_record_not_a_lost_batch(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import gcs.validate.montecarlo as mc
+    from gcs.validate.montecarlo import RunResult, run_seeds
+
+    real = mc.fly_run
+
+    def flaky(problem: object, params: object) -> object:
+        if getattr(params, "seed", None) == 2:
+            raise ValueError("boom")
+        return real(problem, params)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(mc, "fly_run", flaky)
+    records = [RunResult.from_json(r) for r in run_seeds(tiny_problem(), Scenario(), [1, 2, 3])]
+    assert [r.seed for r in records] == [1, 2, 3]
+    assert records[1].exit_status == "error" and "boom" in records[1].problems[0]
+    assert records[0].passed and records[2].passed
+    report = summarise(records, limits=ValidationLimits())
+    assert report["worst_runs"][0]["seed"] == 2  # type: ignore[index]
+    assert report["exit_status"] == {"complete": 2, "error": 1}
