@@ -64,6 +64,7 @@ COPTER_MODES = {
 AUTO, GUIDED, LOITER, RTL, BRAKE = 3, 4, 5, 6, 17
 _NAV_LAST = 95  # MAV_CMD_NAV_LAST: commands up to it are navigation commands
 _MISSION_COMPLETE = 5  # MISSION_STATE_COMPLETE (MISSION_CURRENT.mission_state)
+_NAV_LAND = 21  # MAV_CMD_NAV_LAND
 _DISARM_END_S = 3.0  # vehicle seconds disarmed before a flight counts as ended (refill blips)
 _ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 _PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
@@ -223,6 +224,7 @@ class FlightMonitor:
         self.emergency = False
         self.mission_seq = self.offset
         self.auto_seq = self.offset  # the current item when last seen in AUTO
+        self.on_last_item = False  # the last navigation item became current while armed
         self.mission_state = 0
         self.reached: list[int] = []
         self.sprayed: list[SprayRecord] = []
@@ -274,6 +276,8 @@ class FlightMonitor:
             self.mission_state = int(getattr(msg, "mission_state", 0) or 0)
             if self.mode == AUTO:  # QGC too keeps the last current item seen in mission mode
                 self.auto_seq = self.mission_seq  # (a disarm resets the vehicle's seq to 0)
+                if self.armed and self.mission_seq == self.last_nav_seq:
+                    self.on_last_item = True  # the vehicle flies (or lands at) the last item
                 hovering = self._by_hold.get(self.mission_seq)
                 if hovering is not None and self.armed:
                     self.pump_on.add(hovering.hold_seq)  # its spray-on item has run
@@ -327,8 +331,14 @@ class FlightMonitor:
     @property
     def mission_done(self) -> bool:
         """The vehicle says the mission is complete (or, without mission_state, the last
-        navigation item was reached)."""
-        return self.mission_state == _MISSION_COMPLETE or self.last_nav_seq in self.reached
+        navigation item was reached), or it landed on a last NAV_LAND: ArduCopter's
+        ModeAuto::verify_land disarms there and leaves the mission at that item, with no
+        MISSION_ITEM_REACHED (a mission split for the vehicle's storage ends so)."""
+        if self.mission_state == _MISSION_COMPLETE or self.last_nav_seq in self.reached:
+            return True
+        items = self.mission.items
+        lands_last = bool(items) and items[-1].command == _NAV_LAND
+        return lands_last and self.on_last_item and not self.armed
 
     def ended(self, *, hovering_end: bool) -> str | None:
         """Why the flight is over, or None while it goes on."""
@@ -504,9 +514,7 @@ def act(link: Link, action: str) -> str:
 
 
 def _link_quality(link: Link) -> float | None:
-    count = int(getattr(link.conn, "mav_count", 0))
-    loss = int(getattr(link.conn, "mav_loss", 0))
-    return None if count == 0 else 100.0 * count / (count + loss)
+    return link.link_quality_pct()  # per vehicle on a link several share
 
 
 @dataclass(slots=True)

@@ -226,6 +226,17 @@ class Link:
         self._shared.subscribe(system_id)
         return view
 
+    def link_quality_pct(self) -> float | None:
+        """Messages received / (received + lost) from our vehicle, in % (None: nothing yet);
+        on a link of its own, pymavlink's count for the whole connection."""
+        if self._shared is not None and self.system_id is not None:
+            with self._shared.cond:
+                got, lost = self._shared.counts.get(self.system_id, (0, 0))
+        else:
+            got = int(getattr(self.conn, "mav_count", 0))
+            lost = int(getattr(self.conn, "mav_loss", 0))
+        return None if got == 0 else 100.0 * got / (got + lost)
+
     def drain(self) -> int:
         """Forget the messages queued for this Link (a shared one); returns how many."""
         if self._shared is None:
@@ -469,6 +480,8 @@ class _Shared:
         self.reading = False
         self.queues: dict[int | None, deque[Any]] = {}
         self.last_heartbeat_s = 0.0
+        self._last_seq: dict[tuple[int, int], int] = {}
+        self.counts: dict[int, list[int]] = {}  # system id -> [received, lost]
 
     def subscribe(self, system_id: int | None) -> None:
         with self.cond:
@@ -483,8 +496,23 @@ class _Shared:
             queue.clear()
             return n
 
+    def _count(self, msg: Any, src: int) -> None:
+        """Messages received and lost (MAVLink sequence gaps) per system, as pymavlink counts
+        them for the whole connection."""
+        seq = getattr(msg, "get_seq", lambda: None)()
+        counts = self.counts.setdefault(src, [0, 0])
+        counts[0] += 1
+        if seq is None:
+            return
+        key = (src, int(msg.get_srcComponent()))
+        last = self._last_seq.get(key)
+        if last is not None:
+            counts[1] += (int(seq) - last - 1) % 256
+        self._last_seq[key] = int(seq)
+
     def _dispatch(self, msg: Any) -> None:
         src = msg.get_srcSystem()
+        self._count(msg, src)
         for key, queue in self.queues.items():
             if key is None or key == src:
                 queue.append(msg)

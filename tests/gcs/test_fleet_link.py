@@ -130,7 +130,8 @@ def test_mavsdk_sees_two_systems_and_flies_the_second() -> None:
 def test_shared_link_hands_each_view_its_own_system_in_order_across_threads() -> None:
     """No vehicle: the socket is replaced by a stream of messages from systems 1, 2 and a
     GCS (255). Two threads reading views 1 and 2 get exactly their system's messages, in
-    order; the other system's and the GCS's never reach them."""
+    order; the other system's and the GCS's never reach them; a message of system 2 lost
+    shows in system 2's link quality only."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
     packers = {s: mavlink2.MAVLink(None, s, 1) for s in (1, 2, 255)}
@@ -138,6 +139,9 @@ def test_shared_link_hands_each_view_its_own_system_in_order_across_threads() ->
     for n in range(300):
         src = (1, 2, 255)[n % 3]
         raw = packers[src].system_time_encode(n, n).pack(packers[src])
+        packers[src].seq = (packers[src].seq + 1) % 256  # as MAVLink.send counts
+        if n == 4:  # a message of system 2 lost on the way: a gap in its sequence numbers
+            continue
         stream.append(packers[src].parse_char(raw))  # a parsed message with its header
     feed = iter(stream)
     lock = threading.Lock()
@@ -162,9 +166,11 @@ def test_shared_link_hands_each_view_its_own_system_in_order_across_threads() ->
             t.start()
         for t in threads:
             t.join(10.0)
-    for s in (1, 2):
-        assert [src for src, _ in got[s]] == [s] * 100
-        assert [n for _, n in got[s]] == list(range(s - 1, 300, 3))
+        assert views[1].link_quality_pct() == 100.0
+        assert views[2].link_quality_pct() == pytest.approx(99.0)  # 99 of 100, per vehicle
+    assert [src for src, _ in got[1]] == [1] * 100
+    assert [n for _, n in got[1]] == list(range(0, 300, 3))
+    assert [n for _, n in got[2]] == [n for n in range(1, 300, 3) if n != 4]
 
 
 def test_gcs_sim_vehicle_homes(tmp_path) -> None:  # type: ignore[no-untyped-def]
