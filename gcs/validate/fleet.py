@@ -113,8 +113,10 @@ def validate_fleet(
     plots_dir: str | Path | None = None,
     plot_names: Sequence[str] | None = None,
     progress: Callable[[str, float], None] | None = None,
+    on_telemetry: Callable[[Any], None] | None = None,
 ) -> FleetValidation:
-    """Fly every mission at once in one SITL and judge each drone and their separation."""
+    """Fly every mission at once in one SITL and judge each drone and their separation.
+    `on_telemetry(msg)` sees every message of the flight (`msg.get_srcSystem()` is the drone)."""
     from sim.sitl.sitl import Sitl
 
     k = len(missions)
@@ -171,7 +173,7 @@ def validate_fleet(
             upload_for_validation(view, drone.mission, telemetry_hz, report_upload)
         t0 = sitl.ap.t_s  # the clock every vehicle shares; delays count from here
         _fly(link, views, sitl, drones, recorders, watches, delays, t0, speedup, sim_limit_s,
-             wall0, progress)  # fmt: skip
+             wall0, progress, on_telemetry)  # fmt: skip
         sim_time_s = sitl.ap.t_s - t0
     wall_s = time.perf_counter() - wall0
     results = []
@@ -208,6 +210,7 @@ def _fly(
     sim_limit_s: float,
     wall0: float,
     progress: Callable[[str, float], None] | None,
+    on_telemetry: Callable[[Any], None] | None = None,
 ) -> None:
     """Start each drone at its delay, record every drone's telemetry until all have ended."""
     k = len(drones)
@@ -228,6 +231,8 @@ def _fly(
             src = msg.get_srcSystem()
             if 1 <= src <= k:
                 recorders[src - 1].feed(msg)
+                if on_telemetry is not None:
+                    on_telemetry(msg)
         link.heartbeat()
         for i, watch in enumerate(watches):
             if i not in waiting:
