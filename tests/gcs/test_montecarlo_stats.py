@@ -1,4 +1,4 @@
-"""gcs.validate.stats.wilson against published values (Brown, Cai & DasGupta 2001; Newcombe 1998)."""
+"""gcs.validate.stats.wilson against published values (Brown, Cai & DasGupta 2001; Newcombe)."""
 
 from __future__ import annotations
 
