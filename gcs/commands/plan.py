@@ -204,6 +204,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     parser.add_argument("--report", type=Path, metavar="PLAN.json", help="JSON plan report")
     parser.add_argument(
+        "--max-items",
+        type=at_least_one,
+        metavar="N",
+        help="the autopilot's mission storage, home included (ArduCopter: 650 on a 16 KB "
+        "board, 1306 on a 32 KB one): a longer mission is split at its refill landings into "
+        "parts, MISSION-partJ.plan, flown one after another",
+    )
+    parser.add_argument(
         "--no-progress", action="store_true", help="no progress bars (they show on a terminal)"
     )
     parser.add_argument(
@@ -231,6 +239,7 @@ def request_from_args(args: argparse.Namespace) -> PlanRequest:
         margin_m=args.margin,
         home=args.home[0] if args.home else None,
         pads=tuple(args.home[1:]) if args.home else (),
+        max_items=args.max_items,
         clearance_m=args.clearance,
         voxel_m=args.voxel,
         speed_m_s=args.speed,

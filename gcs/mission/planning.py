@@ -10,7 +10,7 @@ import dataclasses
 import glob
 import json
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -50,6 +50,7 @@ class PlanRequest:
     margin_m: float = 1.0
     home: tuple[float, float] | None = None
     pads: tuple[tuple[float, float], ...] = ()  # drones 2..K's launch points (lat, lon)
+    max_items: int | None = None  # the autopilot's mission storage (home included); None: any
     clearance_m: float = 1.0
     voxel_m: float = 0.5
     speed_m_s: float = 5.0
@@ -90,6 +91,7 @@ class PlanResult:
     airframe: str = ""
     usable_wh: float = 0.0
     mission_paths: tuple[Path, ...] = ()
+    parts: tuple[int, ...] = ()  # files per drone when a mission is split (storage_split)
     report_path: Path | None = None
     plot_path: Path | None = None
     removed_paths: tuple[Path, ...] = ()
@@ -535,18 +537,48 @@ def battery_summary(result: PlanResult) -> dict[str, Any]:
     }
 
 
-def stale_missions(output: Path, drones: int) -> tuple[Path, ...]:
-    """Numbered siblings of `output` (`mission-K.plan`) that a plan for `drones` drones does not
-    write: left from an earlier plan with more drones, they would be flown by mistake."""
-    keep = set(mission_paths(output, drones))
-    pattern = re.compile(rf"{re.escape(output.stem)}-([0-9]+){re.escape(output.suffix)}")
+def stale_missions(
+    output: Path, drones: int, keep: Sequence[Path] | None = None
+) -> tuple[Path, ...]:
+    """Numbered siblings of `output` (`mission-K.plan`, `mission-partJ.plan`,
+    `mission-K-partJ.plan`) that this plan does not write (`keep`, default the files of
+    `drones` unsplit missions): left from an earlier plan with more drones or parts, they would
+    be flown by mistake."""
+    kept = set(keep if keep is not None else mission_paths(output, drones))
+    stem, suffix = re.escape(output.stem), re.escape(output.suffix)
+    pattern = re.compile(rf"{stem}-(?:([0-9]+)|([0-9]+-)?part([0-9]+)){suffix}")
     folder = output.parent if str(output.parent) else Path(".")
-    found: dict[int, Path] = {}
+    found: list[Path] = []
     for path in folder.glob(f"{glob.escape(output.stem)}-*{glob.escape(output.suffix)}"):
-        match = pattern.fullmatch(path.name)
-        if match and path not in keep and path.is_file() and not path.is_symlink():
-            found[int(match.group(1))] = path
-    return tuple(found[k] for k in sorted(found))
+        if pattern.fullmatch(path.name) and path not in kept and path.is_file() and (
+            not path.is_symlink()
+        ):
+            found.append(path)
+    return tuple(sorted(found, key=lambda p: [int(n) for n in re.findall(r"[0-9]+", p.name)]))
+
+
+def part_paths(path: Path, parts: int) -> tuple[Path, ...]:
+    """The files of one drone's mission split into `parts` (`mission-part1.plan` ...)."""
+    if parts == 1:
+        return (path,)
+    return tuple(path.with_name(f"{path.stem}-part{j}{path.suffix}") for j in range(1, parts + 1))
+
+
+def split_for_storage(
+    missions: tuple[Mission, ...], request: PlanRequest, terrain: Terrain
+) -> tuple[tuple[Mission, ...], ...]:
+    """Each drone's mission split at its refill landings to fit `request.max_items`."""
+    if request.max_items is None:
+        return tuple((m,) for m in missions)
+    from gcs.mission.storage_split import split_mission
+
+    def ground_amsl_at(lat: float, lon: float) -> float:
+        xy = geodetic_to_enu(terrain.origin, lat, lon)[:2]
+        return float(terrain.amsl_m(terrain.height_at(xy)))
+
+    return tuple(
+        split_mission(m, request.max_items, ground_amsl_at=ground_amsl_at) for m in missions
+    )
 
 
 def request_inputs(request: PlanRequest) -> list[tuple[str, Path | None]]:
@@ -617,8 +649,15 @@ def plan_files(
         if path is not None:
             check_output(path)
     result = plan(request, on_compute=on_compute, progress=progress)
-    paths = mission_paths(output, len(result.missions))
-    stale = stale_missions(output, len(result.missions))
+    split = split_for_storage(result.missions, request, result.inputs.terrain)
+    files = tuple(m for parts in split for m in parts)
+    paths = tuple(
+        p
+        for path, parts in zip(mission_paths(output, len(result.missions)), split, strict=True)
+        for p in part_paths(path, len(parts))
+    )
+    check_distinct(inputs, [(f"mission file {k}", p) for k, p in enumerate(paths, start=1)])
+    stale = stale_missions(output, len(result.missions), keep=paths)
     data = plan_report(
         result.route,
         result.missions,
@@ -631,7 +670,7 @@ def plan_files(
     )
     finals = [*paths, *(p for p in (report, plot) if p is not None)]
     with atomic_paths(finals, remove=stale) as tmps:
-        write_missions_into(tmps, result.missions, paths)
+        write_missions_into(tmps, files, paths)
         rest = iter(tmps[len(paths) :])
         if report is not None:
             next(rest).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
@@ -644,6 +683,7 @@ def plan_files(
     return dataclasses.replace(
         result,
         mission_paths=paths,
+        parts=tuple(len(parts) for parts in split),
         report_path=report,
         plot_path=plot,
         removed_paths=stale,
@@ -688,6 +728,7 @@ def print_summary(result: PlanResult, out: TextIO) -> None:
         elif apart["keep_apart_by"].startswith("none"):
             closest += f"; WARNING: no start delay keeps them {apart['required_m']:g} m apart"
         out.write(closest + "\n")
+    _storage_lines(result, out)
     for path in result.mission_paths:
         out.write(f"  wrote {path}\n")
     if result.report_path is not None:
@@ -695,4 +736,27 @@ def print_summary(result: PlanResult, out: TextIO) -> None:
     if result.plot_path is not None:
         out.write(f"  wrote {result.plot_path}\n")
     for path in result.removed_paths:
-        out.write(f"  removed {path} (left from an earlier plan with more drones)\n")
+        out.write(f"  removed {path} (left from an earlier plan with more drones or parts)\n")
+
+
+def _storage_lines(result: PlanResult, out: TextIO) -> None:
+    """Say when a mission was split for the autopilot's storage, or may not fit it."""
+    from gcs.mission.storage_split import ARDUCOPTER_STORAGE_ITEMS, stored_items
+
+    common = ARDUCOPTER_STORAGE_ITEMS["16 KB"]
+    for k, mission in enumerate(result.missions, start=1):
+        who = f"drone {k}'s mission" if len(result.missions) > 1 else "the mission"
+        n = stored_items(mission)
+        parts = result.parts[k - 1] if result.parts else 1
+        if parts > 1:
+            out.write(
+                f"  {who}: {n} items, split at refill landings into {parts} parts (fly them "
+                "in order; upload the next while the drone stands at the refill)\n"
+            )
+        elif mission.firmware == "ardupilot" and n > common:
+            big = ARDUCOPTER_STORAGE_ITEMS["32 KB"]
+            out.write(
+                f"  note: {who} has {n} items; an ArduCopter stores {common} on a 16 KB "
+                f"board, {big} on a 32 KB one: --max-items N splits it into parts\n"
+            )
+

@@ -1,0 +1,124 @@
+"""Missions longer than the autopilot can store, split at their refill landings into parts.
+
+An ArduCopter keeps its mission in a fixed storage area of 15-byte records after a 4-byte
+header, home included as item 0 (AP_Mission: `(size - 4) / 15` commands). With the copter
+layout of libraries/StorageManager/StorageManager.cpp that is 303 items on 8 KB boards, 650 on
+16 KB boards (Pixhawk 1, Cube Black) and 1306 on 32 KB boards (the H7 Cubes, Pixhawk 6); more
+only with BRD_SD_MISSION (missions on the microSD card). A field of a thousand plants is some
+four thousand items, so an upload of it ends in MAV_MISSION_NO_SPACE.
+
+`split_mission(mission, max_items, ground_amsl_at=...)` cuts such a mission where the drone
+lands to refill (a NAV_LAND followed by a NAV_TAKEOFF): each part holds whole sorties, ends with
+its landing (ArduCopter's verify_land then disarms) and the next starts with the take-off and
+speed that followed it. The operator uploads and flies the parts one after another, the next
+one while the drone stands at the refill point.
+
+A part flown from a refill point other than home is armed there, and ArduCopter sets home where
+it arms: the part's home is that point, and its relative altitudes (frame 3, and its rally
+points) are re-based on the ground height there, so that each item stays at the same height
+above the sea. Terrain (10) and AMSL (0) frames are unchanged. The last part keeps the
+mission's RTL, which then returns to where that part was armed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Callable, Sequence
+
+from gcs.errors import MissionError
+from gcs.mission.items import MavCmd, MavFrame, Mission, MissionItem, spray_on_indices
+
+__all__ = ["ARDUCOPTER_STORAGE_ITEMS", "split_mission", "stored_items"]
+
+#: mission items an ArduCopter stores (home included), by flight controller storage size
+ARDUCOPTER_STORAGE_ITEMS = {"8 KB": 303, "16 KB": 650, "32 KB": 1306}
+
+_SAME_PLACE_M = 1.0  # a refill point this close to home is home: nothing to re-base
+
+
+def stored_items(mission: Mission) -> int:
+    """How many items the vehicle stores for `mission` (ArduPilot adds home as item 0)."""
+    return len(mission.items) + (1 if mission.firmware == "ardupilot" else 0)
+
+
+def _cuts(items: Sequence[MissionItem]) -> list[int]:
+    """Indices just after each refill landing (where a part may end)."""
+    return [
+        k + 1
+        for k in range(len(items) - 1)
+        if items[k].command == MavCmd.NAV_LAND and items[k + 1].command == MavCmd.NAV_TAKEOFF
+    ]
+
+
+def _distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    x = math.radians(lon2 - lon1) * math.cos(math.radians(0.5 * (lat1 + lat2)))
+    return 6371008.8 * math.hypot(x, math.radians(lat2 - lat1))
+
+
+def _rebased(item: MissionItem, shift_m: float) -> MissionItem:
+    if item.frame != MavFrame.GLOBAL_RELATIVE_ALT or not math.isfinite(item.alt_m):
+        return item
+    if item.command == MavCmd.NAV_LAND:
+        return item  # lands on the ground whatever the altitude (0 relative, as QGC writes)
+    return dataclasses.replace(item, alt_m=item.alt_m + shift_m)
+
+
+def split_mission(
+    mission: Mission,
+    max_items: int,
+    *,
+    ground_amsl_at: Callable[[float, float], float],
+) -> tuple[Mission, ...]:
+    """`mission` as parts that each store in `max_items` (home included; see the module
+    docstring); the mission itself when it fits. `ground_amsl_at(lat, lon)`: the ground's
+    height above the sea at a refill point. MissionError when a single sortie does not fit."""
+    if max_items < 3:
+        raise MissionError(f"a mission needs room for at least 3 items, not {max_items}")
+    if stored_items(mission) <= max_items:
+        return (mission,)
+    items = mission.items
+    extra = stored_items(mission) - len(items)
+    bounds = [0, *_cuts(items), len(items)]
+    sortie_sizes = [b - a + extra for a, b in itertools.pairwise(bounds)]
+    if max(sortie_sizes) > max_items:
+        raise MissionError(
+            f"one sortie alone needs {max(sortie_sizes)} mission items and the vehicle stores "
+            f"{max_items}: plan smaller sorties (a smaller --tank or --max-flight), or give the "
+            "autopilot more mission storage (ArduCopter's BRD_SD_MISSION)"
+        )
+    spans: list[tuple[int, int]] = []
+    start = 0
+    for end_prev, end in itertools.pairwise(bounds[1:]):
+        if end - start + extra > max_items:
+            spans.append((start, end_prev))
+            start = end_prev
+    spans.append((start, len(items)))
+    ons = spray_on_indices(items)
+    named = len(mission.spray_targets) == len(ons)
+    parts = []
+    for a, b in spans:
+        part_items = items[a:b]
+        home = (mission.home_lat_deg, mission.home_lon_deg, mission.home_alt_m)
+        rally = mission.rally
+        if a > 0:
+            landed = items[a - 1]
+            if _distance_m(landed.lat_deg, landed.lon_deg, home[0], home[1]) > _SAME_PLACE_M:
+                ground = float(ground_amsl_at(landed.lat_deg, landed.lon_deg))
+                shift = mission.home_alt_m - ground
+                part_items = tuple(_rebased(i, shift) for i in part_items)
+                rally = tuple(_rebased(i, shift) for i in rally)
+                home = (landed.lat_deg, landed.lon_deg, ground)
+        targets = (
+            tuple(t for t, k in zip(mission.spray_targets, ons, strict=True) if a <= k < b)
+            if named
+            else ()
+        )
+        parts.append(
+            dataclasses.replace(
+                mission, items=tuple(part_items), home_lat_deg=home[0], home_lon_deg=home[1],
+                home_alt_m=home[2], rally=rally, spray_targets=targets,
+            )
+        )  # fmt: skip
+    return tuple(parts)
