@@ -369,13 +369,14 @@ class SprayGcsApp(WorkerApp):
         job = self._vehicle_job()
         if job is None:
             return
-        _, drone, mission, url, key = job
+        planned, drone, mission, url, key = job
         panel = self.query_one(ActionsPanel)
         if self._start("upload"):
             self._cancel.clear()
             self._show_items(f"drone {drone} (upload)", mission)
             panel.result("upload", f"drone {drone}: connecting to {url} ...")
-            self._upload_worker(url, mission, key, set_params=panel.flag("set-params"))
+            self._upload_worker(url, mission, key, set_params=panel.flag("set-params"),
+                                drone=drone, drones=len(planned.result.missions))  # fmt: skip
 
     def action_fly(self) -> None:
         """Fly the uploaded mission of the chosen drone and watch it: pressed twice, as the
@@ -395,7 +396,7 @@ class SprayGcsApp(WorkerApp):
             self._show_items(f"drone {drone} (flight)", mission)
             panel.result("flight", f"drone {drone}: pre-flight checks on {url} ...")
             origin = planned.result.inputs.terrain.origin
-            self._fly_worker(url, mission, origin, key)
+            self._fly_worker(url, mission, origin, key, drone, len(planned.result.missions))
 
     def action_flight_action(self, action: str) -> None:
         """RTL / pause / continue / land during a flight: the first press asks, a second
@@ -412,7 +413,7 @@ class SprayGcsApp(WorkerApp):
             self.sim_flight = view
         else:
             self.flight = view
-        self.query_one(FlightPanel).show(view.status, simulated=view.simulated)
+        self.query_one(FlightPanel).show(view.status, simulated=view.simulated, drone=view.drone)
         self.query_one(MissionList).follow(view.status.item, view.reached_items)
         planned = self.planned
         if planned is None:
@@ -428,6 +429,7 @@ class SprayGcsApp(WorkerApp):
             flown_xy=np.array(self._flown).reshape(-1, 2),
             sprayed_xy=route.spray_points_enu[done, :2],
             vehicle_xy=np.array([view.vehicle_xy] if view.vehicle_xy else []).reshape(-1, 2),
+            other_vehicles=view.others,
         )
 
     def action_cancel(self) -> None:

@@ -12,6 +12,7 @@ from gcs.errors import GcsError
 from gcs.mavlink.flight import FlightMonitor, FlightOutcome, FlightStatus, fly, preflight, set_mode
 from gcs.mavlink.link import Link
 from gcs.mission.items import Mission
+from gcs.tui.vehicles import system_for, vehicles_heard
 from planner.geo import GeoOrigin, geodetic_to_enu
 
 log = logging.getLogger(__name__)
@@ -37,22 +38,49 @@ class FlightView:
     sprayed_ids: tuple[str, ...]
     reached_items: tuple[int, ...] = ()  # mission item numbers 1..N reached, in order
     simulated: bool = False  # the validation flight in the simulator, not the vehicle
+    drone: int | None = None  # the drone (= system id) watched when the link has several
+    others: tuple[tuple[int, tuple[float, float]], ...] = ()  # other drones on the link: xy
 
 
 def view_of(monitor: FlightMonitor, status: FlightStatus, origin: GeoOrigin, *,
-            simulated: bool = False) -> FlightView:  # fmt: skip
+            simulated: bool = False, drone: int | None = None,
+            others: tuple[tuple[int, tuple[float, float]], ...] = ()) -> FlightView:  # fmt: skip
     """The app's view of a monitor's state: the vehicle in the map's ENU frame at `origin`,
     the plants sprayed and the items reached (wire seqs turned into item numbers)."""
     xy = None
     if monitor.lat_deg is not None and monitor.lon_deg is not None:
-        enu = geodetic_to_enu(origin, monitor.lat_deg, monitor.lon_deg)
-        xy = (float(enu[0]), float(enu[1]))
+        xy = _xy(origin, monitor.lat_deg, monitor.lon_deg)
     return FlightView(
         status=status, vehicle_xy=xy,
         sprayed_ids=tuple(r.target_id for r in monitor.sprayed),
         reached_items=tuple(seq - monitor.offset + 1 for seq in monitor.reached),
-        simulated=simulated,
+        simulated=simulated, drone=drone, others=others,
     )  # fmt: skip
+
+
+def _xy(origin: GeoOrigin, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+    enu = geodetic_to_enu(origin, lat_deg, lon_deg)
+    return (float(enu[0]), float(enu[1]))
+
+
+class Neighbours:
+    """The other vehicles on a shared link (one Link.for_system view each): their last
+    positions, read without waiting whenever the flying thread looks."""
+
+    def __init__(self, base: Link, system_ids: tuple[int, ...], origin: GeoOrigin) -> None:
+        self._views = [(s, base.for_system(s)) for s in system_ids]
+        self._origin = origin
+        self.xy: dict[int, tuple[float, float]] = {}
+
+    def look(self) -> tuple[tuple[int, tuple[float, float]], ...]:
+        for system_id, view in self._views:
+            for _ in range(200):  # what queued since the last look (bounded)
+                msg = view.recv(0.0)
+                if msg is None:
+                    break
+                if msg.get_type() == "GLOBAL_POSITION_INT":
+                    self.xy[system_id] = _xy(self._origin, msg.lat * 1e-7, msg.lon * 1e-7)
+        return tuple(sorted(self.xy.items()))
 
 
 class FlightControl:
@@ -83,17 +111,30 @@ def fly_mission(
     cancel: threading.Event,
     signing_key: bytes | None = None,
     timeout_s: float = 10.0,
+    drone: int = 1,
+    drones: int = 1,
 ) -> FlightOutcome:
     """Connect, check, arm, start and watch `mission` (already on the vehicle) to its end.
-    Setting `cancel` stops watching (GcsError); the vehicle flies on as it was told."""
-    with Link(url, signing_key=signing_key) as link:
+    Setting `cancel` stops watching (GcsError); the vehicle flies on as it was told.
+
+    With several `drones` in the plan and several vehicles on the link, `drone` k is system k
+    (gcs.tui.vehicles) and the views also carry the other vehicles' positions."""
+    with Link(url, signing_key=signing_key) as base:
+        link, system_id, around = base, None, None
+        if drones > 1:
+            heard = vehicles_heard(base, expect=drones, timeout_s=timeout_s, cancel=cancel)
+            system_id = system_for(drone, heard)
+            if system_id is not None:
+                link = base.for_system(system_id)
+                around = Neighbours(base, tuple(s for s in heard if s != system_id), origin)
         link.wait_vehicle(timeout_s, cancel=cancel)
         monitor = preflight(link, mission)
 
         def on_status(status: FlightStatus) -> None:
             if cancel.is_set():
                 raise GcsError("stopped watching the flight; the vehicle flies on as told")
-            on_view(view_of(monitor, status, origin))
+            seen = around.look() if around is not None else ()
+            on_view(view_of(monitor, status, origin, drone=system_id, others=seen))
 
         def hook(_status: FlightStatus) -> str | None:
             action = control.take()

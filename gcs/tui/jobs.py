@@ -122,16 +122,26 @@ def upload_text(
     signing_key: bytes | None = None,
     *,
     set_params: bool = False,
+    drone: int = 1,
+    drones: int = 1,
 ) -> str:
-    """Upload and verify; the operator's result line (with any parameter it set)."""
+    """Upload and verify; the operator's result line (with any parameter it set).
+    With several drones in the plan, drone k goes to system k when the link carries several
+    vehicles (gcs.tui.vehicles)."""
     from gcs.errors import MissionParamsError
-    from gcs.mavlink.link import upload
+    from gcs.mavlink.link import Link, upload_mission
+    from gcs.tui.vehicles import system_for, vehicles_heard
 
     try:
-        result = upload(
-            url, mission, signing_key=signing_key, timeout_s=timeout_s, progress=progress,
-            cancel=cancel, set_params=set_params,
-        )  # fmt: skip
+        with Link(url, signing_key=signing_key) as base:
+            link = base
+            if drones > 1:
+                heard = vehicles_heard(base, expect=drones, timeout_s=timeout_s, cancel=cancel)
+                system_id = system_for(drone, heard)
+                link = base if system_id is None else base.for_system(system_id)
+            link.wait_vehicle(timeout_s, cancel=cancel)
+            result = upload_mission(link, mission, progress=progress, cancel=cancel,
+                                    set_params=set_params)  # fmt: skip
     except MissionParamsError as exc:  # the CLI's flag is a box here
         text = str(exc).replace("rerun with --set-params", "tick 'set the parameters' and upload")
         raise MissionParamsError(text) from None

@@ -41,7 +41,8 @@ class MapLayers:
     """What the map shows, in the ENU frame at home. targets_xy (n, 2); depots_xy (d, 2) with
     home first; tracks: one (k, 2) polyline per sortie, with the drone (1-based) it belongs to.
     A flight being watched adds flown_xy (k, 2) the track so far, sprayed_xy (m, 2) the plants
-    sprayed and vehicle_xy (1, 2) where the vehicle is now (none: empty)."""
+    sprayed and vehicle_xy (1, 2) where the vehicle is now (none: empty); other_vehicles the
+    other drones on the same link, (drone, (x, y)) each, drawn in their drone's colour."""
 
     terrain: Terrain
     targets_xy: FloatArray
@@ -51,6 +52,7 @@ class MapLayers:
     flown_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     sprayed_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     vehicle_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    other_vehicles: tuple[tuple[int, tuple[float, float]], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("targets_xy", "depots_xy", "flown_xy", "sprayed_xy", "vehicle_xy"):
@@ -223,5 +225,8 @@ def rasterize(layers: MapLayers, cols: int, rows: int, view: View | None = None)
     if len(layers.flown_xy) >= 2:
         _put(raster, _densify(layers.flown_xy, step_m), FLOWN_GLYPH, FG_HOME)
     _put(raster, layers.sprayed_xy, SPRAYED_GLYPH, FG_TARGET)
+    for drone, xy in layers.other_vehicles:
+        _put(raster, np.array([xy], dtype=np.float64), VEHICLE_GLYPH,
+             DRONE_BASE + (drone - 1) % DRONES)  # fmt: skip
     _put(raster, layers.vehicle_xy, VEHICLE_GLYPH, FG_HOME)
     return raster

@@ -103,14 +103,17 @@ class WorkerApp(App[int]):
             self._fail("validate", exc)
 
     @work(thread=True, group="fly")
-    def _fly_worker(self, url: str, mission: Mission, origin: GeoOrigin, key: bytes | None) -> None:
+    def _fly_worker(
+        self, url: str, mission: Mission, origin: GeoOrigin, key: bytes | None,
+        drone: int = 1, drones: int = 1,
+    ) -> None:  # fmt: skip
         from gcs.tui.fly_job import fly_mission, outcome_text
 
         try:
             outcome = fly_mission(
                 url, mission, origin, on_view=lambda v: _post(self, FlightUpdate(v)),
                 control=self.flight_control, cancel=self._cancel, signing_key=key,
-                timeout_s=self.upload_timeout_s,
+                timeout_s=self.upload_timeout_s, drone=drone, drones=drones,
             )  # fmt: skip
             self.post_message(TaskFinished("fly", outcome_text(outcome), outcome))
         except Exception as exc:
@@ -118,8 +121,10 @@ class WorkerApp(App[int]):
 
     @work(thread=True, group="upload")
     def _upload_worker(
-        self, url: str, mission: Mission, key: bytes | None, *, set_params: bool = False
-    ) -> None:
+        self, url: str, mission: Mission, key: bytes | None, *, set_params: bool = False,
+        drone: int = 1,
+        drones: int = 1,
+    ) -> None:  # fmt: skip
         def progress(stage: str, done: int, total: int) -> None:
             self.post_message(TaskProgress("upload", stage, done, total))
 
@@ -135,6 +140,8 @@ class WorkerApp(App[int]):
                         self.upload_timeout_s,
                         key,
                         set_params=set_params,
+                        drone=drone,
+                        drones=drones,
                     ),
                 )
             )

@@ -57,6 +57,8 @@ def legend(raster: MapRaster, layers: MapLayers) -> Text:
         items.append((SPRAYED_GLYPH, _FG[FG_TARGET][0], "sprayed"))
     if len(layers.vehicle_xy):
         items.append((VEHICLE_GLYPH, _FG[FG_HOME][0], "vehicle"))
+    if layers.other_vehicles:  # in their drone's colour, as the drone's route
+        items.append((VEHICLE_GLYPH, DRONE_COLOURS[0], "other drones"))
     for drone in sorted({d for d, _ in layers.tracks}):
         colour = DRONE_COLOURS[(drone - 1) % len(DRONE_COLOURS)]
         items.append((ROUTE_GLYPH, colour, f"drone {drone}"))

@@ -12,7 +12,7 @@ KEYS_HINT = "r RTL  b pause  g go on  n land (each key twice)  c stop watching"
 SIM_HINT = "the validation flight in the simulator (c cancels it)"
 
 
-def hud_text(status: FlightStatus, *, simulated: bool = False) -> str:
+def hud_text(status: FlightStatus, *, simulated: bool = False, drone: int | None = None) -> str:
     """Three short lines, as Mission Planner's HUD groups them; the last one says which keys
     act (the vehicle's flight) or that this is the simulator's validation flight."""
 
@@ -20,8 +20,9 @@ def hud_text(status: FlightStatus, *, simulated: bool = False) -> str:
         return "?" if value is None else f"{value:{fmt}}{unit}"
 
     litres = num(status.litres_to_spray_l, ".2f", " L")
+    who = "" if drone is None else f"drone {drone}  "
     return (
-        f"[b]{status.mode}[/b] {'[red]ARMED[/]' if status.armed else 'disarmed'}  "
+        who + f"[b]{status.mode}[/b] {'[red]ARMED[/]' if status.armed else 'disarmed'}  "
         f"item {status.item}/{status.items_total}  "
         f"sprayed {status.sprayed}/{status.plants_total} ({litres} to go)\n"
         f"battery {num(status.battery_pct, '.0f', ' %')}  "
@@ -36,6 +37,8 @@ def hud_text(status: FlightStatus, *, simulated: bool = False) -> str:
 class FlightPanel(Static):
     """The app calls show(status) at each telemetry snapshot."""
 
-    def show(self, status: FlightStatus, *, simulated: bool = False) -> None:
+    def show(
+        self, status: FlightStatus, *, simulated: bool = False, drone: int | None = None
+    ) -> None:
         self.display = True
-        self.update(hud_text(status, simulated=simulated))
+        self.update(hud_text(status, simulated=simulated, drone=drone))

@@ -46,15 +46,21 @@ async def until(pilot: Pilot, check: Callable[[], bool], timeout_s: float = 5.0)
 
 
 @contextlib.contextmanager
-def gcs_sim(dem: Path, home: str, *, speedup: float) -> Iterator[str]:
+def gcs_sim(
+    dem: Path, home: str = "", *, speedup: float, plans: tuple[Path, ...] = ()
+) -> Iterator[str]:
     """`gcs sim` (kinematic model) in its own process, as an operator runs it; yields the URL
-    the TUI connects to. Its own process: a SITL thread in the test's process would keep the
-    CPU busy and every Pilot pause waits for an idle CPU (up to 1 s each)."""
+    the TUI connects to. One vehicle at `home`, or one per plan file at its home (system ids
+    1..K). Its own process: a SITL thread in the test's process would keep the CPU busy and
+    every Pilot pause waits for an idle CPU (up to 1 s each)."""
     from sitl_helpers import free_udp_port
 
     port = free_udp_port()
+    where = ["--home", home] if home else []
+    for plan in plans:
+        where += ["--plan", str(plan)]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "sim", "--dem", str(dem), "--home", home,
+        [sys.executable, "-m", "gcs.cli", "sim", "--dem", str(dem), *where,
          "--connect", f"udpin:127.0.0.1:{port}", "--model", "kinematic",
          "--speedup", f"{speedup:g}", "--duration", "120"],
         stderr=subprocess.PIPE, text=True,
