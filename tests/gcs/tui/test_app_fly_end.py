@@ -1,7 +1,7 @@
 """The Fly screen flies a mission to its end against `gcs sim` over real UDP: the map (vehicle,
 flown track, sprayed plants), the HUD and the mission item list follow the telemetry; b twice
 pauses (BRAKE: the vehicle holds, nothing more is sprayed), g twice goes on (AUTO) and the
-mission completes with every plant sprayed."""
+mission completes with every plant sprayed (slow); a short mission to the end (default)."""
 
 from __future__ import annotations
 
@@ -95,3 +95,36 @@ async def test_a_mission_flown_to_the_end_with_pause_and_resume(tmp_path) -> Non
             assert all(table.get_cell(str(k), "mark") == REACHED_MARK for k in hovers)
             assert items.current == app.flight.status.item > hovers[-1]
             assert table.cursor_row == items.current - 1
+
+
+async def test_a_short_mission_flown_to_the_end(tmp_path) -> None:
+    """Two plants at 20x real time, no pause: the whole flight in the default suite."""
+    scenario = write_vineyard(tmp_path, n_targets=2, seed=4)
+    app = SprayGcsApp(dem=scenario.dem, targets=scenario.targets,
+                      obstacles=scenario.obstacles, home=scenario.home_arg)  # fmt: skip
+    with gcs_sim(scenario.dem, scenario.home_arg, speedup=20.0) as url:
+        async with app.run_test(size=(160, 50)) as pilot:
+            await settle(app, pilot)
+            await pilot.press("p")
+            await settle(app, pilot)
+            assert app.planned is not None
+            app.query_one(ActionsPanel).set_field("connect", url)
+            app.query_one("#set-params").value = True
+            await pilot.press("u")
+            await settle(app, pilot, timeout_s=30.0)
+            field_map = app.query_one(FieldMap)
+            huds: list[str] = []
+            app.watch(field_map, "map_layers", lambda _layers: huds.append(
+                str(app.query_one("#flight").render())), init=False)  # fmt: skip
+            await pilot.press("f", "f")
+            await settle(app, pilot, timeout_s=60.0)
+            result = str(app.query_one("#flight-result").render())
+            assert result.startswith("flight: completed: 2/2 plants"), result
+            assert not errors(app)
+            assert len(set(huds)) >= 3 and "sprayed 2/2" in huds[-1]
+            assert field_map.raster.count(VEHICLE_GLYPH) == 1
+            assert field_map.raster.count(SPRAYED_GLYPH) >= 1
+            assert len(field_map.map_layers.flown_xy) >= 5
+            items = app.query_one(MissionList)
+            hovers = [r.number for r in items.rows if r.what.startswith("spray plant")]
+            assert len(hovers) == 2 and set(hovers) <= items.reached
