@@ -29,6 +29,9 @@ async def test_at_80x24_the_map_comes_first_and_help_and_log_open() -> None:
         assert isinstance(app.screen, HelpScreen)
         keys = str(app.screen.query_one("#help-keys").render())
         assert "validate" in keys and "cancel" in keys
+        assert "(LAND)" in keys and "return to launch" in keys and "arm and start" in keys
+        flying = str(app.screen.query_one("#help-flying").render())
+        assert "slide to start" in flying and "DISARM_DELAY" in flying  # why f does both
         await pilot.press("escape")
         await pilot.pause()
         assert not isinstance(app.screen, HelpScreen)
