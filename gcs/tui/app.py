@@ -383,6 +383,9 @@ class SprayGcsApp(WorkerApp):
         other flight keys; gcs fly's pre-flight checks, then arm and start in one go (QGC's
         'slide to start': arming alone would leave a vehicle idling on the ground, which
         ArduCopter disarms again after DISARM_DELAY)."""
+        if "validate" in self.busy:  # one flight on the map at a time
+            self.error("a validation is flying: wait for it, or c cancels it")
+            return
         job = self._vehicle_job()
         if job is None or not self._confirmed("fly"):
             return

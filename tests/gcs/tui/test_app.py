@@ -314,6 +314,9 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
             if "flight" in str(app.query_one("#progress-label").render()) and bar.progress < 30:
                 break
         assert "validate" in app.busy
+        await pilot.press("f")  # one flight on the map at a time
+        assert errors(app)[-1] == "a validation is flying: wait for it, or c cancels it"
+        assert "fly" not in app.busy
         await pilot.press("c")
         await settle(app, pilot, timeout_s=60.0)
         assert errors(app)[-1] == "validation cancelled by the operator"
