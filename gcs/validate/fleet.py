@@ -8,7 +8,8 @@ from the ground station at its start delay (the plan's staggered starts), GUIDED
 MISSION_START as for one drone. Telemetry is recorded per system id and each drone is judged
 as `validate_mission` judges one; `min_separation_m` is the closest 3-D distance between two
 airborne drones from that telemetry, time-aligned (gcs.validate.separation), and the
-validation fails when it is below `separation_m`.
+validation fails when it is below `separation_m` (by more than the telemetry's 2 cm
+resolution, TELEMETRY_RESOLUTION_M).
 
 Why the ground station starts the drones, not a NAV_DELAY before each takeoff: ArduCopter
 accepts such a mission in AUTO on the ground (ModeAuto::init asks
@@ -54,6 +55,11 @@ __all__ = ["FleetValidation", "fleet_area_enu", "validate_fleet"]
 log = logging.getLogger(__name__)
 
 DEFAULT_SEPARATION_M = 5.0
+#: what telemetry can tell apart: GLOBAL_POSITION_INT gives lat/lon in 1e-7 degree steps
+#: (1.1 cm north, 0.8 cm east at 45 deg), so a distance between two reported positions is
+#: known to about 2 cm; a closest approach that short of the separation is not a breach (pads
+#: planned exactly `separation` apart meet it at the takeoff, give or take the quantisation)
+TELEMETRY_RESOLUTION_M = 0.02
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -172,9 +178,9 @@ def validate_fleet(
             )
             upload_for_validation(view, drone.mission, telemetry_hz, report_upload)
         t0 = sitl.ap.t_s  # the clock every vehicle shares; delays count from here
-        _fly(link, views, sitl, drones, recorders, watches, delays, t0, speedup, sim_limit_s,
-             wall0, progress, on_telemetry)  # fmt: skip
-        sim_time_s = sitl.ap.t_s - t0
+        t0 = _fly(link, views, sitl, drones, recorders, watches, delays, t0, speedup,
+                  sim_limit_s, wall0, progress, on_telemetry)  # fmt: skip
+        sim_time_s = sitl.ap.t_s - t0  # from the first drone's start
     wall_s = time.perf_counter() - wall0
     results = []
     for d, (drone, recorder, watch) in enumerate(zip(drones, recorders, watches, strict=True), 1):
@@ -211,21 +217,36 @@ def _fly(
     wall0: float,
     progress: Callable[[str, float], None] | None,
     on_telemetry: Callable[[Any], None] | None = None,
-) -> None:
-    """Start each drone at its delay, record every drone's telemetry until all have ended."""
+) -> float:
+    """Start each drone at its delay, record every drone's telemetry until all have ended;
+    returns the simulated time the first drones' missions began (the delays count from it)."""
     k = len(drones)
     waiting = set(range(k))
     last_report = 0.0
     wall_limit_s = 60.0 + sim_limit_s / max(speedup, 1.0) * 4.0
+    # A start (GUIDED, arm, MISSION_START) takes a few command round trips: at x200 that is
+    # seconds of simulated time. The first drones' missions begin when their start returns;
+    # the delays count from there (`zero_s`), and later starts begin that much (`lead_s`)
+    # early so that their MISSION_START lands on time.
+    zero_s: float | None = None
+    lead_s = 0.0
     while True:
         now_sim = sitl.ap.t_s
-        due = [i for i in sorted(waiting) if now_sim - t0 >= delays[i]]
+        if zero_s is None:
+            due = [i for i in sorted(waiting) if now_sim - t0 >= delays[i]]
+        else:
+            due = [i for i in sorted(waiting) if now_sim + lead_s >= zero_s + delays[i]]
         if due:
             waiting.difference_update(due)
+            before_s = sitl.ap.t_s
             _start_together([views[i] for i in due])
+            after_s = sitl.ap.t_s
+            if zero_s is None:
+                zero_s = after_s - min(delays[i] for i in due)
+                lead_s = after_s - before_s
             for i in due:
-                log.info("drone %d started at %.1f s", i + 1, now_sim - t0)
-                watches[i].started(sitl.fleet[i].t_s)
+                log.info("drone %d started at %.1f s", i + 1, after_s - zero_s)
+                watches[i].started(after_s)
         msg = link.recv(0.2)
         if msg is not None:
             src = msg.get_srcSystem()
@@ -252,6 +273,7 @@ def _fly(
         src = msg.get_srcSystem()
         if 1 <= src <= k:
             recorders[src - 1].feed(msg)
+    return t0 if zero_s is None else zero_s
 
 
 def _start_together(views: list[Link]) -> None:
@@ -301,7 +323,7 @@ def _verdict(
     separation: dict[str, Any] = {"required_m": separation_m, "min_separation_m": None}
     if approach is not None:
         separation = approach.as_report(separation_m)
-        if approach.distance_m < separation_m:
+        if approach.distance_m < separation_m - TELEMETRY_RESOLUTION_M:
             a, b = approach.drones
             text = (
                 f"drones {a} and {b} came {approach.distance_m:.1f} m apart at "

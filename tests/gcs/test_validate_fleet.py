@@ -74,7 +74,8 @@ def test_two_drones_fly_the_vineyard_together_and_keep_apart(vineyard, tmp_path,
     assert code == 0, (out, data["problems"])
     assert data["drones"] == 2 and data["passed"] and data["completed"]
     assert data["separation"]["required_m"] == 5.0
-    assert data["min_separation_m"] is not None and data["min_separation_m"] >= 5.0
+    # the pads are 5 m apart: at the takeoff they are that close, to the telemetry's 2 cm
+    assert data["min_separation_m"] is not None and data["min_separation_m"] >= 5.0 - 0.02
     assert data["separation"]["drones"] == [1, 2]
     for k, r in enumerate(data["reports"], start=1):
         assert r["completed"] and r["exit_status"] == "complete", r["problems"]
@@ -127,12 +128,41 @@ def test_several_missions_with_runs_is_refused_in_one_line(vineyard, tmp_path, c
 @pytest.mark.slow
 def test_demo_with_two_drones_flies_them_together(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--drones", "2"]) == 0
+    code = main(["demo", "--out", str(out), "--drones", "2"])
     printed = capsys.readouterr().out
+    assert code == 0, printed
     assert "drones flown together: min_separation_m" in printed
     reports = [json.loads((out / n).read_text()) for n in ("validation.json", "validation-2.json")]
     for r in reports:
         assert r["completed"] and r["passed"], r["problems"]
-        assert r["min_separation_m"] >= 5.0 and r["separation"]["required_m"] == 5.0
+        assert r["min_separation_m"] >= 5.0 - 0.02 and r["separation"]["required_m"] == 5.0
     assert reports[0]["link"]["system_id"] == 1 and reports[1]["link"]["system_id"] == 2
     assert (out / "flight.png").exists() and (out / "flight-2.png").exists()
+
+
+def test_separation_verdict_allows_only_the_telemetry_resolution() -> None:
+    from gcs.validate.fleet import _verdict
+    from gcs.validate.judge import FlightLog
+    from gcs.validate.run import ValidationResult
+    from gcs.validate.separation import Approach
+
+    def result() -> ValidationResult:
+        empty = np.zeros((0, 3))
+        flight = FlightLog(
+            t_s=np.zeros(0), pos_enu=empty, agl_m=np.zeros(0), att_t_s=np.zeros(0),
+            euler_rad=empty, reached=(), planned_enu=empty,
+        )  # fmt: skip
+        report = {"completed": True, "exit_status": "complete", "waypoints_reached": 3,
+                  "waypoints_total": 3, "problems": [], "passed": True,
+                  "start_delay_s": 0.0, "takeoff_at_s": 1.0}  # fmt: skip
+        return ValidationResult(report=report, passed=True, problems=(), flight=flight)
+
+    def verdict(d: float):  # type: ignore[no-untyped-def]
+        near = Approach(distance_m=d, t_s=2.0, drones=(1, 2))
+        return _verdict([result(), result(), result()], near, [0.0] * 3, 5.0, 100.0, 1.0)
+
+    assert verdict(4.99).passed  # within the 1e-7 degree quantisation of two positions
+    low = verdict(4.9)
+    assert not low.passed and low.problems == ("drones 1 and 2 came 4.9 m apart at 2 s (< 5 m)",)
+    assert [r.passed for r in low.results] == [False, False, True]  # the pair fails, not 3
+    assert low.results[0].report["min_separation_m"] == 4.9
