@@ -3,8 +3,10 @@ deliberate change of the screen; the SVGs in __snapshots__/ show what changed).
 
 Deterministic: the demo vineyard's fixed seed, inputs given as paths relative to the working
 folder (no temporary folder's name on screen), no notification toasts (they time out), the
-planning times in the totals line fixed (they are wall-clock measurements) and the event log
-emptied (its lines start with the time of day)."""
+planning times in the totals line fixed (wall-clock measurements) and the sorties' flight times
+too (the speed-profile model's estimate, tested against `gcs plan` in test_app: a change of the
+model is not a change of the screen), and the event log emptied (its lines start with the time
+of day)."""
 
 from __future__ import annotations
 
@@ -40,7 +42,9 @@ async def _planned(pilot: Pilot) -> None:
     await pilot.press("p")
     await settle(app, pilot)
     assert app.planned is not None and not errors(app)
-    fixed = {**app.planned.report, **dict.fromkeys(_TIMES, 0.0)}
+    report = app.planned.report
+    sorties = [{**sortie, "flight_time_s": 300.0} for sortie in report["sorties"]]
+    fixed = {**report, **dict.fromkeys(_TIMES, 0.0), "sorties": sorties}
     app.query_one(PlanSummary).show(fixed)
     app.clear_notifications()
     app.query_one("#events").clear()
