@@ -28,7 +28,7 @@ import numpy.typing as npt
 from numba import njit
 
 from sim.errors import SimulationError
-from sim.guidance import GuidanceConfig, GuidancePath, Waypoint, build_path
+from sim.guidance import ARRIVE_M, GuidanceConfig, GuidancePath, Waypoint, build_path
 from sim.params import Airframe
 from sim.state import P_KDX, P_KDY, P_KDZ, P_KT, FloatArray
 
@@ -309,15 +309,17 @@ def sortie_time_s(
 
 def _hold_overlap_s(path: GuidancePath, config: GuidanceConfig) -> FloatArray:
     """(n,) hover time that overlaps the approach at each waypoint with a hover: ArduCopter
-    (and the SITL) start a waypoint's hold time once the vehicle is within WPNAV_RADIUS
-    (ModeAuto::verify_nav_wp), so the last metres of braking count towards it."""
+    starts a waypoint's hold once its S-curve has finished there and the vehicle is within
+    WPNAV_RADIUS (AC_WPNav::advance_wp_target_along_track); the SITL, whose models fly to the
+    point itself, once the vehicle is all but stopped there (sim.guidance.ARRIVE_M), so only
+    the last half metre of braking counts towards the hold."""
     out = np.zeros(len(path.wp_ned))
     v = np.maximum(0.5 * (path.speed_m_s[:-1] + path.speed_m_s[1:]), config.creep_m_s)
     ds = np.diff(path.s_m)
     mid = 0.5 * (path.s_m[:-1] + path.s_m[1:])
     for k in np.flatnonzero(path.wp_hold_s > 0.0):
         s_k = path.wp_s_m[k]
-        inside = (mid <= s_k) & (mid > s_k - path.wp_accept_m[k])
+        inside = (mid <= s_k) & (mid > s_k - min(float(path.wp_accept_m[k]), ARRIVE_M))
         out[k] = min(float(np.sum(ds[inside] / v[inside])), float(path.wp_hold_s[k]))
     return out
 

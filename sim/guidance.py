@@ -163,6 +163,14 @@ def _turn_deg(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
     return math.degrees(math.acos(cosang))
 
 
+# A waypoint stopped at (not flown through) counts as arrived, and its hold starts, within
+# ARRIVE_M of it or under ARRIVE_M_S: ArduCopter starts the hold once the S-curve to it has
+# finished (AC_WPNav::advance_wp_target_along_track), i.e. with the vehicle all but stopped
+# there, not as soon as it enters WPNAV_RADIUS
+ARRIVE_M = 0.5
+ARRIVE_M_S = 1.0
+
+
 def corner_speed_m_s(
     turn_deg: float, radius_m: float, accel_m_s2: float, speed_m_s: float
 ) -> float:

@@ -21,7 +21,8 @@ libraries/AP_Mission/AP_Mission.cpp):
   at: the vehicle turns the corner towards the next position (at the corner speed of
   sim.guidance.corner_speed_m_s for WPNAV_RADIUS) and the item is reached once the corner is
   turned, with no radius check (AC_WPNav::advance_wp_target_along_track). Any other waypoint is
-  reached within WPNAV_RADIUS and held for its hold time.
+  reached once the vehicle has all but stopped within WPNAV_RADIUS (the S-curve finished), and
+  held for its hold time from then.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from collections.abc import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim.guidance import ARRIVE_M, ARRIVE_M_S
 from sim.sitl.fence import rtl_return
 from sim.sitl.flight import FlightExecutor
 from sim.sitl.mission_server import MISSION, StoredItem
@@ -142,6 +144,14 @@ class MissionExecutor(FlightExecutor):
         self._do(item)
         return False
 
+    def _arrived(self, dist_m: float) -> bool:
+        """AC_WPNav::advance_wp_target_along_track: a waypoint that is stopped at is reached
+        once its S-curve has finished (the target has arrived and stopped) and the vehicle is
+        within WPNAV_RADIUS. The models here fly to the destination itself, so "finished" is the
+        vehicle all but stopped there (sim.guidance.ARRIVE_M, ARRIVE_M_S)."""
+        speed = float(np.linalg.norm(np.asarray(self.model.vel_enu, dtype=float)))
+        return speed < ARRIVE_M_S or dist_m < ARRIVE_M
+
     def _next_destination(self, item: StoredItem, target: np.ndarray) -> np.ndarray | None:
         """Where the vehicle flies after `item` without stopping (ModeAuto::set_next_wp): the
         next navigation command's position when `item` has no hold time and that command is a
@@ -214,7 +224,7 @@ class MissionExecutor(FlightExecutor):
             if self._next_enu is not None:  # a fast waypoint: done once the corner is turned
                 if self.model.target_passed:
                     self._advance()
-            elif dist <= self.wp_radius_m:
+            elif dist <= self.wp_radius_m and self._arrived(dist):
                 hold = item.param1 if math.isfinite(item.param1) and item.param1 > 0 else 0.0
                 self._hold_until_s = self.t_s + hold
                 self._item_phase = "hold"

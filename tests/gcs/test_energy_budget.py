@@ -32,8 +32,8 @@ def test_default_battery_takes_the_demo_in_one_sortie(vineyard) -> None:
 
 def test_small_battery_splits_the_route_into_sorties_that_fit(vineyard) -> None:
     big = plan(_request(vineyard))
-    small = plan(_request(vineyard, battery_wh=80.0))
-    usable = airframe_for("sprayer", 80.0).usable_energy_wh
+    small = plan(_request(vineyard, battery_wh=95.0))
+    usable = airframe_for("sprayer", 95.0).usable_energy_wh
     assert len(small.route.sorties) > len(big.route.sorties)
     assert max(small.energy_wh) <= usable
     visited = sorted(t for s in small.route.sorties for t in s.target_ids)
