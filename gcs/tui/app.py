@@ -63,7 +63,7 @@ EVENT_LINES = 500
 CONFIRM_S = 3.0  # a flight key pressed twice within this many seconds acts
 #: keys for the ground only (hidden and inactive while a flight is watched: a new plan, demo or
 #: upload under a flying vehicle would pull the map and the mission list from under it)
-GROUND_ACTIONS = frozenset({"plan", "save", "validate", "upload", "fly", "demo"})
+GROUND_ACTIONS = frozenset({"plan", "save", "validate", "upload", "fly", "demo", "next_drone"})
 IN_FLIGHT = frozenset({"flight_action"})  # hidden and inactive when no flight is watched
 
 
@@ -87,6 +87,8 @@ class SprayGcsApp(WorkerApp):
         Binding("c", "cancel", "cancel"),
         Binding("m", "toggle_side", "side"),
         Binding("i", "toggle_items", "items"),
+        Binding("right_square_bracket", "next_drone(1)", "next drone", show=False),
+        Binding("left_square_bracket", "next_drone(-1)", "previous drone", show=False),
         Binding("l", "toggle_log", "log"),
         Binding("question_mark", "help", "help"),
         Binding("plus,equals_sign", "zoom(2)", "zoom in", show=False),
@@ -521,4 +523,25 @@ class SprayGcsApp(WorkerApp):
             return
         row = message.data_table.get_row(message.row_key) if message.row_key else None
         if row:
-            self.query_one(ActionsPanel).set_field("drone", str(row[0]))
+            self._select_drone(int(row[0]))
+
+    def action_next_drone(self, step: int) -> None:
+        """] and [: the next or previous drone of the plan, for upload, fly and the item list."""
+        planned = self._need_plan()
+        if planned is None:
+            return
+        count = len(planned.result.missions)
+        try:
+            drone = int(self.query_one(ActionsPanel).field("drone"))
+        except ValueError:
+            drone = 1
+        self._select_drone((drone - 1 + step) % count + 1)
+        self.notify(f"drone {self.query_one(ActionsPanel).field('drone')} of {count} selected",
+                    timeout=2)  # fmt: skip
+
+    def _select_drone(self, drone: int) -> None:
+        """The drone the next upload, flight and validation are for; its mission in the list."""
+        self.query_one(ActionsPanel).set_field("drone", str(drone))
+        planned = self.planned
+        if planned is not None and 1 <= drone <= len(planned.result.missions):
+            self._show_items(f"drone {drone} (planned)", planned.result.missions[drone - 1])

@@ -24,6 +24,7 @@ KEYS: tuple[tuple[str, str], ...] = (
     ("d", "load the demo vineyard"),
     ("m", "hide or show the left panel (the map takes the whole width)"),
     ("i", "hide or show the mission item list (current item ▶, reached ✓)"),
+    ("[ / ]", "previous / next drone of the plan (drone k: system k when a link has several)"),
     ("l", "hide or show the event log"),
     ("+ / - / 0", "zoom the map in, out, whole field"),
     ("esc", "leave the field being edited"),

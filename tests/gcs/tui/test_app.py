@@ -234,6 +234,18 @@ async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -
             assert read_mission(tmp_path / f"out-{k}.plan").matches(planned_mission)
         assert not (tmp_path / "out.plan").exists()
 
+        # ] and [ step through the drones; the item list shows the drone's mission
+        await pilot.press("right_square_bracket")
+        assert panel.field("drone") == "2"
+        items = app.query_one(MissionList)
+        assert len(items.rows) == len(app.planned.result.missions[1].items)
+        assert "drone 2 (planned)" in str(items.query_one("#items-title").render())
+        await pilot.press("right_square_bracket")  # wraps round
+        assert panel.field("drone") == "1"
+        await pilot.press("left_square_bracket")
+        assert panel.field("drone") == "2"
+        panel.set_field("drone", "1")
+
         # picking a sortie of drone 2 in the table picks drone 2 for upload and validation
         last_row = table.row_count - 1
         assert table.get_row_at(last_row)[0] == "2"
