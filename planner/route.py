@@ -277,6 +277,24 @@ def _chosen_pads(
     return np.column_stack([xy, ground])
 
 
+_LANDING_DRIFT_M = 1.0  # a landing's overshoot (beyond the clearance) a refill point needs
+
+
+def _check_refill_points(obstacles: Obstacles, depots: FloatArray, options: RouteOptions) -> None:
+    """A refill point is landed on (or hovered over, low): it must be clear of every obstacle
+    by the clearance plus a landing's drift. Home is the operator's place and is not checked."""
+    keep_off = options.clearance_m + _LANDING_DRIFT_M
+    for k, xy in enumerate(depots[1:, :2], start=1):
+        near = [(float(i.distance_to(xy[None, :])[0]), i.name or i.kind) for i in obstacles.items]
+        close = [n for n in near if n[0] < keep_off]
+        if close:
+            dist, name = min(close)
+            raise PlanningError(
+                f"refill point {k} is {dist:.1f} m from {name}: a landing there needs "
+                f"{keep_off:g} m clear (--clearance + {_LANDING_DRIFT_M:g} m); move it"
+            )
+
+
 def _depots(terrain: Terrain, home_enu: FloatArray, options: RouteOptions) -> FloatArray:
     xy = np.vstack([home_enu[None, :2], np.asarray(options.refill_enu, dtype=float).reshape(-1, 2)])
     ground = terrain.height_at(xy)
@@ -347,6 +365,7 @@ def plan_route(
         raise PlanningError("home is outside the DEM")
     home = np.array([home_xy[0], home_xy[1], home_ground])
     depots = _depots(terrain, home, options)
+    _check_refill_points(obstacles, depots, options)
     pads = launch_pads(terrain, obstacles, home, options.drones, options)
     spray = targets.points_enu + np.array([0.0, 0.0, options.spray_height_m])
     hover = np.maximum(options.min_hover_s, targets.dose_l / options.pump_l_s)

@@ -37,7 +37,7 @@ from gcs.mavlink.link import Link
 from gcs.mavlink.vehicle_commands import start_mission
 from gcs.mission.items import Mission
 from gcs.outputs import check_output_file, check_output_folder
-from gcs.validate.judge import Recorder, ValidationLimits
+from gcs.validate.judge import Recorder, ValidationLimits, final_land_seq
 from gcs.validate.run import (
     FlightEnd,
     PreparedDrone,
@@ -165,7 +165,7 @@ def validate_fleet(
     if progress is not None:
         progress("compile", 0.0)
     sitl.warm_up()
-    recorders = [Recorder(d.terrain) for d in drones]
+    recorders = [Recorder(d.terrain, final_land_seq=final_land_seq(d.mission)) for d in drones]
     watches = [FlightEnd(d.mission, d.max_sim_time_s) for d in drones]
     wall0 = time.perf_counter()
     sim_limit_s = max(d.max_sim_time_s + t for d, t in zip(drones, delays, strict=True))

@@ -98,11 +98,26 @@ def nav_seqs(mission: Mission) -> list[int]:
     ]  # fmt: skip
 
 
+def final_land_seq(mission: Mission) -> int | None:
+    """The wire seq of the mission's last item when it is a NAV_LAND (a mission split for the
+    vehicle's storage ends so), else None."""
+    items = mission.items
+    if not items or items[-1].command != 21:  # MAV_CMD_NAV_LAND
+        return None
+    return len(items) - (0 if mission.firmware == "ardupilot" else 1)
+
+
 class Recorder:
     """Collects telemetry rows from messages."""
 
-    def __init__(self, terrain: Terrain) -> None:
+    def __init__(self, terrain: Terrain, *, final_land_seq: int | None = None) -> None:
+        """`final_land_seq`: the wire seq of a NAV_LAND that ends the mission. ArduCopter
+        (ModeAuto::verify_land) disarms there and sends no MISSION_ITEM_REACHED; landing on it
+        is recorded as reaching it (`landed_last`)."""
         self.terrain = terrain
+        self.final_land_seq = final_land_seq
+        self.on_final_land = False  # that item became current while armed
+        self.landed_last = False  # and the vehicle then disarmed: the mission is done
         self.pos: list[tuple[float, float, float, float]] = []  # t, lat, lon, alt AMSL
         self.speed: list[float] = []  # ground speed (m/s) of each position row
         self.battery: list[tuple[float, float]] = []  # t, remaining %
@@ -128,12 +143,18 @@ class Recorder:
         elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != 6:
             self.armed = bool(msg.base_mode & 128)
             self.was_armed |= self.armed
+            if self.on_final_land and not self.armed and not self.landed_last:
+                self.landed_last = True
+                assert self.final_land_seq is not None
+                self.reached.append((self.final_land_seq, self.t_s))
             self.emergency |= msg.system_status == 6  # MAV_STATE_EMERGENCY
         elif kind == "MISSION_ITEM_REACHED":
             if not any(seq == msg.seq for seq, _ in self.reached):
                 self.reached.append((int(msg.seq), self.t_s))
         elif kind == "MISSION_CURRENT":
             self.mission_state = int(msg.mission_state)
+            if self.armed and self.final_land_seq is not None and msg.seq == self.final_land_seq:
+                self.on_final_land = True
         elif kind == "BATTERY_STATUS":
             self.battery_pct = float(msg.battery_remaining)
             if msg.battery_remaining >= 0:
@@ -168,12 +189,12 @@ _REFILL_RADIUS_M = 2.5
 
 
 def _refill_points_xy(mission: Mission, terrain: Terrain) -> list[FloatArray]:
-    """ENU (x, y) of the NAV_LAND items that other items follow (refill stops)."""
+    """ENU (x, y) of the NAV_LAND items: the refill stops, and a landing that ends the mission
+    (its descent is planned too)."""
     items = mission.items
-    last_nav = max((k for k, it in enumerate(items) if it.command in _NAV_POSITIONED), default=-1)
     points = []
-    for k, item in enumerate(items):
-        if item.command == 21 and k < last_nav and item.has_position:
+    for item in items:
+        if item.command == 21 and item.has_position:
             enu = geodetic_to_enu(terrain.origin, item.lat_deg, item.lon_deg, terrain.origin.alt_m)
             points.append(np.asarray(enu[:2], dtype=np.float64))
     return points

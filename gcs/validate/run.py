@@ -30,7 +30,14 @@ from gcs.mavlink.link import Link, upload_mission
 from gcs.mavlink.vehicle_commands import command_long, start_mission
 from gcs.mission.items import Mission
 from gcs.outputs import check_output_file, check_output_folder
-from gcs.validate.judge import FlightLog, Recorder, ValidationLimits, judge, planned_enu
+from gcs.validate.judge import (
+    FlightLog,
+    Recorder,
+    ValidationLimits,
+    final_land_seq,
+    judge,
+    planned_enu,
+)
 from planner.atomic import atomic_path, atomic_paths
 from planner.terrain import Terrain, load_dem
 
@@ -193,7 +200,7 @@ def validate_mission(
     autopilot = drone.autopilot
     port = _free_udp_port()
     sitl = Sitl(autopilot, f"udpin:127.0.0.1:{port}", speedup=speedup)
-    recorder = Recorder(drone.terrain)
+    recorder = Recorder(drone.terrain, final_land_seq=final_land_seq(drone.mission))
     if progress is not None:
         progress("compile", 0.0)  # the flight model compiles now on a machine's first run
     sitl.warm_up()  # compile the flight model (numba) before the clock starts
@@ -346,8 +353,9 @@ class FlightEnd:
             # ground; only a disarm that lasts ends the flight
             if self._disarmed_at is None:
                 self._disarmed_at = recorder.t_s
-            if recorder.mission_state == 5 or recorder.t_s - self._disarmed_at > _DISARM_END_S:
-                return "complete" if recorder.mission_state == 5 else "landed_early"
+            done = recorder.mission_state == 5 or recorder.landed_last
+            if done or recorder.t_s - self._disarmed_at > _DISARM_END_S:
+                return "complete" if done else "landed_early"
         else:
             self._disarmed_at = None
         if recorder.mission_state == 5 and recorder.armed and _hovering_at_end(self.mission):

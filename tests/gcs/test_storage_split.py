@@ -28,7 +28,7 @@ MAX_ITEMS = 60
 
 def _request(vineyard, **extra) -> PlanRequest:
     origin = GeoOrigin(lat_deg=vineyard.home_lat_deg, lon_deg=vineyard.home_lon_deg, alt_m=0.0)
-    lat, lon, _ = enu_to_geodetic(origin, np.array([30.0, 25.0, 0.0]))  # a depot up the slope
+    lat, lon, _ = enu_to_geodetic(origin, np.array([50.0, 30.0, 0.0]))  # a depot up the slope
     return PlanRequest(dem=vineyard.dem, targets=vineyard.targets, obstacles=vineyard.obstacles,
                        home=(vineyard.home_lat_deg, vineyard.home_lon_deg), tank_l=2.0,
                        refill=((float(lat), float(lon)),), **extra)  # fmt: skip
@@ -132,3 +132,18 @@ def test_the_parts_flown_in_turn_spray_every_plant_once(vineyard, tmp_path: Path
     # (12 m higher than home): their relative altitudes were re-based
     assert len(heights) == 30
     assert max(abs(flown - planned) for flown, planned in heights) < 0.5
+
+
+def test_a_part_ending_on_its_landing_validates_complete(vineyard, tmp_path: Path) -> None:
+    """gcs validate of a part: its last NAV_LAND (no MISSION_ITEM_REACHED from ArduCopter) is
+    reached by landing on it, the flight is complete and the descent is no clearance fault."""
+    from gcs.validate.run import validate_mission
+
+    result = plan_files(_request(vineyard, max_items=MAX_ITEMS), output=tmp_path / "m.plan")
+    first = read_plan(result.mission_paths[0])
+    assert first.items[-1].command == MavCmd.NAV_LAND
+    check = validate_mission(first, terrain=result.inputs.terrain,
+                             obstacles=result.inputs.obstacles, model="kinematic",
+                             speedup=400.0)  # fmt: skip
+    assert check.passed, check.problems
+    assert check.report["waypoints_reached"] == check.report["waypoints_total"]

@@ -3,6 +3,7 @@ starts and ends at its pad."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -151,3 +152,20 @@ def test_cli_home_per_drone_gives_each_mission_its_home(vineyard, tmp_path) -> N
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
     assert refused.stderr.count("\n") == 1 and "0.0 m from drone 1's" in refused.stderr
     assert not (tmp_path / "n-1.plan").exists()
+
+
+def test_a_refill_point_in_the_vine_rows_is_refused(vineyard) -> None:
+    """A refill point is landed on: one 0.2 m from a vine row would put the drone on the
+    canopy (the validation saw it come 0.1 m from the row), so it is refused by name."""
+    from planner.geo import enu_to_geodetic
+
+    origin = GeoOrigin(lat_deg=vineyard.home_lat_deg, lon_deg=vineyard.home_lon_deg, alt_m=0.0)
+    request = PlanRequest(
+        dem=vineyard.dem, targets=vineyard.targets, obstacles=vineyard.obstacles,
+        home=(vineyard.home_lat_deg, vineyard.home_lon_deg), tank_l=2.0,
+    )  # fmt: skip
+    lat, lon, _ = enu_to_geodetic(origin, np.array([30.0, 25.0, 0.0]))
+    with pytest.raises(PlanningError, match=r"refill point 1 is 0\.\d m from row 07"):
+        plan(dataclasses.replace(request, refill=((float(lat), float(lon)),)))
+    lat, lon, _ = enu_to_geodetic(origin, np.array([50.0, 30.0, 0.0]))  # 10 m from the rows
+    assert len(plan(dataclasses.replace(request, refill=((float(lat), float(lon)),))).missions)
