@@ -63,7 +63,7 @@ EVENT_LINES = 500
 CONFIRM_S = 3.0  # a flight key pressed twice within this many seconds acts
 #: keys for the ground only (hidden and inactive while a flight is watched: a new plan, demo or
 #: upload under a flying vehicle would pull the map and the mission list from under it)
-GROUND_ACTIONS = frozenset({"plan", "save", "validate", "upload", "fly", "demo", "next_drone"})
+GROUND_ACTIONS = frozenset({"plan", "save", "validate", "upload", "fly", "fly_all", "demo"})
 IN_FLIGHT = frozenset({"flight_action"})  # hidden and inactive when no flight is watched
 
 
@@ -79,6 +79,7 @@ class SprayGcsApp(WorkerApp):
         Binding("v", "validate", "validate"),
         Binding("u", "upload", "upload"),
         Binding("f", "fly", "fly"),
+        Binding("F", "fly_all", "fly all drones", show=False),
         Binding("r", "flight_action('rtl')", "RTL"),
         Binding("b", "flight_action('pause')", "pause"),
         Binding("g", "flight_action('continue')", "go on"),
@@ -126,7 +127,9 @@ class SprayGcsApp(WorkerApp):
         self.events: list[str] = []  # every notification, "HH:MM:SS severity: text"
         self.flight: FlightView | None = None  # the last telemetry of the flight watched
         self.sim_flight: FlightView | None = None  # the same of the validation flight
-        self._flown: list[tuple[float, float]] = []
+        self.flights: dict[int, FlightView] = {}  # the last view of each drone (0: a single one)
+        self._tracks: dict[int, list[tuple[float, float]]] = {}  # flown xy of each drone
+        self._fleet = False  # the flight watched is every drone of the plan at once
         self._armed_action: tuple[str, float] | None = None  # first press of a flight key
 
     def compose(self) -> ComposeResult:
@@ -240,6 +243,8 @@ class SprayGcsApp(WorkerApp):
             return flying
         if action in GROUND_ACTIONS:
             return not flying
+        if action == "next_drone":  # in a fleet flight: whose HUD and item list are shown
+            return not flying or self._fleet
         return True
 
     def _confirmed(self, action: str) -> bool:
@@ -343,7 +348,7 @@ class SprayGcsApp(WorkerApp):
             return
         if self._start("validate"):
             self._cancel.clear()
-            self._flown = []
+            self.flights, self._tracks = {}, {}
             self._show_items(f"drone {drone} (simulator)", planned.result.missions[drone - 1])
             self.query_one(ActionsPanel).result("validation", f"drone {drone}: flying ...")
             self._validate_worker(planned, drone)
@@ -395,9 +400,7 @@ class SprayGcsApp(WorkerApp):
         panel = self.query_one(ActionsPanel)
         if self._start("fly"):
             self._cancel.clear()
-            self._flown = []
-            self.flight = None
-            self.flight_control = FlightControl()
+            self._new_flight(fleet=False)
             self._show_items(f"drone {drone} (flight)", mission)
             panel.result("flight", f"drone {drone}: pre-flight checks on {url} ...")
             origin = planned.result.inputs.terrain.origin
@@ -412,30 +415,91 @@ class SprayGcsApp(WorkerApp):
             self.flight_control.ask(action)
             self.notify(f"sent: {ACTIONS[action]}")
 
+    def _new_flight(self, *, fleet: bool) -> None:
+        self.flights, self._tracks, self._fleet = {}, {}, fleet
+        self.flight = None
+        self.flight_control = FlightControl()
+
+    def _shown_drone(self, fallback: int) -> int:
+        """Whose HUD and item list are on screen: in a fleet flight the drone picked (drone
+        field, [ and ]), else the one flight's."""
+        if not self._fleet:
+            return fallback
+        try:
+            return int(self.query_one(ActionsPanel).field("drone"))
+        except ValueError:
+            return fallback
+
     def on_flight_update(self, message: FlightUpdate) -> None:
         view: FlightView = message.view
+        key = view.drone if self._fleet and view.drone is not None else 0
+        self.flights[key] = view
+        if view.vehicle_xy is not None:
+            self._tracks.setdefault(key, []).append(view.vehicle_xy)
+        shown_key = self._shown_drone(key)
+        shown = self.flights.get(shown_key, view)
         if view.simulated:
             self.sim_flight = view
-        else:
+        elif shown_key == key:
             self.flight = view
-        self.query_one(FlightPanel).show(view.status, simulated=view.simulated, drone=view.drone)
-        self.query_one(MissionList).follow(view.status.item, view.reached_items)
+        if shown is view:
+            panel = self.query_one(FlightPanel)
+            panel.show(view.status, simulated=view.simulated, drone=view.drone,
+                       others=self._others_line(key))  # fmt: skip
+            self.query_one(MissionList).follow(view.status.item, view.reached_items)
         planned = self.planned
         if planned is None:
             return
-        if view.vehicle_xy is not None:
-            self._flown.append(view.vehicle_xy)
         route = planned.result.route
         index = {t: k for k, t in enumerate(route.target_ids)}
-        done = [index[t] for t in view.sprayed_ids if t in index]
-        base = jobs.plan_layers(planned)
+        sprayed = {t for v in self.flights.values() for t in v.sprayed_ids}
+        done = sorted(index[t] for t in sprayed if t in index)
+        others = [*shown.others, *((k, v.vehicle_xy) for k, v in self.flights.items()
+                                   if k != shown_key and v.vehicle_xy is not None)]  # fmt: skip
         self.query_one(FieldMap).map_layers = dataclasses.replace(
-            base,
-            flown_xy=np.array(self._flown).reshape(-1, 2),
+            jobs.plan_layers(planned),
+            flown_xy=np.array(self._tracks.get(shown_key, [])).reshape(-1, 2),
             sprayed_xy=route.spray_points_enu[done, :2],
-            vehicle_xy=np.array([view.vehicle_xy] if view.vehicle_xy else []).reshape(-1, 2),
-            other_vehicles=view.others,
+            vehicle_xy=np.array([shown.vehicle_xy] if shown.vehicle_xy else []).reshape(-1, 2),
+            other_vehicles=tuple(others),
         )
+
+    def _others_line(self, shown_key: int) -> str:
+        """One short line of the other drones of a fleet flight (mode, plants)."""
+        return "   ".join(
+            f"drone {k} {v.status.mode} {v.status.sprayed}/{v.status.plants_total}"
+            for k, v in sorted(self.flights.items()) if k != shown_key and self._fleet
+        )  # fmt: skip
+
+    def action_fly_all(self) -> None:
+        """Every drone of the plan at once on the one link (drone k = system k), each at its
+        staggered start: pressed twice, as f."""
+        if "validate" in self.busy:
+            self.error("a validation is flying: wait for it, or c cancels it")
+            return
+        job = self._vehicle_job()
+        if job is None:
+            return
+        planned, _, _, url, key = job
+        missions = planned.result.missions
+        if len(missions) < 2:
+            self.error("the plan has one drone: f flies it")
+            return
+        if not self._confirmed("fly_all"):
+            return
+        if self._start("fly"):
+            self._cancel.clear()
+            self._new_flight(fleet=True)
+            starts = planned.report.get("separation", {}).get("start_delays_s", {})
+            delays = [float(starts.get(str(k), 0.0)) * self.start_delay_scale
+                      for k in range(1, len(missions) + 1)]  # fmt: skip
+            later = ", ".join(f"drone {k} +{d:.0f} s" for k, d in enumerate(delays, 1) if d > 0)
+            self.query_one(ActionsPanel).result(
+                "flight", f"{len(missions)} drones: pre-flight checks on {url} ..."
+                + (f" (staggered: {later})" if later else ""),
+            )  # fmt: skip
+            origin = planned.result.inputs.terrain.origin
+            self._fleet_worker(url, missions, origin, key, delays)
 
     def action_cancel(self) -> None:
         """Stop a running upload or validation, or stop watching a flight (planning cannot be
@@ -543,5 +607,11 @@ class SprayGcsApp(WorkerApp):
         """The drone the next upload, flight and validation are for; its mission in the list."""
         self.query_one(ActionsPanel).set_field("drone", str(drone))
         planned = self.planned
-        if planned is not None and 1 <= drone <= len(planned.result.missions):
-            self._show_items(f"drone {drone} (planned)", planned.result.missions[drone - 1])
+        if planned is None or not 1 <= drone <= len(planned.result.missions):
+            return
+        flying = self._fleet and "fly" in self.busy
+        what = "flight" if flying else "planned"
+        self._show_items(f"drone {drone} ({what})", planned.result.missions[drone - 1])
+        view = self.flights.get(drone) if flying else None
+        if view is not None:  # its last snapshot now, the next ones as they come
+            self.post_message(FlightUpdate(view))

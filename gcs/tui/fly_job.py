@@ -19,6 +19,7 @@ log = logging.getLogger(__name__)
 
 ACTIONS = {
     "fly": "arm and start the mission",
+    "fly_all": "arm and start every drone of the plan",
     "rtl": "return to launch",
     "pause": "pause (BRAKE)",
     "continue": "continue (AUTO)",
@@ -91,7 +92,7 @@ class FlightControl:
         self._pending: list[str] = []
 
     def ask(self, action: str) -> None:
-        if action not in ACTIONS or action == "fly":
+        if action not in ACTIONS or action.startswith("fly"):
             raise GcsError(f"unknown flight action {action!r}")
         with self._lock:
             self._pending.append(action)
@@ -141,14 +142,14 @@ def fly_mission(
             if action != "land":
                 return action
             # gcs.mavlink.flight.act knows RTL, pause and continue; LAND is one mode change
-            _said("landing (LAND)" if set_mode(link, LAND_MODE) else "LAND refused")
+            said("landing (LAND)" if set_mode(link, LAND_MODE) else "LAND refused")
             return None
 
-        return fly(link, monitor, on_status=on_status, hook=hook, on_action=_said,
+        return fly(link, monitor, on_status=on_status, hook=hook, on_action=said,
                    status_every_s=0.25)  # fmt: skip
 
 
-def _said(done: str) -> None:
+def said(done: str) -> None:
     """What the vehicle did with an operator action: a refusal reaches the screen (warnings
     go to the TUI's notifications, gcs.tui.log_bridge), the rest the log."""
     if "refused" in done:

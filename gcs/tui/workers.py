@@ -47,6 +47,9 @@ class WorkerApp(App[int]):
         self.upload_timeout_s = 10.0
         self.sim_model = "auto"  # flight model of the validation SITL (tests use "kinematic")
         self.sim_speedup = 200.0  # simulated seconds per wall-clock second in validation
+        #: the plan's staggered starts are flight seconds; against a SITL running X times real
+        #: time the wall-clock wait is 1/X of them (tests), against vehicles 1
+        self.start_delay_scale = 1.0
         self.flight_control = FlightControl()  # the operator's actions for the flying thread
 
     def _fail(self, task: str, exc: Exception) -> None:
@@ -116,6 +119,23 @@ class WorkerApp(App[int]):
                 timeout_s=self.upload_timeout_s, drone=drone, drones=drones,
             )  # fmt: skip
             self.post_message(TaskFinished("fly", outcome_text(outcome), outcome))
+        except Exception as exc:
+            self._fail("fly", exc)
+
+    @work(thread=True, group="fly")
+    def _fleet_worker(
+        self, url: str, missions: tuple[Mission, ...], origin: GeoOrigin, key: bytes | None,
+        delays_s: list[float],
+    ) -> None:  # fmt: skip
+        from gcs.tui.fleet_job import fleet_text, fly_fleet
+
+        try:
+            outcomes = fly_fleet(
+                url, missions, origin, delays_s=delays_s,
+                on_view=lambda v: _post(self, FlightUpdate(v)), control=self.flight_control,
+                cancel=self._cancel, signing_key=key, timeout_s=self.upload_timeout_s,
+            )  # fmt: skip
+            self.post_message(TaskFinished("fly", fleet_text(outcomes), outcomes))
         except Exception as exc:
             self._fail("fly", exc)
 

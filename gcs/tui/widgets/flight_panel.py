@@ -12,7 +12,9 @@ KEYS_HINT = "r RTL  b pause  g go on  n land (each key twice)  c stop watching"
 SIM_HINT = "the validation flight in the simulator (c cancels it)"
 
 
-def hud_text(status: FlightStatus, *, simulated: bool = False, drone: int | None = None) -> str:
+def hud_text(
+    status: FlightStatus, *, simulated: bool = False, drone: int | None = None, others: str = ""
+) -> str:
     """Three short lines, as Mission Planner's HUD groups them; the last one says which keys
     act (the vehicle's flight) or that this is the simulator's validation flight."""
 
@@ -30,6 +32,7 @@ def hud_text(status: FlightStatus, *, simulated: bool = False, drone: int | None
         f"home {num(status.distance_home_m, '.0f', ' m')}  "
         f"link {num(status.link_quality_pct, '.0f', ' %')}  t {status.flight_time_s:.0f} s\n"
         f"[dim]{SIM_HINT if simulated else KEYS_HINT}[/dim]"
+        + (f"\n{escape(others)}" if others else "")
         + (f"\n{escape(status.last_text)}" if status.last_text else "")
     )
 
@@ -38,7 +41,8 @@ class FlightPanel(Static):
     """The app calls show(status) at each telemetry snapshot."""
 
     def show(
-        self, status: FlightStatus, *, simulated: bool = False, drone: int | None = None
-    ) -> None:
+        self, status: FlightStatus, *, simulated: bool = False, drone: int | None = None,
+        others: str = "",
+    ) -> None:  # fmt: skip
         self.display = True
-        self.update(hud_text(status, simulated=simulated, drone=drone))
+        self.update(hud_text(status, simulated=simulated, drone=drone, others=others))

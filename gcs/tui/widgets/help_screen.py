@@ -16,6 +16,7 @@ KEYS: tuple[tuple[str, str], ...] = (
     ("v", "validate: fly the mission in the simulator over MAVLink"),
     ("u", "upload the mission to the vehicle at 'vehicle connection' and verify it"),
     ("f f", "fly: pre-flight checks, then arm and start the uploaded mission (see below)"),
+    ("F F", "fly every drone of the plan at once on the one link, at their staggered starts"),
     ("r r", "in flight: return to launch (RTL)"),
     ("b b", "in flight: pause (BRAKE; LOITER when BRAKE is refused)"),
     ("g g", "in flight: go on with the mission (AUTO resumes at the current item)"),

@@ -98,11 +98,11 @@ async def test_a_mission_flown_to_the_end_with_pause_and_resume(tmp_path) -> Non
 
 
 async def test_a_short_mission_flown_to_the_end(tmp_path) -> None:
-    """Two plants at 20x real time, no pause: the whole flight in the default suite."""
+    """Two plants at 10x real time, no pause: the whole flight in the default suite."""
     scenario = write_vineyard(tmp_path, n_targets=2, seed=4)
     app = SprayGcsApp(dem=scenario.dem, targets=scenario.targets,
                       obstacles=scenario.obstacles, home=scenario.home_arg)  # fmt: skip
-    with gcs_sim(scenario.dem, scenario.home_arg, speedup=20.0) as url:
+    with gcs_sim(scenario.dem, scenario.home_arg, speedup=10.0) as url:
         async with app.run_test(size=(160, 50)) as pilot:
             await settle(app, pilot)
             await pilot.press("p")
