@@ -8,12 +8,12 @@ per drone as for one mission, then the closest approach of two airborne drones.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from gcs.commands._args import non_negative_float, parse_wind
+from gcs.commands._start_delays import plan_separation, start_delays
 from gcs.errors import GcsError, MissionFileError
 from gcs.mission.files import read_mission
 from gcs.outputs import check_distinct_outputs, check_output_file, check_output_folder
@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--start-delays", metavar="S1,S2,...",
         help="several drones: each drone's start after the first's, s (default: the plan "
-        "report's start_delays_s, else all 0)",
+        "report's start_delays_s, else those gcs plan wrote into the mission files)",
     )  # fmt: skip
     parser.add_argument(
         "--plan-report", metavar="PLAN.json",
@@ -46,33 +46,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def wanted(args: argparse.Namespace) -> bool:
     return bool(getattr(args, "more", None))
-
-
-def _plan_separation(path: str | None) -> dict[str, Any]:
-    if path is None:
-        return {}
-    try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as exc:
-        raise GcsError(f"cannot read the plan report {path}: {exc}") from None
-    sep = data.get("separation") if isinstance(data, dict) else None
-    return sep if isinstance(sep, dict) else {}
-
-
-def _start_delays(args: argparse.Namespace, k: int, plan: dict[str, Any]) -> list[float]:
-    if args.start_delays:
-        try:
-            delays = [float(x) for x in args.start_delays.split(",")]
-        except ValueError:
-            text = args.start_delays
-            raise GcsError(f"--start-delays: numbers of seconds, got {text!r}") from None
-        if len(delays) != k:
-            raise GcsError(f"--start-delays gives {len(delays)} delays for {k} drones")
-        return delays
-    given = plan.get("start_delays_s")
-    if isinstance(given, dict):
-        return [float(given.get(str(d), 0.0)) for d in range(1, k + 1)]
-    return [0.0] * k
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.report)
     if args.plots:
         check_output_folder(args.plots)
-    plan = _plan_separation(args.plan_report)
+    plan = plan_separation(args.plan_report)
     separation = args.separation
     if separation is None:
         separation = float(plan.get("required_m", DEFAULT_SEPARATION_M))
@@ -107,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
     fleet = validate_fleet(
         missions, dem_path=args.dem, obstacles_path=args.obstacles,
         wind=parse_wind(args.wind) if args.wind else None, speedup=args.speedup,
-        model=args.model, limits=limits, start_delays_s=_start_delays(args, k, plan),
+        model=args.model, limits=limits,
+        start_delays_s=start_delays(args.start_delays, plan, missions),
         separation_m=separation, plots_dir=args.plots, plot_names=names,
     )  # fmt: skip
     if args.report:

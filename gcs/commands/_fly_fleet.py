@@ -4,8 +4,9 @@ Drone k flies the k-th file and is the vehicle with system id k (`--sysids` to c
 Over the one connection (a MAVLink router, `gcs sim --vehicles K`, a telemetry radio network)
 each drone gets its own Link view (gcs.mavlink.link.Link.for_system): pre-flight checks for
 every drone first (all must pass), one question (unless --yes), then each drone is armed and
-started at its delay (`--start-delays`, else the plan report's `start_delays_s`, else all at
-once) and followed by gcs.mavlink.flight.fly in its own thread. One status line per drone;
+started at its delay (gcs.commands._start_delays: `--start-delays`, the plan report's, or
+the mission files') and followed by gcs.mavlink.flight.fly in its own thread. One status line
+per drone;
 Ctrl-C asks once and the answer (RTL, pause, continue) goes to every drone in the air, and an
 RTL cancels the starts still waiting. One flight report and telemetry log per drone
 (`--report flight.json` -> flight-1.json, flight-1.tlog, flight-2.json, ...). Exit 0 only when
@@ -15,13 +16,13 @@ every drone completed its mission.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
+from gcs.commands._start_delays import plan_separation, start_delays
 from gcs.errors import GcsError
 from gcs.mavlink.connection import parse_connection
 from gcs.mavlink.flight import FlightMonitor, FlightOutcome, FlightStatus, TlogLink, fly, preflight
@@ -43,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--start-delays", metavar="S1,S2,...",
         help="several drones: each one's start after the first's, s (default: the plan "
-        "report's start_delays_s, else all at once)",
+        "report's start_delays_s, else those gcs plan wrote into the mission files)",
     )  # fmt: skip
     parser.add_argument("--plan-report", metavar="PLAN.json",
                         help="several drones: the plan report with their start delays")  # fmt: skip
@@ -61,23 +62,6 @@ def _numbers(text: str, what: str, k: int, kind: type) -> list[Any]:
     if len(values) != k:
         raise GcsError(f"{what} gives {len(values)} values for {k} drones")
     return values
-
-
-def _delays(args: argparse.Namespace, k: int) -> list[float]:
-    if args.start_delays:
-        delays = [float(d) for d in _numbers(args.start_delays, "--start-delays", k, float)]
-    elif args.plan_report:
-        try:
-            doc = json.loads(Path(args.plan_report).read_text())
-        except (OSError, ValueError) as exc:
-            raise GcsError(f"cannot read the plan report {args.plan_report}: {exc}") from None
-        given = (doc.get("separation") or {}).get("start_delays_s") or {}
-        delays = [float(given.get(str(d), 0.0)) for d in range(1, k + 1)]
-    else:
-        delays = [0.0] * k
-    if any(not d >= 0.0 for d in delays):
-        raise GcsError("start delays must be seconds >= 0")
-    return delays
 
 
 def _paths(
@@ -144,7 +128,7 @@ def run(args: argparse.Namespace, read: Any) -> int:
         sysids = [int(x) for x in _numbers(args.sysids, "--sysids", k, int)]
     if len(set(sysids)) != k or any(not 1 <= s <= 255 for s in sysids):
         raise GcsError("--sysids: one distinct system id 1..255 per drone")
-    delays = _delays(args, k)
+    delays = start_delays(args.start_delays, plan_separation(args.plan_report), missions)
     parse_connection(args.connect)
     key = parse_signing_key(args.signing_key) if args.signing_key else None
     reports, tlogs = _paths(args.report, files, k)

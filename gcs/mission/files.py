@@ -346,6 +346,7 @@ def read_plan_text(text: str, path: str | os.PathLike[str] = "<plan>") -> Missio
             fence=_fence_items(doc.get("geoFence"), where),
             rally=_rally_items(doc.get("rallyPoints"), where),
             spray_targets=_spray_targets(items, tagged),
+            start_delay_s=_num(mission.get("sprayStartDelay", 0.0), "sprayStartDelay", where),
         )
     except MissionError as exc:
         raise MissionFileError(where, str(exc)) from None
@@ -490,6 +491,8 @@ def plan_to_json(mission: Mission) -> str:
         },
         "version": 1,
     }
+    if mission.start_delay_s > 0.0:  # ours, as "sprayTarget" is: QGC ignores an unknown key
+        doc["mission"]["sprayStartDelay"] = _json_num(mission.start_delay_s)  # type: ignore[index]
     return json.dumps(doc, indent=4, allow_nan=False) + "\n"
 
 

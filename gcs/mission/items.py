@@ -483,6 +483,8 @@ class Mission:
     points (5100), both in their wire form, so they can be uploaded as they are.
     `spray_targets` names the plant of each spray-on item (spray_on_indices), in order, when
     the mission was planned by this tool (empty otherwise: the vehicle never stores them).
+    `start_delay_s`: for one drone of several, how long after the first it starts so that they
+    keep their separation (the .plan's "sprayStartDelay"; neither is sent to the vehicle).
     """
 
     items: tuple[MissionItem, ...]
@@ -496,8 +498,14 @@ class Mission:
     fence: tuple[MissionItem, ...] = field(default=())
     rally: tuple[MissionItem, ...] = field(default=())
     spray_targets: tuple[SprayTarget, ...] = field(default=(), compare=False)
+    # seconds after the first drone of a team that this one starts (planner.separation)
+    start_delay_s: float = field(default=0.0, compare=False)
 
     def __post_init__(self) -> None:
+        delay = _check_finite("start delay", self.start_delay_s)
+        if delay < 0.0:
+            raise MissionError(f"start delay {delay} s is negative")
+        object.__setattr__(self, "start_delay_s", delay)
         for name in ("items", "fence", "rally"):
             value = tuple(getattr(self, name))
             for item in value:

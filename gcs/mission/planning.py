@@ -354,6 +354,21 @@ def plan_report(
     }
 
 
+def _with_start_delays(
+    missions: tuple[Mission, ...], route: Route, separation_m: float
+) -> tuple[Mission, ...]:
+    """Each drone's mission with the staggered start that keeps the separation (written into
+    its .plan, so that `gcs validate` and `gcs fly` of the files start them so)."""
+    apart = separation_report(route, separation_m) if route.drones > 1 else None
+    if apart is None or apart.get("keep_apart_by") != "staggered starts":
+        return missions
+    delays = apart["start_delays_s"]
+    return tuple(
+        dataclasses.replace(m, start_delay_s=float(delays.get(str(k), 0.0)))
+        for k, m in enumerate(missions, start=1)
+    )
+
+
 def separation_report(route: Route, separation_m: float) -> dict[str, Any] | None:
     """How close the drones come in the air if started together (planner.separation), and
     the start delays that keep them separation_m apart (or that none up to 10 min do)."""
@@ -515,6 +530,7 @@ def plan(
         mission_for_drone(route, route.sorties_of(k), request, inputs.terrain, inputs.obstacles)
         for k in range(1, route.drones + 1)
     )
+    missions = _with_start_delays(missions, route, request.separation_m)
     return PlanResult(
         inputs=inputs,
         route=route,
