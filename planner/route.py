@@ -218,16 +218,20 @@ def _plan_legs(plan: SortiePlan, n_depots: int) -> npt.NDArray[np.int64]:
 _PAD_DIRECTIONS = ((1.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
 
 
+PAD_MARGIN_M = 1.0  # launch pads are --separation plus this apart
+
+
 def launch_pads(
     terrain: Terrain, obstacles: Obstacles, home: FloatArray, drones: int, options: RouteOptions
 ) -> FloatArray:
     """(K, 3) ground points where K drones take off, drone 1 at home and the others in a line
-    options.separation_m apart (east first, then west, south, north), each on the DEM and the
-    new ones clear of every obstacle by the clearance plus half the separation (home is the
-    operator's choice); PlanningError when no line fits."""
+    options.separation_m + PAD_MARGIN_M apart (east first, then west, south, north), each on
+    the DEM and the new ones clear of every obstacle by the clearance plus half the spacing
+    (home is the operator's choice); PlanningError when no line fits. The margin is GNSS
+    error: two drones climbing out side by side must not meet the separation exactly."""
     if drones <= 1:
         return home[None, :].copy()
-    spacing = options.separation_m
+    spacing = options.separation_m + PAD_MARGIN_M
     keep_off = options.clearance_m + spacing / 2.0
     if options.pads_enu:
         return _chosen_pads(terrain, obstacles, home, drones, options)

@@ -72,7 +72,7 @@ def test_cli_separation_reaches_the_report(vineyard, tmp_path) -> None:
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     launch = json.loads(report.read_text())["launch"]
-    assert [p["from_home_m"] for p in launch] == [0.0, 8.0]
+    assert [p["from_home_m"] for p in launch] == [0.0, 9.0]  # 8 m + the GNSS margin
 
 
 def test_drone_two_is_validated_from_its_pad_with_the_plans_terrain(vineyard) -> None:
