@@ -430,6 +430,7 @@ def preflight(
         failed.append("no battery level from the vehicle")
     elif monitor.battery_pct < min_battery_pct:
         failed.append(f"battery {monitor.battery_pct:.0f}% < {min_battery_pct:g}%")
+    failed += _launch_point_check(monitor, mission)
     if monitor.sensors is not None:
         present, enabled, health = monitor.sensors
         if present & enabled & _PREARM_BIT and not health & _PREARM_BIT:
@@ -438,6 +439,26 @@ def preflight(
     if failed:
         raise PreflightError("pre-flight checks failed: " + "; ".join(failed))
     return monitor
+
+
+LAUNCH_TOLERANCE_M = 3.0  # GNSS error without RTK, and less than two pads' spacing
+
+
+def _launch_point_check(monitor: FlightMonitor, mission: Mission) -> list[str]:
+    """The vehicle must stand where the mission was planned to take off (its planned home):
+    the take-off, the first path and the landings were planned clear of obstacles from there,
+    and with several drones a drone on another's pad would fly its neighbour's climb-out."""
+    if monitor.lat_deg is None or monitor.lon_deg is None:
+        return ["no position from the vehicle (GLOBAL_POSITION_INT)"]
+    off_m = _distance_m(monitor.lat_deg, monitor.lon_deg, mission.home_lat_deg,
+                        mission.home_lon_deg)  # fmt: skip
+    if off_m <= LAUNCH_TOLERANCE_M:
+        return []
+    return [
+        f"the vehicle stands {off_m:.1f} m from the mission's launch point (its planned home "
+        f"{mission.home_lat_deg:.7f},{mission.home_lon_deg:.7f}): put it there, or plan "
+        "from where it stands (gcs plan --home)"
+    ]
 
 
 def _mission_checks(link: Link, mission: Mission, firmware: str, *, legacy: bool) -> list[str]:
