@@ -79,7 +79,7 @@ class SprayGcsApp(WorkerApp):
         Binding("v", "validate", "validate"),
         Binding("u", "upload", "upload"),
         Binding("f", "fly", "fly"),
-        Binding("F", "fly_all", "fly all drones", show=False),
+        Binding("F,shift+f", "fly_all", "fly all drones", show=False),
         Binding("r", "flight_action('rtl')", "RTL"),
         Binding("b", "flight_action('pause')", "pause"),
         Binding("g", "flight_action('continue')", "go on"),
