@@ -348,7 +348,7 @@ class SprayGcsApp(WorkerApp):
             return
         if self._start("validate"):
             self._cancel.clear()
-            self.flights, self._tracks = {}, {}
+            self.flights, self._tracks, self._fleet = {}, {}, False
             self._show_items(f"drone {drone} (simulator)", planned.result.missions[drone - 1])
             self.query_one(ActionsPanel).result("validation", f"drone {drone}: flying ...")
             self._validate_worker(planned, drone)
