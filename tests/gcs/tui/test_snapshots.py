@@ -10,6 +10,7 @@ of day)."""
 
 from __future__ import annotations
 
+from importlib.metadata import version
 from pathlib import Path
 
 import pytest
@@ -24,6 +25,14 @@ from gcs.tui.widgets.plan_summary import PlanSummary
 from planner.vineyard import write_vineyard
 
 pytest.importorskip("pytest_textual_snapshot")
+
+# Textual draws the same screen a little differently from one release to the next; the SVGs
+# in __snapshots__/ were drawn by this one (pyproject asks only for textual>=0.60)
+RECORDED_WITH = "8.2.8"
+if version("textual") != RECORDED_WITH:
+    pytest.skip(f"the snapshots were recorded with Textual {RECORDED_WITH}, this is "
+                f"{version('textual')}: check them and rerun with --snapshot-update",
+                allow_module_level=True)  # fmt: skip
 
 _TIMES = ("planning_time_s", "tsp_time_s", "path_time_s")
 
