@@ -4,16 +4,24 @@
 SITL's ArduCopter-like AUTO executor would fly them: NAV_TAKEOFF climbs at home, waypoints
 with no hold time are fast waypoints (GuidanceConfig.fast_waypoints), a hold is a stop of
 param1 seconds within WPNAV_RADIUS, DO_CHANGE_SPEED sets the speed, the sprayer drains the
-tank during the holds it is on for, a NAV_LAND followed by a takeoff is a refill stop that
-splits the flight into sorties, RTL climbs to RTL_ALT (under the fence ceiling), flies home
-and lands), flies them with
+tank while it is on (what it pumps on the way to a hold is sprayed at that hold's rate: the
+same litres, a few seconds later), a NAV_LAND followed by a takeoff is a refill stop that
+splits the flight into sorties, RTL climbs to RTL_ALT (or the rally point's altitude, under
+the fence ceiling), flies to home or the nearest valid rally point (AP_Rally) and lands),
+flies them with
 the run's airframe, wind and navigation error (sim.scenario.RunParams), turns the log into the
 same `FlightLog` the SITL's telemetry gives, and judges it with gcs.validate.judge, adding the
 battery reserve and the geofence as validate_mission does.
 
-Differences from the SITL that remain (reported on the sample flown both ways): RTL goes home,
-not to a rally point; a fence breach is judged, not acted on; the pump drains only during holds;
-the SITL's time between boot and takeoff shifts its gust time series by a few seconds.
+A fence breach ends the mission (ArduCopter's FENCE_ACTION 1, which `gcs upload --set-params`
+sets, switches to RTL): the run counts as not completed (exit status "fence_rtl"), and breaks
+the fence limit. Differences from the SITL that remain (reported on the sample flown both
+ways): after a breach the fast path flies on instead of returning (the run fails either way,
+its energy and clearances after the breach are not the SITL's); liquid pumped on a way
+that ends without a hold is not drained; the SITL's time between boot and takeoff shifts its
+gust time series by a few seconds; the navigation error is an offset of each waypoint at its
+planned time, not an estimator (the SITL sample flies the same offsets, see
+gcs.validate.montecarlo_sitl).
 """
 
 from __future__ import annotations
@@ -33,7 +41,7 @@ from planner.terrain import Terrain
 from sim.guidance import GuidanceConfig, Waypoint
 from sim.scenario import RunParams
 
-__all__ = ["FastProblem", "FlownRun", "Leg", "fly_run", "mission_sorties"]
+__all__ = ["FastProblem", "FlownRun", "Leg", "fly_run", "mission_sorties", "nav_shifted_mission"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -41,6 +49,7 @@ FloatArray = npt.NDArray[np.float64]
 WPNAV_RADIUS_M = 1.0
 RTL_ALT_M = 15.0
 FENCE_MARGIN_M = 2.0
+RALLY_LIMIT_KM = 0.3
 SPRAY_RATE_L_S = 0.05
 REFILL_WAIT_S = 20.0
 _LOG_EVERY = 100  # one row every 0.1 s at dt 1 ms (the SITL's telemetry is 4 Hz)
@@ -86,6 +95,9 @@ class FlownRun:
     problems: tuple[str, ...]
     flight: FlightLog
     limits_passed: dict[str, bool]
+    #: the navigation error (ENU, m) each mission seq's waypoint was flown with: the vehicle
+    #: flew to the planned point less this (empty without a navigation error)
+    nav_error_by_seq: dict[int, tuple[float, float, float]] = field(default_factory=dict)
 
 
 def _item_up(item: Any, terrain: Terrain, x: float, y: float, home_up: float) -> float:
@@ -102,6 +114,7 @@ def mission_sorties(mission: Mission, terrain: Terrain) -> list[list[Leg]]:
     home_up = float(terrain.height_at(np.array([0.0, 0.0])))
     speed = float(mission.cruise_speed_m_s)
     spraying = False
+    transit_l = 0.0  # litres pumped in transit since the last hold that sprayed
     sorties: list[list[Leg]] = []
     legs: list[Leg] = []
     here = (0.0, 0.0, home_up)
@@ -113,6 +126,8 @@ def mission_sorties(mission: Mission, terrain: Terrain) -> list[list[Leg]]:
             speed = float(item.param2)
         elif cmd in _SPRAY_CMDS:
             spraying = is_spray_on(item)
+            if not spraying:
+                transit_l = 0.0  # pumped on a way with no hold after it: not modelled
         elif cmd == 22:  # NAV_TAKEOFF: climb where the vehicle stands
             up = _item_up(item, terrain, here[0], here[1], home_up)
             here = (here[0], here[1], max(up, here[2] + 1.0))
@@ -120,9 +135,14 @@ def mission_sorties(mission: Mission, terrain: Terrain) -> list[list[Leg]]:
         elif cmd in (16, 19) and item.has_position and not (item.lat_deg == item.lon_deg == 0.0):
             enu = geodetic_to_enu(terrain.origin, item.lat_deg, item.lon_deg, terrain.origin.alt_m)
             x, y = float(enu[0]), float(enu[1])
-            here = (x, y, _item_up(item, terrain, x, y, home_up))
+            target = (x, y, _item_up(item, terrain, x, y, home_up))
+            if spraying:  # the pump runs on the way too (DO_SPRAYER before the approach)
+                transit_l += SPRAY_RATE_L_S * math.dist(here, target) / max(speed, 0.1)
+            here = target
             hold = max(float(item.param1), 0.0) if math.isfinite(item.param1) else 0.0
             spray = SPRAY_RATE_L_S * hold if spraying else 0.0
+            if spray > 0.0:  # sprayed at the hold's rate: the tank holds the same liquid
+                spray, transit_l = spray + transit_l, 0.0
             legs.append(Leg(pos_enu=here, speed_m_s=speed, hold_s=hold, spray_l=spray,
                             seqs=(seq,)))  # fmt: skip
         elif cmd == 21:  # NAV_LAND: fly over the point at the current height, land there
@@ -136,10 +156,11 @@ def mission_sorties(mission: Mission, terrain: Terrain) -> list[list[Leg]]:
             legs = []
             ground = float(terrain.height_at(np.array(here[:2])))
             here = (here[0], here[1], ground)
-        elif cmd == 20:  # RTL: up to RTL_ALT above home (or stay higher), home, land
-            top = max(home_up + _rtl_rel_m(mission), here[2])
+        elif cmd == 20:  # RTL: up to RTL_ALT (or stay higher), home or a rally point, land
+            (rx, ry), rally_rel = _rtl_target(mission, terrain, here)
+            top = max(home_up + _rtl_rel_m(mission, rally_rel), here[2])
             legs.append(Leg(pos_enu=(here[0], here[1], top), speed_m_s=speed))
-            here = (0.0, 0.0, top)
+            here = (rx, ry, top)
             legs.append(Leg(pos_enu=here, speed_m_s=speed, seqs=(seq,)))
             sorties.append(legs)
             legs = []
@@ -149,15 +170,49 @@ def mission_sorties(mission: Mission, terrain: Terrain) -> list[list[Leg]]:
     return [_merged(s) for s in sorties if s]
 
 
-def _rtl_rel_m(mission: Mission) -> float:
-    """RTL_ALT, kept FENCE_MARGIN (2 m) under the fence ceiling when the mission has a fence
-    (`gcs upload --set-params` sets FENCE_ALT_MAX; ModeRTL::compute_return_target)."""
+def _rtl_rel_m(mission: Mission, rally_rel_m: float = 0.0) -> float:
+    """RTL_ALT or the rally point's altitude, whichever is higher, kept FENCE_MARGIN (2 m) under
+    the fence ceiling when the mission has a fence (`gcs upload --set-params` sets
+    FENCE_ALT_MAX; ModeRTL::compute_return_target)."""
+    rel = max(RTL_ALT_M, rally_rel_m)
     if not mission.fence:
-        return RTL_ALT_M
+        return rel
     from gcs.mission.fence import ceiling_for
 
     ceiling = ceiling_for(mission)
-    return RTL_ALT_M if ceiling is None else max(min(RTL_ALT_M, ceiling - FENCE_MARGIN_M), 0.0)
+    return rel if ceiling is None else max(min(rel, ceiling - FENCE_MARGIN_M), 0.0)
+
+
+def _rtl_target(
+    mission: Mission, terrain: Terrain, here: tuple[float, float, float]
+) -> tuple[tuple[float, float], float]:
+    """Where RTL returns to from `here` and the rally point's altitude above home (0 for home):
+    the nearest valid rally point within RALLY_LIMIT_KM (0.3) unless home is nearer
+    (RALLY_INCL_HOME 1), valid = inside the uploaded fence and under its ceiling
+    (sim.sitl.fence.rtl_return, after AP_Rally::calc_best_rally_or_home_location)."""
+    from gcs.mission.fence import ceiling_for
+    from sim.sitl.fence import fence_areas, rally_destination
+
+    if not mission.rally:
+        return (0.0, 0.0), 0.0
+    points = []
+    for item in mission.rally:
+        enu = geodetic_to_enu(terrain.origin, item.lat_deg, item.lon_deg, terrain.origin.alt_m)
+        points.append((float(enu[0]), float(enu[1]), float(item.alt_m)))
+    fence = mission.fence
+    areas = fence_areas(fence, terrain.origin) if fence else None  # type: ignore[arg-type]
+    ceiling = ceiling_for(mission) if mission.fence else None
+
+    def valid(point: tuple[float, float, float]) -> bool:
+        if areas is not None and not areas.empty and not areas.contains(point[:2]):
+            return False
+        return ceiling is None or point[2] <= ceiling
+
+    rally = rally_destination(here[:2], (0.0, 0.0), points, limit_km=RALLY_LIMIT_KM,
+                              include_home=True, valid=valid)  # fmt: skip
+    if rally is None:
+        return (0.0, 0.0), 0.0
+    return (rally[0], rally[1]), rally[2]
 
 
 def _merged(legs: list[Leg]) -> list[Leg]:
@@ -205,10 +260,15 @@ def fly_run(problem: FastProblem, params: RunParams) -> FlownRun:
     t0, energy_wh, sim_s, distance_m = 0.0, 0.0, 0.0, 0.0
     rows_t, rows_pos, rows_agl, rows_euler = [], [], [], []
     reached: list[tuple[int, float]] = []
+    nav_errors: dict[int, tuple[float, float, float]] = {}
     status = "complete"
     for s_index, legs in enumerate(sorties):
         times = _planned_times(start, legs) + t0
         error = params.nav_error_enu(times) if params.has_nav_error else np.zeros((len(legs), 3))
+        if params.has_nav_error:
+            for leg, e in zip(legs, error, strict=True):
+                for seq in leg.seqs:
+                    nav_errors[seq] = (float(e[0]), float(e[1]), float(e[2]))
         wps = [
             Waypoint(pos_enu=tuple(np.asarray(leg.pos_enu) - e), hold_s=leg.hold_s,
                      acceptance_m=WPNAV_RADIUS_M, speed_m_s=leg.speed_m_s, spray_l=leg.spray_l)
@@ -217,7 +277,7 @@ def fly_run(problem: FastProblem, params: RunParams) -> FlownRun:
         planned_s = float(times[-1] - t0) + sum(leg.hold_s for leg in legs)
         flight = run(
             airframe, wps, terrain=terrain, solid=problem.solid, wind=params.wind(
-                float(np.mean([leg.speed_m_s for leg in legs]))),
+                gust_airspeed_m_s(mission)),
             start_enu=start, guidance=config, log_every=_LOG_EVERY,
             max_time_s=problem.max_time_factor * planned_s + 120.0,
         )  # fmt: skip
@@ -268,7 +328,13 @@ def fly_run(problem: FastProblem, params: RunParams) -> FlownRun:
     breach = fence_breach_m(mission, terrain, pos)
     if breach is not None and breach > 0.0:
         problems.append(f"geofence breached by {breach:.2f} m")
-    if status != "complete":
+        # `gcs upload --set-params` sets FENCE_ACTION 1: ArduCopter switches to RTL at the
+        # breach (Copter::fence_check) and the mission is abandoned there, not completed
+        if completed:
+            completed = False
+            status = "fence_rtl"
+            problems.insert(0, "flight ended: fence breach, FENCE_ACTION RTL")
+    if status not in ("complete", "fence_rtl"):
         problems.insert(0, f"flight ended: {status}")
     passed = {
         "completion": bool(completed),
@@ -294,7 +360,46 @@ def fly_run(problem: FastProblem, params: RunParams) -> FlownRun:
         "problems": problems,
         "flight_model": "Vehicle (in-process)",
     }
-    return FlownRun(report=full, problems=tuple(problems), flight=log, limits_passed=passed)
+    return FlownRun(report=full, problems=tuple(problems), flight=log, limits_passed=passed,
+                    nav_error_by_seq=nav_errors)  # fmt: skip
+
+
+def gust_airspeed_m_s(mission: Mission) -> float:
+    """The airspeed the Dryden gusts are scaled with (their length scale over it), the same on
+    both paths: the mission's cruise speed."""
+    return float(mission.cruise_speed_m_s)
+
+
+def nav_shifted_mission(
+    mission: Mission, terrain: Terrain, error_by_seq: dict[int, tuple[float, float, float]]
+) -> Mission:
+    """`mission` with each positioned item moved by minus its navigation error (ENU m of
+    `terrain`, by wire seq): what the vehicle truly flies when its estimate is that far off,
+    for the SITL (which has no estimator error of its own) to fly the fast path's draw. The
+    altitude moves by -up in every frame (a terrain-frame item then follows the terrain at
+    the moved point: a slope times the horizontal error, centimetres)."""
+    import dataclasses
+
+    from planner.geo import enu_to_geodetic
+
+    if not error_by_seq:
+        return mission
+    items = list(mission.items)
+    for seq, (de, dn, du) in error_by_seq.items():
+        k = seq - 1
+        if not 0 <= k < len(items):
+            continue
+        item = items[k]
+        if not item.has_position or item.lat_deg == item.lon_deg == 0.0:
+            if item.command == 22 and math.isfinite(item.alt_m):  # takeoff: its height only
+                items[k] = dataclasses.replace(item, alt_m=item.alt_m - du)
+            continue
+        enu = geodetic_to_enu(terrain.origin, item.lat_deg, item.lon_deg, terrain.origin.alt_m)
+        moved = np.array([float(enu[0]) - de, float(enu[1]) - dn, float(enu[2])])
+        lat, lon, _ = enu_to_geodetic(terrain.origin, moved)
+        alt = item.alt_m - du if item.command != 21 else item.alt_m  # a landing: the ground
+        items[k] = dataclasses.replace(item, lat_deg=float(lat), lon_deg=float(lon), alt_m=alt)
+    return dataclasses.replace(mission, items=tuple(items))
 
 
 def _within(value: float | None, limit: float, *, upper: bool) -> bool:

@@ -1,26 +1,36 @@
 """The Monte-Carlo sample flown both ways: the fast path and the full SITL over MAVLink.
 
 `sample_seeds(seeds, k)` picks k seeds evenly spread over the finished ones (the same list gives
-the same sample). For each, `compare(...)` flies
+the same sample). For each, `compare(...)` flies the run's whole draw (sim.scenario.RunParams)
 
-- the fast path with the run's full draw (what the Monte-Carlo counted),
-- the fast path with the run's wind only (nominal mass and battery, no navigation error),
-- the SITL (gcs.validate.run.validate_mission: upload, arm, AUTO over loopback MAVLink) with
-  the run's wind: validate_mission takes no airframe or sensor errors, so the like-for-like
-  comparison is with the second,
+- on the fast path (gcs.validate.montecarlo_flight.fly_run: what the Monte-Carlo counted),
+- in the SITL (gcs.validate.run.validate_mission: upload, arm, AUTO over loopback MAVLink)
+  with the same wind (mean and Dryden gusts, the same seed and airspeed scale), the run's
+  airframe (dry mass, inertia, battery capacity) and its navigation error: the SITL has no
+  estimator error of its own, so the mission it flies is moved by the error each waypoint
+  had on the fast path (montecarlo_flight.nav_shifted_mission) and the flight is judged
+  against the plan,
 
-and reports the differences SITL - fast (wind only) of the key metrics.
+and reports both with the differences SITL - fast of the key metrics. What still differs:
+the SITL's gusts run on from boot through every sortie (the fast path restarts them at each
+takeoff), the SITL's AUTO logic (ArduCopter's S-curve arrival, takeoff, landing detection)
+against sim.guidance's selector; see the README's Monte-Carlo section for the measured sizes.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from gcs.validate.montecarlo import METRICS, run_one
-from gcs.validate.montecarlo_flight import FastProblem, fly_run
+import numpy as np
+
+from gcs.validate.montecarlo_flight import (
+    FastProblem,
+    fly_run,
+    gust_airspeed_m_s,
+    nav_shifted_mission,
+)
 from sim.scenario import Scenario
 
 __all__ = ["compare", "sample_seeds"]
@@ -56,50 +66,38 @@ def compare(
     speedup: float = 1000.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Each sampled seed flown both ways (see the module docstring)."""
+    """Each sampled seed flown both ways with its whole draw (see the module docstring)."""
     from gcs.validate.run import validate_mission
 
     out = []
     for k, seed in enumerate(seeds):
         params = scenario.draw(seed)
-        full = run_one(problem, scenario, seed)
-        base = scenario.draw(seed)
-        nominal = dataclasses.replace(
-            base, dry_mass_kg=_base_mass(scenario), battery_wh=_base_battery(scenario),
-            nav_sigma_m=(0.0, 0.0, 0.0),
-        )  # fmt: skip
-        wind_only = fly_run(problem, nominal).report
+        fast = fly_run(problem, params)
+        flown = nav_shifted_mission(problem.mission, problem.terrain, fast.nav_error_by_seq)
         sitl = validate_mission(
             problem.mission, terrain=problem.terrain, obstacles=problem.obstacles,
-            wind=params.wind(problem.mission.cruise_speed_m_s), speedup=speedup,
-            limits=problem.limits,
+            wind=params.wind(gust_airspeed_m_s(problem.mission)), speedup=speedup,
+            limits=problem.limits, airframe=params.airframe_params(),
+            flown_mission=flown if flown is not problem.mission else None,
         ).report  # fmt: skip
         diff = {}
         for key in _COMPARED:
-            a, b = sitl.get(key), wind_only.get(key)
+            a, b = sitl.get(key), fast.report.get(key)
             diff[key] = None if a is None or b is None else round(float(a) - float(b), 3)
+        nav = list(fast.nav_error_by_seq.values())
         out.append({
             "seed": seed,
-            "fast": {"completed": full.completed,
-                     **{m: full.metrics.get(m) for m in METRICS if m in _COMPARED}},
-            "fast_wind_only": _pick(wind_only),
+            "params": params.to_json(),
+            "nav_error_max_m": round(max((float(np.hypot(e[0], e[1])) for e in nav),
+                                         default=0.0), 3),
+            "fast": {**_pick(fast.report), "passed": not fast.problems,
+                     "limits": dict(fast.limits_passed)},
             "sitl": {**_pick(sitl), "passed": sitl.get("passed"),
-                     "real_time_factor": sitl.get("real_time_factor")},
+                     "real_time_factor": sitl.get("real_time_factor"),
+                     "flight_model": sitl.get("flight_model")},
             "sitl_minus_fast": diff,
-            "agree_completion": bool(sitl.get("completed")) == bool(wind_only.get("completed")),
+            "agree_completion": bool(sitl.get("completed")) == bool(fast.report.get("completed")),
         })  # fmt: skip
         if progress is not None:
             progress(k + 1, len(seeds))
     return out
-
-
-def _base_mass(scenario: Scenario) -> float:
-    from sim.params import AIRFRAMES
-
-    return AIRFRAMES[scenario.airframe].dry_mass_kg
-
-
-def _base_battery(scenario: Scenario) -> float:
-    from sim.params import AIRFRAMES
-
-    return AIRFRAMES[scenario.airframe].battery_wh

@@ -40,6 +40,7 @@ from gcs.validate.judge import (
 )
 from planner.atomic import atomic_path, atomic_paths
 from planner.terrain import Terrain, load_dem
+from sim.params import Airframe
 
 __all__ = [
     "DemoValidation",
@@ -162,8 +163,16 @@ def validate_mission(
     plot_name: str = "flight.png",
     progress: Callable[[str, float], None] | None = None,
     on_telemetry: Callable[[Any], None] | None = None,
+    airframe: Airframe | None = None,
+    flown_mission: Mission | None = None,
 ) -> ValidationResult:
     """Fly `mission` in the SITL over loopback MAVLink and judge it (see the module docstring).
+
+    `airframe` (sim.params.Airframe, e.g. a Monte-Carlo run's mass and battery) replaces the
+    6-DoF model's default sprayer. `flown_mission`, when given, is the mission uploaded and
+    flown while the flight is judged against `mission`: the same items moved, e.g. by a
+    navigation error (the autopilot steers its estimate onto the plan, so the true track is
+    the plan less the error; gcs.validate.montecarlo_flight.nav_shifted_mission).
 
     `obstacles` (planner Obstacles, or `obstacles_path` GeoJSON) are voxelised to measure the
     clearance and to let the 6-DoF model detect collisions. `progress(stage, value)` reports
@@ -195,8 +204,10 @@ def validate_mission(
         obstacles = read_obstacles(obstacles_path, terrain.origin)
     drone = prepare_drone(
         mission, terrain, obstacles, obstacles_path, wind=wind, model=model,
-        max_sim_time_s=max_sim_time_s,
+        max_sim_time_s=max_sim_time_s, airframe=airframe,
     )  # fmt: skip
+    if flown_mission is not None and len(flown_mission.items) != len(mission.items):
+        raise GcsError("the flown mission must have the judged mission's items, moved")
     autopilot = drone.autopilot
     port = _free_udp_port()
     sitl = Sitl(autopilot, f"udpin:127.0.0.1:{port}", speedup=speedup)
@@ -208,7 +219,7 @@ def validate_mission(
     watch = FlightEnd(mission, drone.max_sim_time_s)
     with sitl, Link(f"udpout:127.0.0.1:{port}") as link:
         link.wait_vehicle(60.0)  # the first flight of a session may compile the model
-        upload_for_validation(link, mission, telemetry_hz, progress)
+        upload_for_validation(link, flown_mission or mission, telemetry_hz, progress)
         start_mission(link)  # as QGroundControl on ArduCopter: GUIDED, arm, MISSION_START
         watch.started(autopilot.t_s)
         last_report = 0.0
@@ -266,8 +277,10 @@ def prepare_drone(
     model: str,
     max_sim_time_s: float | None = None,
     system_id: int = 1,
+    airframe: Airframe | None = None,
 ) -> PreparedDrone:
-    """The SITL vehicle for `mission` (system id `system_id`) and what judging it needs."""
+    """The SITL vehicle for `mission` (system id `system_id`) and what judging it needs;
+    `airframe` flies the 6-DoF model with that airframe instead of the default sprayer."""
     from sim.sitl.autopilot import AutopilotConfig
     from sim.sitl.sitl import build_autopilot
 
@@ -289,14 +302,43 @@ def prepare_drone(
         max_sim_time_s = (
             3.0 * (length / max(min(mission.cruise_speed_m_s, 5.0), 1.0) + holds) + 300.0
         )
-    autopilot = build_autopilot(
-        home_lat_lon=home, terrain=terrain, solid=solid, wind=wind, model=model,
-        config=AutopilotConfig(system_id=system_id),
-    )  # fmt: skip
+    config = AutopilotConfig(system_id=system_id)
+    if airframe is None:
+        autopilot = build_autopilot(
+            home_lat_lon=home, terrain=terrain, solid=solid, wind=wind, model=model,
+            config=config,
+        )  # fmt: skip
+    else:
+        autopilot = _autopilot_with(airframe, terrain, solid, wind, model, config)
     return PreparedDrone(
         mission=mission, terrain=terrain, solid=solid, planned=planned,
         max_sim_time_s=max_sim_time_s, autopilot=autopilot,
     )  # fmt: skip
+
+
+def _autopilot_with(
+    airframe: Airframe, terrain: Terrain, solid: Any, wind: object | None, model: str,
+    config: Any,
+) -> Any:  # fmt: skip
+    """The SITL vehicle as sim.sitl.sitl.build_autopilot assembles it, with the 6-DoF model of
+    `airframe` (build_autopilot always flies the default sprayer)."""
+    from sim.sitl.autopilot import Autopilot
+    from sim.vehicle import make_vehicle
+
+    if model not in ("auto", "6dof"):
+        raise GcsError(f"an airframe needs the 6-DoF model, not {model!r}")
+
+    def ground(x_m: float, y_m: float) -> float:
+        return float(terrain.height_at(np.array([x_m, y_m])))
+
+    h0 = ground(0.0, 0.0)
+    start = np.array([0.0, 0.0, h0 if math.isfinite(h0) else 0.0])
+    kwargs: dict[str, Any] = {"terrain": terrain, "start_enu": start, "airframe": airframe}
+    if wind is not None:
+        kwargs["wind"] = wind
+    if solid is not None:
+        kwargs["solid"] = solid
+    return Autopilot(make_vehicle(**kwargs), terrain.origin, config=config, ground_m=ground)
 
 
 def upload_for_validation(

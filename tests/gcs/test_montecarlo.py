@@ -179,7 +179,9 @@ def test_a_track_outside_the_uploaded_fence_breaks_the_fence_limit() -> None:
     ceiling = ceiling_for(fenced)  # FENCE_ALT_MAX: 13 m; RTL kept FENCE_MARGIN under it
     assert ceiling is not None and ceiling < 15.0
     assert float(flown.flight.pos_enu[:, 2].max()) < ceiling - 1.5
-    assert not flown.limits_passed["fence"] and flown.limits_passed["completion"]
+    assert not flown.limits_passed["fence"]
+    # FENCE_ACTION RTL abandons the mission at the breach: not a completed flight
+    assert not flown.limits_passed["completion"] and flown.report["exit_status"] == "fence_rtl"
     assert any("geofence" in p for p in flown.problems)
     inside = fly_run(problem, Scenario().draw(0))
     assert inside.report["max_fence_breach_m"] is None and inside.limits_passed["fence"]
@@ -206,3 +208,37 @@ def test_a_run_that_raises_is_a_failed_record_not_a_lost_batch(
     report = summarise(records, limits=ValidationLimits())
     assert report["worst_runs"][0]["seed"] == 2  # type: ignore[index]
     assert report["exit_status"] == {"complete": 2, "error": 1}
+
+
+def test_rtl_returns_to_the_nearest_valid_rally_point() -> None:
+    """AP_Rally: the nearest rally point within RALLY_LIMIT_KM unless home is nearer
+    (RALLY_INCL_HOME 1); a rally point outside the uploaded fence is not valid."""
+    import dataclasses
+
+    from montecarlo_helpers import HOME
+
+    from gcs.mission.fence import fence_items, rally_items
+    from planner.fence import Geofence
+
+    problem = tiny_problem()
+    rally = rally_items(np.array([[2.0, 14.0, 10.0], [30.0, 30.0, 10.0]]), HOME)
+    mission = dataclasses.replace(problem.mission, rally=rally)
+    (legs,) = mission_sorties(mission, problem.terrain)
+    assert legs[-1].pos_enu[:2] == pytest.approx((2.0, 14.0), abs=0.01)  # from (0, 10)
+    flown = fly_run(dataclasses.replace(problem, mission=mission), Scenario().draw(0))
+    assert flown.report["completed"]
+    assert flown.flight.pos_enu[-1][:2] == pytest.approx((2.0, 14.0), abs=1.0)  # landed there
+    ring = np.array([[-5.0, -5.0], [20.0, -5.0], [20.0, 12.0], [-5.0, 12.0]])  # y <= 12 m
+    fenced = dataclasses.replace(mission, fence=fence_items(
+        Geofence(inclusion_enu=ring, alt_max_m=50.0), HOME))  # fmt: skip
+    (legs,) = mission_sorties(fenced, problem.terrain)
+    assert legs[-1].pos_enu[:2] == pytest.approx((0.0, 0.0), abs=0.01)  # outside: home
+
+
+def test_the_pump_on_the_way_to_a_hold_drains_the_tank_there() -> None:
+    """tiny_mission turns the sprayer on before the 10 m leg to its 1 s hold: the SITL pumps
+    on the way too, so the hold's dose is the leg's time and the hold's at 0.05 L/s."""
+    problem = tiny_problem()
+    (legs,) = mission_sorties(problem.mission, problem.terrain)
+    hold = next(leg for leg in legs if leg.hold_s > 0.0)
+    assert hold.spray_l == pytest.approx(0.05 * (1.0 + 10.0 / 5.0), rel=1e-6)
