@@ -128,6 +128,7 @@ def test_unreachable_scheduler(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 2 and len(err.strip().splitlines()) == 1 and "scheduler" in err
 
 
+@pytest.mark.slow  # four 5.5-minute flights of the demo mission and a replay: ~8-20 s
 def test_cli_report_and_replay_of_the_worst_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
