@@ -228,6 +228,14 @@ class FlightMonitor:
         self.mission_state = 0
         self.reached: list[int] = []
         self.sprayed: list[SprayRecord] = []
+        # the same as sets, and the plants (in hold-seq order) not yet passed in AUTO: each
+        # message costs O(1) whatever the number of plants (a farm mission has 1000)
+        self._reached_seqs: set[int] = set()
+        self._sprayed_seqs: set[int] = set()
+        self._by_seq = sorted(self.plants, key=lambda p: p.hold_seq)
+        self._passed = 0  # plants of _by_seq whose hover is behind the current item
+        self._litres_left = sum(p.litres for p in self.plants)
+        self._litres_known = any(p.litres > 0 for p in self.plants)
         self.pump_on: set[int] = set()  # hold seqs whose hover began (the pump switched on)
         self.texts: list[str] = []
         self.t_s = 0.0  # vehicle time (time_boot_ms)
@@ -281,12 +289,17 @@ class FlightMonitor:
                 hovering = self._by_hold.get(self.mission_seq)
                 if hovering is not None and self.armed:
                     self.pump_on.add(hovering.hold_seq)  # its spray-on item has run
-                for plant in () if self.jumps else self.plants:  # earlier items are done
-                    if plant.hold_seq < self.mission_seq:
-                        self._spray_done(plant)
+                if not self.jumps:  # the plants before the current item are done
+                    by_seq = self._by_seq
+                    while self._passed < len(by_seq) and (
+                        by_seq[self._passed].hold_seq < self.mission_seq
+                    ):
+                        self._spray_done(by_seq[self._passed])
+                        self._passed += 1
         elif kind == "MISSION_ITEM_REACHED":
             seq = int(msg.seq)
-            if seq not in self.reached:
+            if seq not in self._reached_seqs:
+                self._reached_seqs.add(seq)
                 self.reached.append(seq)
             reached = self._by_hold.get(seq)
             if reached is not None:
@@ -316,9 +329,14 @@ class FlightMonitor:
         if not self.was_armed or self.battery_start_pct is None:
             self.battery_start_pct = pct
 
+    def is_sprayed(self, plant: Plant) -> bool:
+        return plant.hold_seq in self._sprayed_seqs
+
     def _spray_done(self, plant: Plant) -> None:
-        if any(r.seq == plant.hold_seq for r in self.sprayed):
+        if plant.hold_seq in self._sprayed_seqs:
             return
+        self._sprayed_seqs.add(plant.hold_seq)
+        self._litres_left -= plant.litres
         self.sprayed.append(
             SprayRecord(
                 target_id=plant.target_id, seq=plant.hold_seq, t_s=self.t_s,
@@ -334,7 +352,7 @@ class FlightMonitor:
         navigation item was reached), or it landed on a last NAV_LAND: ArduCopter's
         ModeAuto::verify_land disarms there and leaves the mission at that item, with no
         MISSION_ITEM_REACHED (a mission split for the vehicle's storage ends so)."""
-        if self.mission_state == _MISSION_COMPLETE or self.last_nav_seq in self.reached:
+        if self.mission_state == _MISSION_COMPLETE or self.last_nav_seq in self._reached_seqs:
             return True
         items = self.mission.items
         lands_last = bool(items) and items[-1].command == _NAV_LAND
@@ -354,9 +372,7 @@ class FlightMonitor:
         return None
 
     def status(self, now_s: float, link_quality_pct: float | None = None) -> FlightStatus:
-        sprayed = {r.seq for r in self.sprayed}
-        dose = [p.litres for p in self.plants if p.hold_seq not in sprayed]
-        known = any(p.litres > 0 for p in self.plants)
+        known = self._litres_known
         distance = None
         if self.lat_deg is not None and self.lon_deg is not None:
             distance = _distance_m(self.lat_deg, self.lon_deg, *self.home)
@@ -367,7 +383,7 @@ class FlightMonitor:
             items_total=len(self.mission.items),
             sprayed=len(self.sprayed),
             plants_total=len(self.plants),
-            litres_to_spray_l=round(sum(dose), 3) if known else None,
+            litres_to_spray_l=round(max(self._litres_left, 0.0), 3) if known else None,
             battery_pct=self.battery_pct,
             height_m=self.height_m,
             distance_home_m=distance,
@@ -626,7 +642,7 @@ def fly(
         stopped_at_item=None if completed else monitor.auto_seq,
         partly_sprayed=tuple(
             p.target_id for p in monitor.plants
-            if p.hold_seq in monitor.pump_on and all(r.seq != p.hold_seq for r in monitor.sprayed)
+            if p.hold_seq in monitor.pump_on and not monitor.is_sprayed(p)
         ),
         actions=tuple(actions),
         statustext=tuple(monitor.texts),
