@@ -25,6 +25,7 @@ __all__ = ["FlightLog", "Recorder", "ValidationLimits", "judge", "nav_seqs", "pl
 
 FloatArray = npt.NDArray[np.float64]
 _NAV_POSITIONED = (16, 19, 21)  # items whose position the vehicle flies to
+_AUTO = 3  # ArduCopter's AUTO custom mode
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -57,6 +58,10 @@ class FlightLog:
     speed_m_s: FloatArray = field(default_factory=lambda: np.zeros(0))  # (k,) ground speed
     battery_t_s: FloatArray = field(default_factory=lambda: np.zeros(0))  # (b,)
     battery_pct: FloatArray = field(default_factory=lambda: np.zeros(0))  # (b,) remaining
+    # (seq, t_s) of the items the vehicle moved past in AUTO (MISSION_CURRENT went beyond them):
+    # done, whether or not their MISSION_ITEM_REACHED arrived (it is sent once; on a loaded
+    # machine a datagram of a fast simulation can be lost even on loopback)
+    passed: tuple[tuple[int, float], ...] = ()
 
     def cross_track_m(self) -> FloatArray:
         """(k,) 3-D distance of each position row to the planned path (m)."""
@@ -123,6 +128,10 @@ class Recorder:
         self.battery: list[tuple[float, float]] = []  # t, remaining %
         self.att: list[tuple[float, float, float, float]] = []
         self.reached: list[tuple[int, float]] = []
+        self._reached_seqs: set[int] = set()
+        self.passed: list[tuple[int, float]] = []  # FlightLog.passed
+        self._current = -1  # the highest item current in AUTO while armed
+        self.mode = -1
         self.texts: list[str] = []
         self.t_s = 0.0
         self.armed = False
@@ -142,6 +151,7 @@ class Recorder:
             self.att.append((msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw))
         elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != 6:
             self.armed = bool(msg.base_mode & 128)
+            self.mode = int(msg.custom_mode)
             self.was_armed |= self.armed
             if self.on_final_land and not self.armed and not self.landed_last:
                 self.landed_last = True
@@ -149,10 +159,16 @@ class Recorder:
                 self.reached.append((self.final_land_seq, self.t_s))
             self.emergency |= msg.system_status == 6  # MAV_STATE_EMERGENCY
         elif kind == "MISSION_ITEM_REACHED":
-            if not any(seq == msg.seq for seq, _ in self.reached):
+            if int(msg.seq) not in self._reached_seqs:
+                self._reached_seqs.add(int(msg.seq))
                 self.reached.append((int(msg.seq), self.t_s))
         elif kind == "MISSION_CURRENT":
             self.mission_state = int(msg.mission_state)
+            seq = int(msg.seq)
+            if self.armed and self.mode == _AUTO and seq > self._current:
+                if self._current >= 0:  # every item from the last current one up to seq is done
+                    self.passed += [(s, self.t_s) for s in range(self._current, seq)]
+                self._current = seq
             if self.armed and self.final_land_seq is not None and msg.seq == self.final_land_seq:
                 self.on_final_land = True
         elif kind == "BATTERY_STATUS":
@@ -175,7 +191,7 @@ class Recorder:
             t_s=rows[:, 0], pos_enu=enu, agl_m=enu[:, 2] - ground, att_t_s=att[:, 0],
             euler_rad=att[:, 1:], reached=tuple(self.reached), planned_enu=planned,
             statustext=tuple(self.texts), speed_m_s=np.array(self.speed, dtype=np.float64),
-            battery_t_s=bat[:, 0], battery_pct=bat[:, 1],
+            battery_t_s=bat[:, 0], battery_pct=bat[:, 1], passed=tuple(self.passed),
         )  # fmt: skip
 
 
@@ -209,7 +225,7 @@ def judge(
     limits: ValidationLimits,
 ) -> tuple[dict[str, Any], list[str]]:
     nav = nav_seqs(mission)
-    reached_t = dict(flight.reached)
+    reached_t = dict(flight.passed) | dict(flight.reached)  # the vehicle's own word first
     t = flight.t_s
     mission_rows = np.zeros(len(t), dtype=bool)
     if nav and nav[0] in reached_t:
