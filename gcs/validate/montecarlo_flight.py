@@ -50,6 +50,9 @@ WPNAV_RADIUS_M = 1.0
 RTL_ALT_M = 15.0
 FENCE_MARGIN_M = 2.0
 RALLY_LIMIT_KM = 0.3
+#: how much later sim.guidance's selector starts a hold than the SITL's AUTO (s): measured on
+#: the demo mission's stops, 1.0-1.1 s (its reference creeps the last centimetres at 0.2 m/s)
+HOLD_START_LAG_S = 1.0
 SPRAY_RATE_L_S = 0.05
 REFILL_WAIT_S = 20.0
 _LOG_EVERY = 100  # one row every 0.1 s at dt 1 ms (the SITL's telemetry is 4 Hz)
@@ -270,7 +273,7 @@ def fly_run(problem: FastProblem, params: RunParams) -> FlownRun:
                 for seq in leg.seqs:
                     nav_errors[seq] = (float(e[0]), float(e[1]), float(e[2]))
         wps = [
-            Waypoint(pos_enu=tuple(np.asarray(leg.pos_enu) - e), hold_s=leg.hold_s,
+            Waypoint(pos_enu=tuple(np.asarray(leg.pos_enu) - e), hold_s=_fast_hold_s(leg.hold_s),
                      acceptance_m=WPNAV_RADIUS_M, speed_m_s=leg.speed_m_s, spray_l=leg.spray_l)
             for leg, e in zip(legs, error, strict=True)
         ]  # fmt: skip
@@ -400,6 +403,17 @@ def nav_shifted_mission(
         alt = item.alt_m - du if item.command != 21 else item.alt_m  # a landing: the ground
         items[k] = dataclasses.replace(item, lat_deg=float(lat), lon_deg=float(lon), alt_m=alt)
     return dataclasses.replace(mission, items=tuple(items))
+
+
+def _fast_hold_s(hold_s: float) -> float:
+    """The hold sim.guidance flies for a mission hold of `hold_s`: its selector starts a hold
+    once its reference has crept onto the point, HOLD_START_LAG_S after the SITL's AUTO
+    (sim.sitl.mission_exec `_arrived`: under ARRIVE_M_S inside WPNAV_RADIUS) starts it; the
+    vehicle is at the point either way, so the hold is shortened by that lag and both paths
+    hover as long in all (the same litres sprayed, at a slightly higher rate)."""
+    if hold_s <= 0.0:
+        return hold_s
+    return max(hold_s - HOLD_START_LAG_S, min(hold_s, 0.05))
 
 
 def _within(value: float | None, limit: float, *, upper: bool) -> bool:

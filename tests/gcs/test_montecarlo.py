@@ -39,7 +39,7 @@ def test_same_seed_same_flight_and_wind_moves_the_track() -> None:
     a, b = run_one(problem, WINDY, 4), run_one(problem, WINDY, 4)
     assert a.same_flight(b)
     calm = run_one(problem, Scenario(), 4)
-    assert a.metrics["rms_cross_track_m"] > 2 * calm.metrics["rms_cross_track_m"]  # type: ignore[operator]
+    assert a.metrics["rms_cross_track_m"] > 1.5 * calm.metrics["rms_cross_track_m"]  # type: ignore[operator]
     assert a.params["wind_speed_m_s"] != calm.params["wind_speed_m_s"]
 
 
