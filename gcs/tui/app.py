@@ -23,6 +23,7 @@ from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.css.query import NoMatches
 from textual.notifications import SeverityLevel
+from textual.timer import Timer
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Log, Static
 
 from gcs.errors import GcsError
@@ -42,6 +43,7 @@ from gcs.tui.messages import (
     TaskProgress,
 )
 from gcs.tui.mission_rows import mission_rows
+from gcs.tui.montecarlo_job import McOutcome, McRequest, monte_carlo_request, summary_lines
 from gcs.tui.params import plan_request
 from gcs.tui.validation import validation_available
 from gcs.tui.widgets.actions_panel import ActionsPanel
@@ -50,6 +52,7 @@ from gcs.tui.widgets.flight_panel import FlightPanel
 from gcs.tui.widgets.help_screen import HelpScreen
 from gcs.tui.widgets.inputs_form import InputsForm
 from gcs.tui.widgets.mission_list import MissionList
+from gcs.tui.widgets.montecarlo_panel import MonteCarloPanel
 from gcs.tui.widgets.params_form import ParamsForm
 from gcs.tui.widgets.plan_summary import PlanSummary, totals_text
 from gcs.tui.workers import OPERATOR_ERRORS, WorkerApp
@@ -63,7 +66,9 @@ EVENT_LINES = 500
 CONFIRM_S = 3.0  # a flight key pressed twice within this many seconds acts
 #: keys for the ground only (hidden and inactive while a flight is watched: a new plan, demo or
 #: upload under a flying vehicle would pull the map and the mission list from under it)
-GROUND_ACTIONS = frozenset({"plan", "save", "validate", "upload", "fly", "fly_all", "demo"})
+GROUND_ACTIONS = frozenset(
+    {"plan", "save", "validate", "upload", "fly", "fly_all", "demo", "montecarlo"}
+)
 IN_FLIGHT = frozenset({"flight_action"})  # hidden and inactive when no flight is watched
 
 
@@ -80,6 +85,8 @@ class SprayGcsApp(WorkerApp):
         Binding("u", "upload", "upload"),
         Binding("f", "fly", "fly"),
         Binding("F,shift+f", "fly_all", "fly all drones", show=False),
+        Binding("M,shift+m", "montecarlo", "monte-carlo", show=False),
+        Binding("o", "toggle_montecarlo", "monte-carlo summary", show=False),
         Binding("r", "flight_action('rtl')", "RTL"),
         Binding("b", "flight_action('pause')", "pause"),
         Binding("g", "flight_action('continue')", "go on"),
@@ -131,6 +138,9 @@ class SprayGcsApp(WorkerApp):
         self._tracks: dict[int, list[tuple[float, float]]] = {}  # flown xy of each drone
         self._fleet = False  # the flight watched is every drone of the plan at once
         self._armed_action: tuple[str, float] | None = None  # first press of a flight key
+        self.montecarlo: McOutcome | None = None  # the last Monte-Carlo summary
+        self._mc_job: tuple[int, McRequest, float, int] | None = None  # drone, asked, t0, done
+        self._mc_timer: Timer | None = None
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -149,6 +159,7 @@ class SprayGcsApp(WorkerApp):
                 yield Static("", id="legend")
                 yield FlightPanel("", id="flight")
                 yield PlanSummary(id="summary")
+                yield MonteCarloPanel(id="montecarlo")
                 yield Log(id="events", max_lines=EVENT_LINES)
             yield MissionList(id="items")
         yield Footer(compact=True, show_command_palette=False)  # every key fits in 80 columns
@@ -247,15 +258,17 @@ class SprayGcsApp(WorkerApp):
             return not flying or self._fleet
         return True
 
-    def _confirmed(self, action: str) -> bool:
-        """True at the second press of the same key within CONFIRM_S; the first one asks."""
+    def _confirmed(self, action: str, what: str | None = None) -> bool:
+        """True at the second press of the same key within CONFIRM_S; the first one asks (to
+        `what`, by default the flight action's words)."""
         now = time.monotonic()
         first = self._armed_action
         if first is not None and first[0] == action and now - first[1] <= CONFIRM_S:
             self._armed_action = None
             return True
         self._armed_action = (action, now)
-        self.notify(f"press again within {CONFIRM_S:g} s to {ACTIONS[action]}", timeout=CONFIRM_S)
+        what = ACTIONS[action] if what is None else what
+        self.notify(f"press again within {CONFIRM_S:g} s to {what}", timeout=CONFIRM_S)
         return False
 
     def _show_items(self, title: str, mission: Mission) -> None:
@@ -352,6 +365,75 @@ class SprayGcsApp(WorkerApp):
             self._show_items(f"drone {drone} (simulator)", planned.result.missions[drone - 1])
             self.query_one(ActionsPanel).result("validation", f"drone {drone}: flying ...")
             self._validate_worker(planned, drone)
+
+    def action_montecarlo(self) -> None:
+        """M M: fly the chosen drone's mission N times on the fast path, in the scenario of the
+        Monte-Carlo fields (a key pressed twice rather than a button: at 80x24 the fields are
+        folded away with the side panel, and the first press says what the runs will be)."""
+        planned = self._need_plan()
+        if planned is None:
+            return
+        if not validation_available():
+            self.error("validation is not available: this build has no simulator")
+            return
+        panel = self.query_one(ActionsPanel)
+        try:
+            drone, mission = jobs.pick_mission(planned, panel.field("drone"))
+            mc = monte_carlo_request(panel.field("mc-runs"), panel.field("mc-wind"),
+                                     panel.field("mc-from"), panel.field("mc-gusts"))  # fmt: skip
+        except GcsError as exc:
+            self.error(str(exc))
+            return
+        if "montecarlo" in self.busy:
+            self.notify("monte-carlo is already running (c cancels it)", severity="warning")
+            return
+        ask = f"fly {mc.runs} Monte-Carlo runs of drone {drone} ({mc.scenario_text()})"
+        if not self._confirmed("montecarlo", ask) or not self._start("montecarlo"):
+            return
+        self._mc_cancel.clear()
+        self._mc_job = (drone, mc, time.monotonic(), 0)
+        self._show_montecarlo(True)
+        if self._mc_timer is not None:
+            self._mc_timer.stop()
+        self._mc_timer = self.set_interval(1.0, self._mc_tick)
+        self._mc_tick()
+        panel.result("montecarlo", f"drone {drone}: {mc.runs} runs flying ...")
+        path = self._mission_file(planned, drone)
+        self._montecarlo_worker(mission, drone, planned.request, path, mc)
+
+    def _mission_file(self, planned: jobs.Planned, drone: int) -> Path:
+        """Where s writes drone `drone`'s mission (the replay command names it)."""
+        from gcs.mission.planning import mission_paths
+
+        text = self.query_one(ActionsPanel).field("mission-path") or "mission.plan"
+        paths = mission_paths(Path(text).expanduser(), len(planned.result.missions))
+        return paths[drone - 1]
+
+    def _mc_tick(self) -> None:
+        """The panel's progress line (runs done / N, elapsed), every second while it runs."""
+        job = self._mc_job
+        if job is None or "montecarlo" not in self.busy:
+            if self._mc_timer is not None:
+                self._mc_timer.stop()
+                self._mc_timer = None
+            return
+        drone, mc, t0, done = job
+        self.query_one(MonteCarloPanel).running(
+            drone, done, mc.runs, time.monotonic() - t0, mc.scenario_text()
+        )
+
+    def _show_montecarlo(self, show: bool) -> None:
+        """The Monte-Carlo panel below the map; on a short terminal in place of the sorties."""
+        self.query_one(MonteCarloPanel).display = show
+        short = self.size.height < SMALL_HEIGHT
+        self.query_one(PlanSummary).set_class(show and short, "-hidden")
+
+    def action_toggle_montecarlo(self) -> None:
+        """o: the Monte-Carlo summary or the sorties (short terminals), or both (tall ones)."""
+        if self.montecarlo is None and "montecarlo" not in self.busy:
+            self.notify("no Monte-Carlo yet: M M flies one", timeout=3)
+            return
+        self._show_montecarlo(not self.query_one(MonteCarloPanel).display)
 
     def _vehicle_job(self) -> tuple[jobs.Planned, int, Mission, str, bytes | None] | None:
         """The plan, drone, mission, connection and signing key an upload or a flight needs,
@@ -504,9 +586,10 @@ class SprayGcsApp(WorkerApp):
     def action_cancel(self) -> None:
         """Stop a running upload or validation, or stop watching a flight (planning cannot be
         interrupted)."""
-        running = self.busy & {"upload", "validate", "fly"}
+        running = self.busy & {"upload", "validate", "fly", "montecarlo"}
         if running:
             self._cancel.set()
+            self._mc_cancel.set()
             self.notify(f"cancelling the {' and '.join(sorted(running))} ...")
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
@@ -554,17 +637,30 @@ class SprayGcsApp(WorkerApp):
 
     def on_task_failed(self, message: TaskFailed) -> None:
         self._done(message.task)
-        if message.task in ("validate", "upload", "fly"):
-            label = {"validate": "validation", "fly": "flight"}.get(message.task, "upload")
+        if message.task == "montecarlo":
+            self._mc_job = None
+            self.query_one(MonteCarloPanel).show([f"Monte-Carlo FAILED: {message.text}"])
+        if message.task in ("validate", "upload", "fly", "montecarlo"):
+            label = {"validate": "validation", "fly": "flight"}.get(message.task, message.task)
             self.query_one(ActionsPanel).result(label, f"FAILED: {message.text}")
         self.error(message.text)
 
     def on_task_progress(self, message: TaskProgress) -> None:
         label = f"{message.task}: {message.stage}"
+        if message.task == "montecarlo" and self._mc_job is not None:
+            drone, mc, t0, _ = self._mc_job
+            self._mc_job = (drone, mc, t0, int(message.done))
+            self.query_one(MonteCarloPanel).running(
+                drone, int(message.done), mc.runs, time.monotonic() - t0, mc.scenario_text()
+            )
+            label = "monte-carlo: runs"
         self.query_one(ActionsPanel).progress(label, message.done, message.total)
 
     def on_task_finished(self, message: TaskFinished) -> None:
         self._done(message.task)
+        if message.task == "montecarlo":
+            self._montecarlo_finished(message.data, message.text)
+            return
         label = {"validate": "validation", "fly": "flight"}.get(message.task, "upload")
         self.query_one(ActionsPanel).result(label, message.text)
         if message.task == "validate":
@@ -573,6 +669,18 @@ class SprayGcsApp(WorkerApp):
         self.notify(
             f"{label}: {message.text}", severity="warning" if failed else "information", timeout=8
         )
+
+    def _montecarlo_finished(self, outcome: McOutcome, text: str) -> None:
+        self.montecarlo = outcome
+        self._mc_job = None
+        mission = Path(outcome.replay_base[2])
+        self.query_one(MonteCarloPanel).show(summary_lines(outcome, mission_saved=mission.exists()))
+        self._show_montecarlo(True)
+        self.query_one(ActionsPanel).result("montecarlo", text)
+        success = outcome.report.get("success", {})
+        failed = outcome.cancelled or success.get("passed") != success.get("runs")
+        self.notify(f"monte-carlo {text}", severity="warning" if failed else "information",
+                    timeout=8)  # fmt: skip
 
     def on_log_line(self, message: LogLine) -> None:
         severity: SeverityLevel = "error" if message.level >= logging.ERROR else "warning"

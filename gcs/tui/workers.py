@@ -23,6 +23,7 @@ from gcs.tui.messages import (
     TaskFinished,
     TaskProgress,
 )
+from gcs.tui.montecarlo_job import McRequest, headline
 from gcs.tui.params import plan_request
 from gcs.tui.validation import validate_text
 from planner.errors import PlanningError
@@ -44,6 +45,7 @@ class WorkerApp(App[int]):
     def __init__(self) -> None:
         super().__init__()
         self._cancel = threading.Event()
+        self._mc_cancel = threading.Event()  # the Monte-Carlo's (c sets both)
         self.upload_timeout_s = 10.0
         self.sim_model = "auto"  # flight model of the validation SITL (tests use "kinematic")
         self.sim_speedup = 200.0  # simulated seconds per wall-clock second in validation
@@ -104,6 +106,25 @@ class WorkerApp(App[int]):
             self.post_message(TaskFinished("validate", text, data))
         except Exception as exc:
             self._fail("validate", exc)
+
+    @work(thread=True, group="montecarlo")
+    def _montecarlo_worker(
+        self, mission: Mission, drone: int, request: PlanRequest, mission_path: Path,
+        mc: McRequest,
+    ) -> None:  # fmt: skip
+        from gcs.tui.montecarlo_job import run_monte_carlo
+
+        def progress(done: int, total: int) -> None:
+            self.post_message(TaskProgress("montecarlo", "runs", done, total))
+
+        try:
+            outcome = run_monte_carlo(
+                mission, drone=drone, dem=request.dem, obstacles=request.obstacles,
+                mission_path=mission_path, request=mc, cancel=self._mc_cancel, progress=progress,
+            )  # fmt: skip
+            self.post_message(TaskFinished("montecarlo", headline(outcome), outcome))
+        except Exception as exc:
+            self._fail("montecarlo", exc)
 
     @work(thread=True, group="fly")
     def _fly_worker(

@@ -16,6 +16,16 @@ BUTTONS: tuple[tuple[str, str, ButtonVariant], ...] = (
     ("upload", "Upload (u)", "warning"),
 )
 
+#: the Monte-Carlo fields: id, label, default (`gcs validate --runs --wind-speed --wind-from
+#: --gusts` syntax; the default is a breezy afternoon from the west)
+MC_FIELDS: tuple[tuple[str, str, str], ...] = (
+    ("mc-runs", "runs", "20"),
+    ("mc-wind", "wind m/s", "3-7"),
+    ("mc-from", "from deg", "270+-20"),
+    ("mc-gusts", "gusts", "light"),
+)
+LABELS = {"montecarlo": "monte-carlo"}
+
 
 class ActionsPanel(Vertical):
     """Posts Button.Pressed up (the app handles it); the app sets progress and result lines."""
@@ -50,6 +60,13 @@ class ActionsPanel(Vertical):
         yield Static("validation: not run", id="validation-result")
         yield Static("upload: not run", id="upload-result")
         yield Static("flight: not flown", id="flight-result")
+        yield Label("Monte-Carlo validation (M M flies the runs)", classes="field-label mc-title")
+        with Horizontal(id="mc-row"):
+            for key, label, value in MC_FIELDS:
+                with Vertical(id=f"{key}-box", classes="mc-box"):
+                    yield Label(label, classes="field-label")
+                    yield Input(value=value, id=key, classes="field")
+        yield Static("monte-carlo: not run", id="montecarlo-result")
 
     def field(self, key: str) -> str:
         return self.query_one(f"#{key}", Input).value.strip()
@@ -65,4 +82,5 @@ class ActionsPanel(Vertical):
         self.query_one("#progress", ProgressBar).update(total=max(total, 1), progress=done)
 
     def result(self, task: str, text: str) -> None:
-        self.query_one(f"#{task}-result", Static).update(f"{task}: {text}")
+        label = LABELS.get(task, task)
+        self.query_one(f"#{task}-result", Static).update(f"{label}: {text}")

@@ -14,6 +14,8 @@ KEYS: tuple[tuple[str, str], ...] = (
     ("p", "plan the route with the inputs and parameters on the left"),
     ("s", "save the mission(s) to the mission file (one .plan per drone)"),
     ("v", "validate: fly the mission in the simulator over MAVLink"),
+    ("M M", "Monte-Carlo: fly the runs of the Monte-Carlo fields on the fast path (below)"),
+    ("o", "show or hide the Monte-Carlo summary (in place of the sorties when short)"),
     ("u", "upload the mission to the vehicle at 'vehicle connection' and verify it"),
     ("f f", "fly: pre-flight checks, then arm and start the uploaded mission (see below)"),
     ("F F", "fly every drone of the plan at once on the one link, at their staggered starts"),
@@ -21,7 +23,7 @@ KEYS: tuple[tuple[str, str], ...] = (
     ("b b", "in flight: pause (BRAKE; LOITER when BRAKE is refused)"),
     ("g g", "in flight: go on with the mission (AUTO resumes at the current item)"),
     ("n n", "in flight: land where the vehicle is (LAND)"),
-    ("c", "cancel what is running (uploads, validation); in flight: stop watching"),
+    ("c", "cancel what is running (uploads, validations); in flight: stop watching"),
     ("d", "load the demo vineyard"),
     ("m", "hide or show the left panel (the map takes the whole width)"),
     ("i", "hide or show the mission item list (current item ▶, reached ✓)"),
@@ -49,6 +51,17 @@ FLYING = (
     "the panel the same way, from the simulator's telemetry."
 )
 
+
+MONTE_CARLO = (
+    "Monte-Carlo (M M): the chosen drone's mission flown 'runs' times by the compiled model in "
+    "this process, each run seeded (seeds 0..N-1) with a wind drawn from the fields (m/s "
+    "LO-HI, from DEG+-SPREAD, gusts none/light/moderate/severe: gcs validate's syntax). A key "
+    "pressed twice rather than a button: at 80x24 the fields fold away with the side panel (m "
+    "shows them), and the first press says what will fly. The panel below the map counts the "
+    "runs, c stops them (the runs done are summarised), then shows the success probability "
+    "with its Wilson 95 % interval, overall and per limit, the worst seeds (margin: how close "
+    "to the tightest limit, below 0 broken) and the command that replays the worst one."
+)
 
 class HelpScreen(ModalScreen[None]):
     """A modal list of the keys; any of escape, ? or q closes it."""
@@ -79,6 +92,7 @@ class HelpScreen(ModalScreen[None]):
             yield Static("\n".join(lines), id="help-keys")
             yield Static(WORKFLOW, id="help-workflow")
             yield Static(FLYING, id="help-flying")
+            yield Static(MONTE_CARLO, id="help-montecarlo")
 
     def action_close(self) -> None:
         self.dismiss()
