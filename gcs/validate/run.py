@@ -347,7 +347,14 @@ def upload_for_validation(
     telemetry_hz: float,
     progress: Callable[[str, float], None] | None = None,
 ) -> None:
-    """Upload (verified, parameters the mission needs set) and set the telemetry rates."""
+    """Set the telemetry rates, then upload (verified, parameters the mission needs set)."""
+    # rates first: at x200 the default streams are ~10 000 messages a wall second, which the
+    # upload of a long mission has to read through (a 581-item part took seconds)
+    period_us = 1e6 / telemetry_hz
+    command_long(link, 511, 33.0, period_us)  # GLOBAL_POSITION_INT
+    command_long(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
+    for msg_id in _QUIET_IDS:
+        command_long(link, 511, float(msg_id), -1.0)
     # a mission that lands to refill and continues needs MIS_OPTIONS bit 2
     # (ContinueAfterLand), as on ArduCopter: set through the parameter protocol
     uploaded = upload_mission(
@@ -356,11 +363,6 @@ def upload_for_validation(
     )  # fmt: skip
     for note in uploaded.params_set:
         log.info("%s", note)
-    period_us = 1e6 / telemetry_hz
-    command_long(link, 511, 33.0, period_us)  # GLOBAL_POSITION_INT
-    command_long(link, 511, 30.0, 2.0 * period_us)  # ATTITUDE, for the plots
-    for msg_id in _QUIET_IDS:
-        command_long(link, 511, float(msg_id), -1.0)
 
 
 class FlightEnd:
