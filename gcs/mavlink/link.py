@@ -41,12 +41,14 @@ from gcs.errors import (
     LinkError,
     TransferCancelledError,
     TransferError,
+    TransferRejectedError,
     TransferTimeoutError,
     TransferUnconfirmedError,
     VehicleBusyError,
     VerifyError,
 )
 from gcs.mavlink.connection import Connection, parse_connection
+from gcs.mavlink.no_space import capacity_from_text, no_space_message
 from gcs.mavlink.params import ParamConfig, check_mission_params, encoding_for
 from gcs.mavlink.transfer import (
     ClearTransfer,
@@ -702,6 +704,10 @@ def upload_mission(
                 break
             except (TransferCancelledError, VehicleBusyError):
                 raise  # the operator's choice / another ground station's upload: not ours
+            except TransferRejectedError as exc:
+                if exc.result == _NO_SPACE and mission_type == 0:
+                    raise _no_space(link, exc, mission, len(items), timing) from None
+                raise _explained(link, exc, mission, mission_type, timing) from None
             except TransferError as exc:
                 raise _explained(link, exc, mission, mission_type, timing) from None
     uploaded = time.monotonic()
@@ -769,6 +775,38 @@ def _explained(
     held = _vehicle_holds(link, mission, mission_type, timing)
     text = "; ".join(part for part in (str(error), hint, held) if part)
     error.args = (text,)
+    return error
+
+
+_NO_SPACE = 4  # MAV_MISSION_NO_SPACE
+
+
+def _no_space(
+    link: Link, error: TransferRejectedError, mission: Mission, wire_items: int, timing: Timing
+) -> TransferRejectedError:
+    """NO_SPACE in one line (gcs.mavlink.no_space): the capacity ArduPilot states in the
+    STATUSTEXT after its refusal (listened for half a second), what it kept, what to do."""
+    vehicle = link.vehicle
+    assert vehicle is not None
+    capacity = None
+    end = time.monotonic() + 0.5
+    while capacity is None and (left := end - time.monotonic()) > 0.0:
+        msg = link.recv(left)
+        if msg is None:
+            break
+        if msg.get_type() == "STATUSTEXT":
+            capacity = capacity_from_text(str(msg.text))
+    held: int | None
+    try:
+        quick = replace(timing, attempts=1, deadline_max_s=min(timing.deadline_max_s, 60.0))
+        items = _download_list(link, 0, timing=quick, progress=None, cancel=None)
+        held = max(len(items) - (1 if vehicle.firmware == "ardupilot" else 0), 0)
+    except TransferError:
+        held = None
+    error.args = (
+        no_space_message(wire_items=wire_items, file_items=len(mission.items), capacity=capacity,
+                         held_items=held, firmware=vehicle.firmware),
+    )  # fmt: skip
     return error
 
 
