@@ -18,7 +18,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from gcs.commands import _fly_fleet
+from gcs.commands import _fly_fleet, _fly_parts
 from gcs.commands._args import add_link_arguments, non_negative_float
 from gcs.errors import GcsError, MissionError, MissionFileError
 from gcs.mavlink.connection import parse_connection
@@ -55,6 +55,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--clearance", type=non_negative_float, default=1.0, metavar="M",
                         help="with --dem: safety clearance of that path (default 1 m)")  # fmt: skip
     _fly_fleet.add_arguments(parser)  # more mission files: K drones on one link
+    _fly_parts.add_arguments(parser)  # or the parts of one drone's mission, in turn
     parser.set_defaults(func=run)
 
 
@@ -158,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
         return _resume(args)
     if not args.mission:
         raise GcsError("give the mission file (or --resume FLIGHT.json)")
+    if _fly_parts.wanted(args):
+        return _fly_parts.run(args, _read, fly_file)
     if _fly_fleet.wanted(args):
         return _fly_fleet.run(args, _read)
     return fly_file(args, Path(args.mission), _read(args.mission))
