@@ -137,11 +137,12 @@ def bench_upload(part: Path, big: Path, dem: Path, repeats: int = 3) -> dict[str
         with LossyProxy(("127.0.0.1", port), uplink=imp, downlink=imp, seed=1) as proxy:
             got = _measured(["upload", str(part), "--connect", f"udpout:127.0.0.1:{proxy.port}",
                              "--no-progress", "--timeout", "30"], timeout_s=300)  # fmt: skip
-            rows["lossy_10pct"] = {k: got.get(k) for k in ("rc", "wall_s", "cpu_s")} | _times(
-                got["output"]) | {"proxy": dict(proxy.stats)}  # fmt: skip
+            keys = ("rc", "wall_s", "cpu_s", "peak_mb")
+            rows["lossy_10pct"] = {k: got.get(k) for k in keys} | _times(got["output"])
+            rows["lossy_10pct"]["proxy"] = dict(proxy.stats)
         got = _measured(["upload", str(big), "--connect", url, "--no-progress"])
-        rows["whole_refused"] = {"rc": got["rc"], "wall_s": got["wall_s"],
-                                 "message": got["output"].strip().splitlines()[-1]}  # fmt: skip
+        rows["whole_refused"] = {k: got.get(k) for k in ("rc", "wall_s", "cpu_s", "peak_mb")}
+        rows["whole_refused"]["message"] = got["output"].strip().splitlines()[-1]
     return rows
 
 
