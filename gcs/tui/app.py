@@ -141,6 +141,7 @@ class SprayGcsApp(WorkerApp):
         self.montecarlo: McOutcome | None = None  # the last Monte-Carlo summary
         self._mc_job: tuple[int, McRequest, float, int] | None = None  # drone, asked, t0, done
         self._mc_timer: Timer | None = None
+        self._mc_plan: jobs.Planned | None = None  # the plan the Monte-Carlo runs fly
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -209,6 +210,7 @@ class SprayGcsApp(WorkerApp):
 
     def on_unmount(self) -> None:
         self._cancel.set()
+        self._mc_cancel.set()  # a Monte-Carlo stops at the end of its current run
         self.remove_demo_folder()
 
     def remove_demo_folder(self) -> None:
@@ -391,6 +393,7 @@ class SprayGcsApp(WorkerApp):
         if not self._confirmed("montecarlo", ask) or not self._start("montecarlo"):
             return
         self._mc_cancel.clear()
+        self._mc_plan = planned
         self._mc_job = (drone, mc, time.monotonic(), 0)
         self._show_montecarlo(True)
         if self._mc_timer is not None:
@@ -614,6 +617,7 @@ class SprayGcsApp(WorkerApp):
             self.query_one(InputsForm).set_values(message.paths)
         self.inputs_loaded = message
         self.planned = None
+        self._forget_montecarlo()
         self.query_one(PlanSummary).clear()
         self.query_one(FieldMap).view = View()
         self.query_one(FieldMap).map_layers = jobs.inputs_layers(message.inputs)
@@ -627,6 +631,7 @@ class SprayGcsApp(WorkerApp):
         self.planned = planned
         self.query_one(PlanSummary).show(planned.report)
         self.validation = None
+        self._forget_montecarlo()
         panel = self.query_one(ActionsPanel)
         panel.result("validation", "not run on this plan")
         panel.result("upload", "not run on this plan")
@@ -671,16 +676,32 @@ class SprayGcsApp(WorkerApp):
         )
 
     def _montecarlo_finished(self, outcome: McOutcome, text: str) -> None:
-        self.montecarlo = outcome
         self._mc_job = None
+        success = outcome.report.get("success", {})
+        failed = outcome.cancelled or success.get("passed") != success.get("runs")
+        severity: SeverityLevel = "warning" if failed else "information"
+        if self._mc_plan is not self.planned:  # p or d while it flew: not this plan's numbers
+            self._show_montecarlo(False)
+            self.query_one(ActionsPanel).result("montecarlo", "not run on this plan")
+            self.notify(f"monte-carlo of the previous plan {text}", severity=severity, timeout=8)
+            return
+        self.query_one(ActionsPanel).result("montecarlo", text)
+        self.show_montecarlo(outcome)
+        self.notify(f"monte-carlo {text}", severity=severity, timeout=8)
+
+    def show_montecarlo(self, outcome: McOutcome) -> None:
+        """The summary of `outcome` in the panel below the map."""
+        self.montecarlo = outcome
         mission = Path(outcome.replay_base[2])
         self.query_one(MonteCarloPanel).show(summary_lines(outcome, mission_saved=mission.exists()))
         self._show_montecarlo(True)
-        self.query_one(ActionsPanel).result("montecarlo", text)
-        success = outcome.report.get("success", {})
-        failed = outcome.cancelled or success.get("passed") != success.get("runs")
-        self.notify(f"monte-carlo {text}", severity="warning" if failed else "information",
-                    timeout=8)  # fmt: skip
+
+    def _forget_montecarlo(self) -> None:
+        """A new plan or new inputs: the last summary was of another mission."""
+        self.montecarlo = None
+        if "montecarlo" not in self.busy:
+            self._show_montecarlo(False)
+            self.query_one(ActionsPanel).result("montecarlo", "not run on this plan")
 
     def on_log_line(self, message: LogLine) -> None:
         severity: SeverityLevel = "error" if message.level >= logging.ERROR else "warning"

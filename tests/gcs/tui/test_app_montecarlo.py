@@ -142,8 +142,11 @@ async def test_c_cancels_and_the_runs_done_are_summarised(
         actions.set_field("mc-runs", "500")  # minutes of runs: only the cancel ends it soon
         await pilot.press("M", "M")
         panel = app.query_one(MonteCarloPanel)
-        counting = r"Monte-Carlo drone 1: [2-9]/500 runs, \d+ s elapsed"
-        await until(pilot, lambda: bool(re.match(counting, panel.lines[0])), timeout_s=20.0)
+        def counting() -> bool:
+            m = re.match(r"Monte-Carlo drone 1: (\d+)/500 runs, \d+ s elapsed", panel.lines[0])
+            return m is not None and int(m.group(1)) >= 2
+
+        await until(pilot, counting, timeout_s=20.0)
         started = time.monotonic()
         await pilot.press("c")
         await settle(app, pilot, timeout_s=10.0)
@@ -158,6 +161,18 @@ async def test_c_cancels_and_the_runs_done_are_summarised(
         assert f"{runs} runs (cancelled: {runs} of 500)" in panel.lines[0]
         assert f"cancelled after {runs} of 500 runs" in str(
             app.query_one("#montecarlo-result").render()
+        )
+        # runs of a plan replaced while they fly are not shown as this plan's
+        await pilot.press("M", "M")
+        await until(pilot, lambda: "montecarlo" in app.busy and "/500 runs" in panel.lines[0])
+        await pilot.press("p")
+        await until(pilot, lambda: "plan" not in app.busy, timeout_s=30.0)
+        await pilot.press("c")
+        await settle(app, pilot, timeout_s=10.0)
+        assert app.montecarlo is None and not panel.display
+        assert "monte-carlo of the previous plan" in app.events[-1]
+        assert str(app.query_one("#montecarlo-result").render()) == (
+            "monte-carlo: not run on this plan"
         )
         await pilot.press("question_mark")
         await pilot.pause()

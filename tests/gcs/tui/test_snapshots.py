@@ -10,6 +10,7 @@ of day)."""
 
 from __future__ import annotations
 
+import dataclasses
 from importlib.metadata import version
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from gcs.mavlink.flight import FlightStatus
 from gcs.tui.app import SprayGcsApp
 from gcs.tui.fly_job import FlightView
 from gcs.tui.messages import FlightUpdate
+from gcs.tui.montecarlo_job import McOutcome, McRequest, replay_base
 from gcs.tui.widgets.plan_summary import PlanSummary
 from planner.vineyard import write_vineyard
 
@@ -106,5 +108,50 @@ def test_at_80x24_flying(snap_compare, tmp_path, monkeypatch) -> None:
             app.post_message(FlightUpdate(view))
             await pilot.pause()
         app.clear_notifications()
+
+    assert snap_compare(_app(tmp_path, monkeypatch), terminal_size=(80, 24), run_before=run_before)
+
+
+def _fixed_outcome() -> McOutcome:
+    """A Monte-Carlo summary with fixed numbers: 20 made-up runs (no flight, no wall time)
+    summarised by gcs.validate.montecarlo.summarise; 2 break the cross-track limit, 1 the
+    battery reserve."""
+    from gcs.validate.judge import ValidationLimits
+    from gcs.validate.montecarlo import LIMITS, RunResult, summarise
+
+    runs = []
+    for seed in range(20):
+        cross = 3.4 + 0.1 * seed if seed in (7, 12) else 1.0 + 0.05 * seed
+        battery = 12.0 if seed == 3 else 40.0 - seed
+        limits = dict.fromkeys(LIMITS, True)
+        limits["cross_track"] = cross <= 3.0
+        limits["battery_reserve"] = battery >= 15.0
+        metrics: dict[str, float | None] = {
+            "max_cross_track_m": cross, "min_terrain_clearance_m": 3.0,
+            "min_obstacle_clearance_m": 2.0, "battery_left_pct": battery,
+            "max_fence_breach_m": -5.0,
+        }  # fmt: skip
+        runs.append(RunResult(seed=seed, completed=True, passed=all(limits.values()),
+                              limits=limits, metrics=metrics, params={},
+                              exit_status="landed"))  # fmt: skip
+    request = McRequest(runs=20, wind_speed="3-7", wind_from="270+-20", gusts="light")
+    base = replay_base(Path("mission.plan"), Path("dem.tif"), Path("rows.geojson"), request)
+    outcome = McOutcome(report={}, request=request, drone=1, cancelled=False, elapsed_s=8.0,
+                        replay_base=base)  # fmt: skip
+    report = summarise(runs, limits=ValidationLimits(), replay=outcome.replay)
+    return dataclasses.replace(outcome, report=report)
+
+
+def test_at_80x24_the_monte_carlo_summary(snap_compare, tmp_path, monkeypatch) -> None:
+    """80x24 after a Monte-Carlo (fixed numbers): the summary panel in place of the sorties,
+    below the map."""
+
+    async def run_before(pilot: Pilot) -> None:
+        await _planned(pilot)
+        app = pilot.app
+        assert isinstance(app, SprayGcsApp)
+        app.show_montecarlo(_fixed_outcome())
+        app.clear_notifications()
+        await pilot.pause()
 
     assert snap_compare(_app(tmp_path, monkeypatch), terminal_size=(80, 24), run_before=run_before)
