@@ -324,7 +324,10 @@ def fly_run(problem: FastProblem, params: RunParams) -> FlownRun:
         battery_t_s=t[-1:], battery_pct=np.array([battery_pct]),
     )  # fmt: skip
     limits = problem.limits
-    report, problems = judge(log, mission, solid=problem.solid, terrain=terrain, limits=limits)
+    # judged against the plan's polyline (log.planned_enu), with the refill landings where the
+    # vehicle was truly sent: a landing moved by the navigation error is still a landing
+    landed_at = _moved_landings(mission, terrain, nav_errors)
+    report, problems = judge(log, landed_at, solid=problem.solid, terrain=terrain, limits=limits)
     completed = status == "complete" and report["waypoints_reached"] == report["waypoints_total"]
     if battery_pct < limits.min_battery_left_pct:
         problems.append(f"battery left {battery_pct:.0f}% < {limits.min_battery_left_pct:g}%")
@@ -365,6 +368,16 @@ def fly_run(problem: FastProblem, params: RunParams) -> FlownRun:
     }
     return FlownRun(report=full, problems=tuple(problems), flight=log, limits_passed=passed,
                     nav_error_by_seq=nav_errors)  # fmt: skip
+
+
+def _moved_landings(
+    mission: Mission, terrain: Terrain, error_by_seq: dict[int, tuple[float, float, float]]
+) -> Mission:
+    """`mission` with only its NAV_LAND items moved by their navigation error (what the judge
+    reads them for: where a refill touch-down is planned)."""
+    lands = {seq: e for seq, e in error_by_seq.items()
+             if 0 < seq <= len(mission.items) and mission.items[seq - 1].command == 21}  # fmt: skip
+    return nav_shifted_mission(mission, terrain, lands) if lands else mission
 
 
 def gust_airspeed_m_s(mission: Mission) -> float:

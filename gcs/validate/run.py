@@ -206,8 +206,13 @@ def validate_mission(
         mission, terrain, obstacles, obstacles_path, wind=wind, model=model,
         max_sim_time_s=max_sim_time_s, airframe=airframe,
     )  # fmt: skip
-    if flown_mission is not None and len(flown_mission.items) != len(mission.items):
-        raise GcsError("the flown mission must have the judged mission's items, moved")
+    if flown_mission is not None:
+        if len(flown_mission.items) != len(mission.items):
+            raise GcsError("the flown mission must have the judged mission's items, moved")
+        # judged against the plan's polyline, its refill touch-downs where they were flown
+        from dataclasses import replace
+
+        drone = replace(drone, mission=flown_mission)
     autopilot = drone.autopilot
     port = _free_udp_port()
     sitl = Sitl(autopilot, f"udpin:127.0.0.1:{port}", speedup=speedup)

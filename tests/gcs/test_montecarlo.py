@@ -243,3 +243,24 @@ def test_the_pump_on_the_way_to_a_hold_drains_the_tank_there() -> None:
     (legs,) = mission_sorties(problem.mission, problem.terrain)
     hold = next(leg for leg in legs if leg.hold_s > 0.0)
     assert hold.spray_l == pytest.approx(0.05 * (1.0 + 10.0 / 5.0), rel=1e-6)
+
+
+def test_a_refill_landing_moved_by_the_navigation_error_is_still_a_landing() -> None:
+    """The judge leaves the touch-down at a refill stop out of the clearance checks within
+    2.5 m of it; a 3 m GNSS error lands the vehicle farther off, where it was truly sent."""
+    from montecarlo_helpers import flat_terrain, refill_mission
+
+    from gcs.validate.montecarlo_flight import FastProblem
+
+    problem = FastProblem(mission=refill_mission(), terrain=flat_terrain())
+    scenario = Scenario(gnss_h_m=3.0)
+    for seed in range(40):
+        flown = fly_run(problem, scenario.draw(seed))
+        east, north, _ = flown.nav_error_by_seq[3]  # the NAV_LAND
+        if np.hypot(east, north) > 3.0:
+            break
+    else:  # pragma: no cover - the draws are pinned
+        pytest.fail("no draw put the landing 3 m off")
+    assert flown.report["completed"]
+    assert flown.limits_passed["terrain_clearance"], flown.problems
+    assert flown.report["min_terrain_clearance_m"] > 1.0
