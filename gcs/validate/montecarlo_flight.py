@@ -11,17 +11,20 @@ the fence ceiling), flies to home or the nearest valid rally point (AP_Rally) an
 flies them with
 the run's airframe, wind and navigation error (sim.scenario.RunParams), turns the log into the
 same `FlightLog` the SITL's telemetry gives, and judges it with gcs.validate.judge, adding the
-battery reserve and the geofence as validate_mission does.
+battery reserve and the geofence as validate_mission does. The judge measures against the
+plan's polyline, but takes the refill touch-downs where the navigation error truly sent the
+vehicle (a landing 3 m off the depot is a landing, not a loss of terrain clearance).
 
 A fence breach ends the mission (ArduCopter's FENCE_ACTION 1, which `gcs upload --set-params`
 sets, switches to RTL): the run counts as not completed (exit status "fence_rtl"), and breaks
 the fence limit. Differences from the SITL that remain (reported on the sample flown both
 ways): after a breach the fast path flies on instead of returning (the run fails either way,
 its energy and clearances after the breach are not the SITL's); liquid pumped on a way
-that ends without a hold is not drained; the SITL's time between boot and takeoff shifts its
-gust time series by a few seconds; the navigation error is an offset of each waypoint at its
-planned time, not an estimator (the SITL sample flies the same offsets, see
-gcs.validate.montecarlo_sitl).
+that ends without a hold is not drained; the Dryden gusts restart at each sortie's takeoff
+(the SITL's run on from boot); each hold is HOLD_START_LAG_S shorter to make up for the later
+start of a hold by sim.guidance's selector (see `_fast_hold_s`); the navigation error is an
+offset of each waypoint at its planned time, not an estimator (the SITL sample flies the same
+offsets, see gcs.validate.montecarlo_sitl).
 """
 
 from __future__ import annotations
