@@ -34,6 +34,7 @@ def flight_report(
 ) -> dict[str, Any]:
     """The report as a JSON-ready dict."""
     done = {r.target_id for r in outcome.sprayed}
+    earlier = set(earlier_sprayed)  # a field of 1000 plants: no tuple scan per record
     battery = outcome.battery_used_pct
     stopped = outcome.stopped_at_item
     return {
@@ -59,7 +60,7 @@ def flight_report(
         "tlog": None if tlog_path is None else str(tlog_path),
         "actions": list(outcome.actions),
         "field_sprayed": [*earlier_sprayed, *(r.target_id for r in outcome.sprayed
-                                              if r.target_id not in earlier_sprayed)],
+                                              if r.target_id not in earlier)],
         **({"resumed_from": str(resumed_from)} if resumed_from is not None else {}),
     }
 
