@@ -95,3 +95,46 @@ def test_one_drone_flies_every_part_and_sprays_each_plant_once(
     assert len(set(sprayed)) == len(sprayed) == 200
     for j in range(1, len(parts) + 1):
         assert (tmp_path / f"flight-part{j}.json").exists()
+
+
+def test_a_part_that_does_not_complete_stops_the_day_and_says_what_next(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Part 2 ends early (flown: exit 1): part 3 is not uploaded, and the line says to resume
+    part 2 from its report, then fly the parts after it."""
+    import argparse
+    import dataclasses
+
+    from sitl_helpers import survey
+
+    from gcs.mission.files import write_plan
+    from gcs.mission.items import MavCmd
+
+    land = dataclasses.replace(survey(8).items[-1], command=int(MavCmd.NAV_LAND))
+    part = dataclasses.replace(survey(8), items=(*survey(8).items[:-1], land))
+    paths = []
+    for k in (1, 2, 3):
+        paths.append(str(tmp_path / f"m-part{k}.plan"))
+        write_plan(part, paths[-1])
+    uploads: list[int] = []
+    flown: list[str] = []
+    monkeypatch.setattr(_fly_parts, "upload", lambda *a, **k: uploads.append(1) or
+                        argparse.Namespace(verify_s=0.01))  # fmt: skip
+
+    def fly_file(args: argparse.Namespace, path: Path, mission: object) -> int:
+        flown.append(f"{path.name} -> {args.report.name}")
+        return 1 if path.name == "m-part2.plan" else 0
+
+    args = argparse.Namespace(mission=paths[2], more=paths[:2], resume=None, report=tmp_path /
+                              "day.json", tlog=None, connect="udpout:127.0.0.1:9",
+                              signing_key=None, timeout=1.0)  # fmt: skip
+    rc = _fly_parts.run(args, read_plan, fly_file)
+    out = capsys.readouterr().out
+    assert rc == 1 and len(uploads) == 2
+    assert flown == ["m-part1.plan -> day-part1.json", "m-part2.plan -> day-part2.json"]
+    assert f"part 2/3 did not complete: gcs fly --resume {tmp_path / 'day-part2.json'}" in out
+    assert f"then gcs fly --parts {paths[2]}" in out
+    not_a_part = dataclasses.replace(part, items=survey(8).items)  # ends on RTL
+    write_plan(not_a_part, paths[0])
+    with pytest.raises(GcsError, match="does not end on a landing"):
+        _fly_parts.run(args, read_plan, fly_file)
