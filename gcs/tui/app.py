@@ -475,8 +475,7 @@ class SprayGcsApp(WorkerApp):
         other flight keys; gcs fly's pre-flight checks, then arm and start in one go (QGC's
         'slide to start': arming alone would leave a vehicle idling on the ground, which
         ArduCopter disarms again after DISARM_DELAY)."""
-        if "validate" in self.busy:  # one flight on the map at a time
-            self.error("a validation is flying: wait for it, or c cancels it")
+        if self._simulating():
             return
         job = self._vehicle_job()
         if job is None or not self._confirmed("fly"):
@@ -490,6 +489,15 @@ class SprayGcsApp(WorkerApp):
             panel.result("flight", f"drone {drone}: pre-flight checks on {url} ...")
             origin = planned.result.inputs.terrain.origin
             self._fly_worker(url, mission, origin, key, drone, len(planned.result.missions))
+
+    def _simulating(self) -> bool:
+        """A validation or Monte-Carlo runs (one error line): no real flight starts then, one
+        flight on the map at a time, and the runs' CPU must not delay a vehicle's telemetry."""
+        if "validate" in self.busy:
+            self.error("a validation is flying: wait for it, or c cancels it")
+        elif "montecarlo" in self.busy:
+            self.error("a Monte-Carlo validation is running: wait for it, or c cancels it")
+        return bool(self.busy & {"validate", "montecarlo"})
 
     def action_flight_action(self, action: str) -> None:
         """RTL / pause / continue / land during a flight: the first press asks, a second
@@ -559,8 +567,7 @@ class SprayGcsApp(WorkerApp):
     def action_fly_all(self) -> None:
         """Every drone of the plan at once on the one link (drone k = system k), each at its
         staggered start: pressed twice, as f."""
-        if "validate" in self.busy:
-            self.error("a validation is flying: wait for it, or c cancels it")
+        if self._simulating():
             return
         job = self._vehicle_job()
         if job is None:

@@ -147,6 +147,9 @@ async def test_c_cancels_and_the_runs_done_are_summarised(
             return m is not None and int(m.group(1)) >= 2
 
         await until(pilot, counting, timeout_s=20.0)
+        await pilot.press("f")  # no real flight while the runs hold the CPU
+        await pilot.pause()
+        assert errors(app)[-1].startswith("a Monte-Carlo validation is running: wait for it")
         started = time.monotonic()
         await pilot.press("c")
         await settle(app, pilot, timeout_s=10.0)
@@ -162,7 +165,23 @@ async def test_c_cancels_and_the_runs_done_are_summarised(
         assert f"cancelled after {runs} of 500 runs" in str(
             app.query_one("#montecarlo-result").render()
         )
-        # runs of a plan replaced while they fly are not shown as this plan's
+        await pilot.press("question_mark")
+        await pilot.pause()
+        assert isinstance(app.screen, HelpScreen)
+        keys = str(app.screen.query_one("#help-keys").render())
+        assert "M M" in keys and "Monte-Carlo" in keys
+
+
+async def test_the_runs_of_a_plan_replaced_while_they_fly_are_not_shown(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    app, _ = _app(tmp_path, monkeypatch)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(app, pilot)
+        await pilot.press("p")
+        await settle(app, pilot)
+        app.query_one(ActionsPanel).set_field("mc-runs", "500")
+        panel = app.query_one(MonteCarloPanel)
         await pilot.press("M", "M")
         await until(pilot, lambda: "montecarlo" in app.busy and "/500 runs" in panel.lines[0])
         await pilot.press("p")
@@ -174,8 +193,3 @@ async def test_c_cancels_and_the_runs_done_are_summarised(
         assert str(app.query_one("#montecarlo-result").render()) == (
             "monte-carlo: not run on this plan"
         )
-        await pilot.press("question_mark")
-        await pilot.pause()
-        assert isinstance(app.screen, HelpScreen)
-        keys = str(app.screen.query_one("#help-keys").render())
-        assert "M M" in keys and "Monte-Carlo" in keys
