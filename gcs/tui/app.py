@@ -63,6 +63,9 @@ SMALL_WIDTH = 110  # columns below which the side panel folds away and the map c
 SMALL_HEIGHT = 30  # rows below which the event log starts folded (l shows it)
 ITEMS_WIDTH = 160  # columns below which the mission item list starts folded (i shows it)
 EVENT_LINES = 500
+#: rows from which the Monte-Carlo summary sits below the sorties instead of in their place
+#: (map 10 + legend 1 + sorties 14 + summary 11 + event log 6 + header and footer 2)
+BOTH_PANELS_HEIGHT = 44
 CONFIRM_S = 3.0  # a flight key pressed twice within this many seconds acts
 #: keys for the ground only (hidden and inactive while a flight is watched: a new plan, demo or
 #: upload under a flying vehicle would pull the map and the mission list from under it)
@@ -183,6 +186,7 @@ class SprayGcsApp(WorkerApp):
 
     def on_resize(self, event: events.Resize) -> None:
         self._fit(event.size.width, event.size.height)
+        self.call_after_refresh(self._redraw_montecarlo)
 
     def _fit(self, width: int, height: int) -> None:
         """Below SMALL_WIDTH columns the map comes first: the side panel folds away (m shows
@@ -299,10 +303,12 @@ class SprayGcsApp(WorkerApp):
         """Hide or show the left panel (the map takes the whole width on small terminals)."""
         self.set_focus(None)
         self.query_one("#side").toggle_class("-hidden")
+        self.call_after_refresh(self._redraw_montecarlo)
 
     def action_toggle_items(self) -> None:
         """Hide or show the mission item list (folded below SMALL_WIDTH columns)."""
         self.query_one("#items").toggle_class("-hidden")
+        self.call_after_refresh(self._redraw_montecarlo)
 
     def action_toggle_log(self) -> None:
         self.query_one("#events").toggle_class("-hidden")
@@ -348,6 +354,7 @@ class SprayGcsApp(WorkerApp):
             self.error(str(exc))
             return
         self.notify("wrote " + ", ".join(str(p) for p in paths))
+        self._redraw_montecarlo()  # the replay line's "save it with s first" goes
 
     def action_validate(self) -> None:
         planned = self._need_plan()
@@ -428,7 +435,7 @@ class SprayGcsApp(WorkerApp):
     def _show_montecarlo(self, show: bool) -> None:
         """The Monte-Carlo panel below the map; on a short terminal in place of the sorties."""
         self.query_one(MonteCarloPanel).display = show
-        short = self.size.height < SMALL_HEIGHT
+        short = self.size.height < BOTH_PANELS_HEIGHT
         self.query_one(PlanSummary).set_class(show and short, "-hidden")
 
     def action_toggle_montecarlo(self) -> None:
@@ -437,6 +444,7 @@ class SprayGcsApp(WorkerApp):
             self.notify("no Monte-Carlo yet: M M flies one", timeout=3)
             return
         self._show_montecarlo(not self.query_one(MonteCarloPanel).display)
+        self._redraw_montecarlo()
 
     def _vehicle_job(self) -> tuple[jobs.Planned, int, Mission, str, bytes | None] | None:
         """The plan, drone, mission, connection and signing key an upload or a flight needs,
@@ -699,9 +707,19 @@ class SprayGcsApp(WorkerApp):
     def show_montecarlo(self, outcome: McOutcome) -> None:
         """The summary of `outcome` in the panel below the map."""
         self.montecarlo = outcome
-        mission = Path(outcome.replay_base[2])
-        self.query_one(MonteCarloPanel).show(summary_lines(outcome, mission_saved=mission.exists()))
         self._show_montecarlo(True)
+        self._redraw_montecarlo()
+
+    def _redraw_montecarlo(self) -> None:
+        """The summary's lines for the width the panel has now (the side panel and the item
+        list take columns from it) and the mission file as it is now (s saves it)."""
+        outcome = self.montecarlo
+        panel = self.query_one(MonteCarloPanel)
+        if outcome is None or "montecarlo" in self.busy or not panel.display:
+            return
+        width = self.query_one("#main").size.width - 2 or self.size.width - 2  # padding 0 1
+        saved = Path(outcome.replay_base[2]).exists()
+        panel.show(summary_lines(outcome, mission_saved=saved, width=width))
 
     def _forget_montecarlo(self) -> None:
         """A new plan or new inputs: the last summary was of another mission."""

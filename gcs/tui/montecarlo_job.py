@@ -228,10 +228,23 @@ def headline(outcome: McOutcome) -> str:
     return text
 
 
-def summary_lines(outcome: McOutcome, *, mission_saved: bool = True) -> list[str]:
-    """The summary panel: the headline numbers, the scenario, each limit (two a line), the
-    worst seeds with the limit they broke (margin: how close to the tightest limit, < 0
-    broken), the replay command of the worst one."""
+def limit_lines(limits: dict[str, dict[str, Any]], width: int) -> list[str]:
+    """Each limit's interval, two a line; without the passed/runs counts when two full cells
+    do not fit `width` columns (the side panel shown beside the map), one a line below that."""
+    for counts in (True, False):
+        cells = [f"{LIMIT_NAMES.get(k, k):<11} {pct(p) if counts else pct(p).rsplit(' ', 1)[0]}"
+                 for k, p in limits.items()]  # fmt: skip
+        cell = max(len(c) for c in cells)
+        if 2 * cell + 2 <= width:
+            return ["  ".join(c.ljust(cell) for c in cells[k : k + 2]).rstrip()
+                    for k in range(0, len(cells), 2)]  # fmt: skip
+    return cells
+
+
+def summary_lines(outcome: McOutcome, *, mission_saved: bool = True, width: int = 78) -> list[str]:
+    """The summary panel: the headline numbers, the scenario, each limit (two a line in
+    `width` columns), the worst seeds with the limit they broke (margin: how close to the
+    tightest limit, < 0 broken), the replay command of the worst one."""
     report, request = outcome.report, outcome.request
     if not report:
         return [f"Monte-Carlo drone {outcome.drone}: cancelled before the first run ended",
@@ -242,11 +255,8 @@ def summary_lines(outcome: McOutcome, *, mission_saved: bool = True) -> list[str
         f"Monte-Carlo drone {outcome.drone}: {runs} runs{stopped} in {outcome.elapsed_s:.1f} s"
         f", success {pct(report['success'])}",
         f"scenario: {request.scenario_text()}",
+        *limit_lines(report["limits"], width),
     ]
-    cells = [f"{LIMIT_NAMES.get(k, k):<11} {pct(p)}" for k, p in report["limits"].items()]
-    width = max(len(c) for c in cells)
-    for k in range(0, len(cells), 2):
-        lines.append("  ".join(c.ljust(width) for c in cells[k : k + 2]).rstrip())
     worst = report["worst_runs"][:WORST_SHOWN]
     lines.append("worst seeds: " + ", ".join(_worst(w, seed_word=False) for w in worst))
     if worst:

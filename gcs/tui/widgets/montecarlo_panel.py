@@ -1,7 +1,8 @@
 """MonteCarloPanel: the progress of a Monte-Carlo validation, then its summary (below the map).
 
 Attributes down: the app calls `running(...)` while the runs fly and `show(lines)` with the
-summary lines of gcs.tui.montecarlo_job; hidden until the first Monte-Carlo of the session."""
+summary lines of gcs.tui.montecarlo_job; the app shows and hides it (hidden until the first
+Monte-Carlo of the session, `o` toggles it)."""
 
 from __future__ import annotations
 
@@ -26,4 +27,3 @@ class MonteCarloPanel(Static):
     def show(self, lines: list[str]) -> None:
         self.lines = list(lines)
         self.update(Text("\n".join(lines), no_wrap=False))
-        self.display = True
