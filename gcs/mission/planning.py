@@ -92,6 +92,7 @@ class PlanResult:
     usable_wh: float = 0.0
     mission_paths: tuple[Path, ...] = ()
     parts: tuple[int, ...] = ()  # files per drone when a mission is split (storage_split)
+    max_items: int | None = None  # the storage the split was asked to fit
     report_path: Path | None = None
     plot_path: Path | None = None
     removed_paths: tuple[Path, ...] = ()
@@ -581,20 +582,30 @@ def part_paths(path: Path, parts: int) -> tuple[Path, ...]:
 
 
 def split_for_storage(
-    missions: tuple[Mission, ...], request: PlanRequest, terrain: Terrain
+    result: PlanResult, request: PlanRequest
 ) -> tuple[tuple[Mission, ...], ...]:
-    """Each drone's mission split at its refill landings to fit `request.max_items`."""
-    if request.max_items is None:
-        return tuple((m,) for m in missions)
+    """Each drone's mission split at its refill landings into parts that fit
+    `request.max_items` and fly on one battery each (storage_split: the battery is changed
+    only between parts, the vehicle disarmed)."""
     from gcs.mission.storage_split import split_mission
+
+    terrain = result.inputs.terrain
 
     def ground_amsl_at(lat: float, lon: float) -> float:
         xy = geodetic_to_enu(terrain.origin, lat, lon)[:2]
         return float(terrain.amsl_m(terrain.height_at(xy)))
 
-    return tuple(
-        split_mission(m, request.max_items, ground_amsl_at=ground_amsl_at) for m in missions
-    )
+    sorties = result.route.sorties
+    battery = result.usable_wh if result.usable_wh > 0 and result.energy_wh else None
+    out = []
+    for k, mission in enumerate(result.missions, start=1):
+        energy = [e for e, s in zip(result.energy_wh, sorties, strict=False) if s.drone == k]
+        parts = split_mission(
+            mission, request.max_items, ground_amsl_at=ground_amsl_at, sortie_wh=energy,
+            battery_wh=battery,
+        )  # fmt: skip
+        out.append(parts)
+    return tuple(out)
 
 
 def request_inputs(request: PlanRequest) -> list[tuple[str, Path | None]]:
@@ -624,20 +635,42 @@ def write_missions_into(
 
 
 def save_missions(
-    missions: tuple[Mission, ...], output: Path, request: PlanRequest
+    missions: tuple[Mission, ...],
+    output: Path,
+    request: PlanRequest,
+    *,
+    result: PlanResult | None = None,
 ) -> tuple[tuple[Path, ...], tuple[Path, ...]]:
-    """Write the missions (mission-K.plan for several drones) all or nothing, never over an
-    input, removing numbered missions of an earlier plan with more drones; returns (written,
+    """Write the missions (mission-K.plan for several drones; with the plan's `result`, split
+    into parts as `gcs plan` writes them) all or nothing, never over an input, removing
+    numbered missions of an earlier plan with more drones or parts; returns (written,
     removed)."""
     if output.suffix.lower() not in (".plan", ".waypoints", ".txt"):
         raise PlanningError(f"{output}: mission file must end in .plan, .waypoints or .txt")
-    paths = mission_paths(output, len(missions))
+    files, paths = missions, mission_paths(output, len(missions))
+    if result is not None:
+        files, paths, _ = mission_files(result, request, output)
     check_distinct(request_inputs(request),
                    [(f"mission {k}", p) for k, p in enumerate(paths, start=1)])  # fmt: skip
-    stale = stale_missions(output, len(missions))
+    stale = stale_missions(output, len(missions), keep=paths)
     with atomic_paths(list(paths), remove=stale) as tmps:
-        write_missions_into(tmps, missions, paths)
+        write_missions_into(tmps, files, paths)
     return paths, stale
+
+
+def mission_files(
+    result: PlanResult, request: PlanRequest, output: Path
+) -> tuple[tuple[Mission, ...], tuple[Path, ...], tuple[int, ...]]:
+    """The mission files of a plan: each drone's parts (split_for_storage) and their paths,
+    and the number of parts per drone."""
+    split = split_for_storage(result, request)
+    files = tuple(m for parts in split for m in parts)
+    paths = tuple(
+        p
+        for path, parts in zip(mission_paths(output, len(result.missions)), split, strict=True)
+        for p in part_paths(path, len(parts))
+    )
+    return files, paths, tuple(len(parts) for parts in split)
 
 
 def plan_files(
@@ -665,13 +698,7 @@ def plan_files(
         if path is not None:
             check_output(path)
     result = plan(request, on_compute=on_compute, progress=progress)
-    split = split_for_storage(result.missions, request, result.inputs.terrain)
-    files = tuple(m for parts in split for m in parts)
-    paths = tuple(
-        p
-        for path, parts in zip(mission_paths(output, len(result.missions)), split, strict=True)
-        for p in part_paths(path, len(parts))
-    )
+    files, paths, counts = mission_files(result, request, output)
     check_distinct(inputs, [(f"mission file {k}", p) for k, p in enumerate(paths, start=1)])
     stale = stale_missions(output, len(result.missions), keep=paths)
     data = plan_report(
@@ -699,7 +726,8 @@ def plan_files(
     return dataclasses.replace(
         result,
         mission_paths=paths,
-        parts=tuple(len(parts) for parts in split),
+        parts=counts,
+        max_items=request.max_items,
         report_path=report,
         plot_path=plot,
         removed_paths=stale,
@@ -765,9 +793,11 @@ def _storage_lines(result: PlanResult, out: TextIO) -> None:
         n = stored_items(mission)
         parts = result.parts[k - 1] if result.parts else 1
         if parts > 1:
+            why = "the vehicle's storage and one battery" if result.max_items else "one battery"
             out.write(
-                f"  {who}: {n} items, split at refill landings into {parts} parts (fly them "
-                "in order; upload the next while the drone stands at the refill)\n"
+                f"  {who}: {n} items, split at refill landings into {parts} parts, each for "
+                f"{why} (fly them in order: gcs fly --parts; change the battery between "
+                "parts, as a refill landing keeps the motors armed)\n"
             )
         elif mission.firmware == "ardupilot" and n > common:
             big = ARDUCOPTER_STORAGE_ITEMS["32 KB"]

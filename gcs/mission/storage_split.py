@@ -67,34 +67,44 @@ def _rebased(item: MissionItem, shift_m: float) -> MissionItem:
 
 def split_mission(
     mission: Mission,
-    max_items: int,
+    max_items: int | None,
     *,
     ground_amsl_at: Callable[[float, float], float],
+    sortie_wh: Sequence[float] = (),
+    battery_wh: float | None = None,
 ) -> tuple[Mission, ...]:
-    """`mission` as parts that each store in `max_items` (home included; see the module
-    docstring); the mission itself when it fits. `ground_amsl_at(lat, lon)`: the ground's
-    height above the sea at a refill point. MissionError when a single sortie does not fit."""
-    if max_items < 3:
+    """`mission` as parts that each store in `max_items` (home included; None: any size) and,
+    given each sortie's energy `sortie_wh` (in mission order) and the usable `battery_wh`, that
+    each fly on one battery: a refill landing keeps the motors armed (ArduCopter's
+    ContinueAfterLand takes off again at once), so the battery is changed only between parts.
+    The mission itself when it fits. `ground_amsl_at(lat, lon)`: the ground's height above the
+    sea at a refill point. MissionError when a single sortie does not fit the storage."""
+    if max_items is not None and max_items < 3:
         raise MissionError(f"a mission needs room for at least 3 items, not {max_items}")
-    if stored_items(mission) <= max_items:
-        return (mission,)
     items = mission.items
     extra = stored_items(mission) - len(items)
     bounds = [0, *_cuts(items), len(items)]
+    energy = list(sortie_wh) if len(sortie_wh) == len(bounds) - 1 else []
+    room = math.inf if max_items is None else max_items
     sortie_sizes = [b - a + extra for a, b in itertools.pairwise(bounds)]
-    if max(sortie_sizes) > max_items:
+    if max(sortie_sizes) > room:
         raise MissionError(
             f"one sortie alone needs {max(sortie_sizes)} mission items and the vehicle stores "
             f"{max_items}: plan smaller sorties (a smaller --tank or --max-flight), or give the "
             "autopilot more mission storage (ArduCopter's BRD_SD_MISSION)"
         )
     spans: list[tuple[int, int]] = []
-    start = 0
-    for end_prev, end in itertools.pairwise(bounds[1:]):
-        if end - start + extra > max_items:
+    start, used_wh = 0, energy[0] if energy else 0.0
+    for k, (end_prev, end) in enumerate(itertools.pairwise(bounds[1:]), start=1):
+        next_wh = energy[k] if energy else 0.0
+        over_battery = battery_wh is not None and bool(energy) and used_wh + next_wh > battery_wh
+        if end - start + extra > room or over_battery:
             spans.append((start, end_prev))
-            start = end_prev
+            start, used_wh = end_prev, 0.0
+        used_wh += next_wh
     spans.append((start, len(items)))
+    if len(spans) == 1:
+        return (mission,)
     ons = spray_on_indices(items)
     named = len(mission.spray_targets) == len(ons)
     parts = []

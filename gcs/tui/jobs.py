@@ -90,14 +90,16 @@ def plan_layers(planned: Planned) -> MapLayers:
 
 
 def save_missions(planned: Planned, path_text: str) -> tuple[Path, ...]:
-    """Write one mission file per drone (mission-K.plan when there are several), all or
-    nothing, never over an input (gcs.mission.planning.save_missions)."""
+    """Write one mission file per drone (mission-K.plan when there are several; parts when a
+    mission needs more than one battery or the --max-items storage), all or nothing, never
+    over an input (gcs.mission.planning.save_missions)."""
     if not path_text:
         raise GcsError("mission file: give a path ending in .plan, .waypoints or .txt")
     from gcs.mission.planning import save_missions as save
 
     output = Path(path_text).expanduser()
-    paths, _removed = save(planned.result.missions, output, planned.request)
+    paths, _removed = save(planned.result.missions, output, planned.request,
+                           result=planned.result)  # fmt: skip
     return paths
 
 

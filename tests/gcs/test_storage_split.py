@@ -147,3 +147,21 @@ def test_a_part_ending_on_its_landing_validates_complete(vineyard, tmp_path: Pat
                              speedup=400.0)  # fmt: skip
     assert check.passed, check.problems
     assert check.report["waypoints_reached"] == check.report["waypoints_total"]
+
+
+def test_a_mission_needing_several_batteries_is_split_one_battery_a_part(
+    vineyard, tmp_path: Path
+) -> None:
+    """A refill landing keeps the motors armed (ContinueAfterLand takes off again at once):
+    the battery is changed only between parts, so each part's sorties fit one battery."""
+    result = plan_files(_request(vineyard, battery_wh=120.0), output=tmp_path / "m.plan")
+    usable = result.usable_wh
+    assert sum(result.energy_wh) > usable  # the whole mission needs more than one battery
+    assert len(result.mission_paths) >= 2
+    energy = iter(result.energy_wh)
+    for path in result.mission_paths:
+        part = read_plan(path)
+        sorties = 1 + sum(1 for a, b in zip(part.items, part.items[1:], strict=False)
+                          if a.command == MavCmd.NAV_LAND and b.command == MavCmd.NAV_TAKEOFF)
+        assert sum(next(energy) for _ in range(sorties)) <= usable + 1e-9
+    assert next(energy, None) is None  # every sortie in exactly one part
