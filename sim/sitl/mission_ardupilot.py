@@ -88,7 +88,9 @@ class ArduPilotMissionProtocol:
         if up is not None:
             self._end(up)  # the same ground station starts again
         if count > self.host.capacity:
-            return [self._ack(partner, mtype, R.MAV_MISSION_NO_SPACE)]
+            # MissionItemProtocol::handle_mission_count: the refusal, then what fits
+            fits = f"Only {self.host.capacity} items are supported"
+            return [self._ack(partner, mtype, R.MAV_MISSION_NO_SPACE), self._text(fits, warn=True)]
         changed = False
         if mtype != FENCE:  # truncate: drop what lies beyond the new count, keep the rest
             old = self.host.lists[mtype]

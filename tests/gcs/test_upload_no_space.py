@@ -6,7 +6,6 @@ many items the vehicle takes against the file's, that it kept its old mission, a
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import pytest
 from sitl_helpers import free_udp_port, running_sitl, survey
@@ -15,7 +14,6 @@ from gcs.cli import main
 from gcs.mavlink.no_space import SD_MISSION_MAX_ITEMS, capacity_from_text, no_space_message
 from gcs.mission.files import write_plan
 from sim.sitl.autopilot import AutopilotConfig
-from sim.sitl.mission_ardupilot import ArduPilotMissionProtocol
 
 CAPACITY = 60
 
@@ -44,23 +42,15 @@ def test_no_space_says_what_fits_and_what_to_do(
     assert "NO_SPACE" in line
     assert "this mission needs 151 (150 items + home)" in line
     assert "kept its old mission (40 items)" in line  # not "a partial mission"
-    assert "--max-items N" in line and "BRD_SD_MISSION 3 (KB" in line  # 151 x 15 B
+    assert "--max-items 60" in line and "BRD_SD_MISSION 3 (KB" in line  # 151 x 15 B
 
 
 def test_the_capacity_the_vehicle_states_is_the_one_to_plan_for(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """ArduPilot follows its NO_SPACE with "Only N items are supported": that N is the
-    --max-items to plan with. The SITL made to say it as ArduPilot does."""
-    refuse = ArduPilotMissionProtocol.on_count
-
-    def on_count(self: Any, msg: Any, partner: Any, mtype: int, now_s: float) -> list[Any]:
-        out = refuse(self, msg, partner, mtype, now_s)
-        if out and int(getattr(out[-1], "type", -1)) == 4:  # MAV_MISSION_NO_SPACE
-            out.append(self._text(f"Only {self.host.capacity} items are supported", warn=True))
-        return out
-
-    monkeypatch.setattr(ArduPilotMissionProtocol, "on_count", on_count)
+    """ArduPilot follows its NO_SPACE with "Only N items are supported"
+    (MissionItemProtocol::handle_mission_count), as the SITL does: that N is the --max-items
+    to plan with."""
     big = tmp_path / "big.plan"
     write_plan(survey(150), big)
     port = free_udp_port()
