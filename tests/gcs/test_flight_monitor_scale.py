@@ -5,7 +5,7 @@ more than a vehicle sends at 4 Hz with `gcs sim --speedup 50`), and with the sam
 
 from __future__ import annotations
 
-import time
+import sys
 from typing import Any
 
 from pymavlink import mavutil
@@ -33,23 +33,42 @@ def _messages(monitor: FlightMonitor) -> list[Any]:
     return out
 
 
-def _follow(n_plants: int) -> tuple[float, FlightMonitor]:
+_WINDOW = 120  # messages whose work is counted, at the end of the flight
+
+
+def _follow(n_plants: int) -> tuple[int, FlightMonitor]:
+    """Feed a whole flight; return the bytecode instructions the monitor ran for the last
+    _WINDOW messages (and their status lines): a count, not a time, so a loaded machine cannot
+    make it flaky."""
     monitor = FlightMonitor(spray_mission(n_plants), firmware="ardupilot")
     messages = _messages(monitor)
-    t0 = time.perf_counter()
+    counted = [0]
+
+    def tracer(frame: Any, event: str, arg: Any) -> Any:
+        frame.f_trace_opcodes = True
+        if event == "opcode":
+            counted[0] += 1
+        return tracer
+
     for k, msg in enumerate(messages):
-        monitor.feed(msg, 0.0)
-        if k % 8 == 0:
-            monitor.status(0.0)  # the status line, once a second
-        assert time.perf_counter() - t0 < 20.0, f"{k} of {len(messages)} messages in 20 s"
-    return (time.perf_counter() - t0) / len(messages), monitor
+        traced = k >= len(messages) - _WINDOW
+        if traced:
+            sys.settrace(tracer)
+        try:
+            monitor.feed(msg, 0.0)
+            if k % 8 == 0:
+                monitor.status(0.0)  # the status line, once a second
+        finally:
+            sys.settrace(None)
+    return counted[0], monitor
 
 
-def test_cost_per_message_does_not_grow_with_the_plants() -> None:
-    small_s, _ = min(_follow(150) for _ in range(3))
-    big_s, monitor = _follow(1500)
-    # O(1) per message: the same cost (x1.5 for noise); walking every plant was x10 and more
-    assert big_s < 2.5 * small_s + 20e-6, (small_s, big_s)
+def test_work_per_message_does_not_grow_with_the_plants() -> None:
+    small, _ = _follow(150)
+    big, monitor = _follow(1500)
+    # O(1) per message: the same work (x1.2 for what a bigger dict or number costs); walking
+    # every plant on each MISSION_CURRENT was x10 and more
+    assert big < 1.2 * small, (small, big)
     assert len(monitor.sprayed) == 1500 == len({r.seq for r in monitor.sprayed})
     assert [r.target_id for r in monitor.sprayed] == [p.target_id for p in monitor.plants]
     status = monitor.status(0.0)
