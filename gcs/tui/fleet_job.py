@@ -17,7 +17,14 @@ from gcs.errors import GcsError
 from gcs.mavlink.flight import FlightMonitor, FlightOutcome, FlightStatus, fly, preflight, set_mode
 from gcs.mavlink.link import Link
 from gcs.mission.items import Mission
-from gcs.tui.fly_job import LAND_MODE, FlightControl, FlightView, said, view_of
+from gcs.tui.fly_job import (
+    LAND_MODE,
+    FlightControl,
+    FlightView,
+    final_status,
+    said,
+    view_of,
+)
 from gcs.tui.vehicles import vehicles_heard
 from planner.geo import GeoOrigin
 
@@ -108,9 +115,12 @@ def _fly_all(
             view.recv(0.2)  # keep the view's queue short while it waits
         view.drain()  # what queued while waiting is old
 
+        last: list[FlightStatus] = []
+
         def on_status(status: FlightStatus) -> None:
             if cancel.is_set():
                 raise GcsError("stopped watching the flight; the drones fly on as told")
+            last[:] = [status]
             on_view(view_of(monitor, status, origin, drone=i + 1))
 
         def hook(_status: FlightStatus) -> str | None:
@@ -129,6 +139,9 @@ def _fly_all(
                               status_every_s=0.25)  # fmt: skip
         except GcsError as exc:
             errors.append(f"drone {i + 1}: {exc}")
+            return
+        # the flight ended between two snapshots: show how it stands now (landed, disarmed)
+        on_view(view_of(monitor, final_status(monitor, last), origin, drone=i + 1))
 
     threads = [threading.Thread(target=one, args=(i,), name=f"tui-fly-{i + 1}", daemon=True)
                for i in range(count)]  # fmt: skip

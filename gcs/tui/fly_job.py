@@ -3,8 +3,10 @@ operator's actions down to the vehicle, on a worker thread (gcs.mavlink.flight d
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -131,9 +133,12 @@ def fly_mission(
         link.wait_vehicle(timeout_s, cancel=cancel)
         monitor = preflight(link, mission)
 
+        last: list[FlightStatus] = []
+
         def on_status(status: FlightStatus) -> None:
             if cancel.is_set():
                 raise GcsError("stopped watching the flight; the vehicle flies on as told")
+            last[:] = [status]
             seen = around.look() if around is not None else ()
             on_view(view_of(monitor, status, origin, drone=system_id, others=seen))
 
@@ -145,8 +150,20 @@ def fly_mission(
             said("landing (LAND)" if set_mode(link, LAND_MODE) else "LAND refused")
             return None
 
-        return fly(link, monitor, on_status=on_status, hook=hook, on_action=said,
-                   status_every_s=0.25)  # fmt: skip
+        outcome = fly(link, monitor, on_status=on_status, hook=hook, on_action=said,
+                      status_every_s=0.25)  # fmt: skip
+        # the flight ended between two snapshots: show how it stands now (landed, disarmed),
+        # at the last item it flew (a disarmed vehicle reports item 0)
+        seen = around.look() if around is not None else ()
+        on_view(view_of(monitor, final_status(monitor, last), origin, drone=system_id,
+                        others=seen))  # fmt: skip
+        return outcome
+
+
+def final_status(monitor: FlightMonitor, last: list[FlightStatus]) -> FlightStatus:
+    """The monitor's status now, at the item of the last snapshot in flight."""
+    now = monitor.status(time.monotonic())
+    return dataclasses.replace(now, item=last[-1].item) if last else now
 
 
 def said(done: str) -> None:
