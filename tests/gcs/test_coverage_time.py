@@ -35,6 +35,8 @@ def grid_request(tmp_path_factory: pytest.TempPathFactory) -> PlanRequest:
     )
 
 
+# slow (~18 s): the grid field flown in the 6-DoF SITL; the demo vineyard stays in the default suite
+@pytest.mark.slow
 def test_grid_field_planned_time_is_within_5_percent_of_the_flight(grid_request) -> None:  # type: ignore[no-untyped-def]
     result = plan(grid_request)
     planned = sum(result.flight_time_s)

@@ -195,6 +195,9 @@ async def test_missing_file_from_flags_is_reported(tmp_path: Path) -> None:
         assert app.query_one(FieldMap).raster.count(TARGET_GLYPH) >= 4
 
 
+# slow (~15 s): two uploads and a validation; fleets are flown in the default suite by
+# tests/gcs/test_validate_fleet.py and test_fly_fleet.py
+@pytest.mark.slow
 async def test_two_drones_save_upload_to_the_sitl_and_validate(tmp_path: Path) -> None:
     from sitl_helpers import free_udp_port, running_sitl
 
