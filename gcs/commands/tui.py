@@ -17,7 +17,7 @@ from gcs.outputs import MISSION_SUFFIXES
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     parser = subparsers.add_parser(
-        "tui", help="terminal UI: plan, save, validate, upload", description=__doc__
+        "tui", help="terminal UI: plan, save, validate, upload, fly and watch", description=__doc__
     )
     parser.add_argument("--dem", type=Path, help="DEM GeoTIFF (any CRS)")
     parser.add_argument("--targets", type=Path, help="plants to treat: CSV or GeoJSON points")
