@@ -29,6 +29,7 @@ from collections.abc import Callable, Sequence
 
 from gcs.errors import MissionError
 from gcs.mission.items import MavCmd, MavFrame, Mission, MissionItem, spray_on_indices
+from planner.geo import GeoOrigin, geodetic_to_enu
 
 __all__ = ["ARDUCOPTER_STORAGE_ITEMS", "split_mission", "stored_items"]
 
@@ -50,11 +51,6 @@ def _cuts(items: Sequence[MissionItem]) -> list[int]:
         for k in range(len(items) - 1)
         if items[k].command == MavCmd.NAV_LAND and items[k + 1].command == MavCmd.NAV_TAKEOFF
     ]
-
-
-def _distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
-    x = math.radians(lon2 - lon1) * math.cos(math.radians(0.5 * (lat1 + lat2)))
-    return 6371008.8 * math.hypot(x, math.radians(lat2 - lat1))
 
 
 def _rebased(item: MissionItem, shift_m: float) -> MissionItem:
@@ -114,7 +110,9 @@ def split_mission(
         rally = mission.rally
         if a > 0:
             landed = items[a - 1]
-            if _distance_m(landed.lat_deg, landed.lon_deg, home[0], home[1]) > _SAME_PLACE_M:
+            at_home = GeoOrigin(lat_deg=home[0], lon_deg=home[1], alt_m=0.0)
+            away = geodetic_to_enu(at_home, landed.lat_deg, landed.lon_deg)[:2]
+            if math.hypot(*away) > _SAME_PLACE_M:
                 ground = float(ground_amsl_at(landed.lat_deg, landed.lon_deg))
                 shift = mission.home_alt_m - ground
                 part_items = tuple(_rebased(i, shift) for i in part_items)
